@@ -1,0 +1,149 @@
+"""Rigid-body inertials as a URDF ``<inertial>`` states them, and their standard parameters.
+
+An inertial is (mass, centre of mass, inertia tensor about the centre of mass), all in the
+body frame. The dynamics are linear in the body's 10 *standard parameters* about its frame
+origin (SPEC §1): ``m, m·c_x, m·c_y, m·c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz``, the inertia
+moved to the origin by the parallel-axis theorem. Both the generator (robot files) and the
+runtime (scenario files) read inertials, so the validation lives here, in one place.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from coopctl.errors import InputError
+
+STANDARD_PARAMETERS = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
+"""The 10 standard parameters of a rigid body about its frame origin, in this order."""
+
+AXISYMMETRIC_Y_PARAMETERS = ("m", "Iyy", "Izz")
+"""A body symmetric about its y axis with its mass centre on the origin (a wheel)."""
+
+_URDF_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+_INERTIAL_KEYS = ("mass", "com", "inertia")
+_RELATIVE_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class Inertial:
+    """Mass [kg], centre of mass [m] and inertia about it [kg m²], in the body frame."""
+
+    mass: float
+    com: tuple[float, float, float]
+    inertia: tuple[tuple[float, float, float], ...]
+
+    def tensor(self) -> np.ndarray:
+        return np.array(self.inertia, dtype=float)
+
+
+def _number(value: object, source: str | Path | None, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(source, key, f"expected a number, got {type(value).__name__} {value!r}")
+    if not np.isfinite(value):
+        raise InputError(source, key, f"expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _vector3(value: object, source: str | Path | None, key: str) -> tuple[float, float, float]:
+    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 3:
+        raise InputError(source, key, f"expected a list of 3 numbers, got {value!r}")
+    x, y, z = (_number(v, source, f"{key}[{i}]") for i, v in enumerate(value))
+    return x, y, z
+
+
+def _inertia_tensor(value: object, source: str | Path | None, key: str) -> np.ndarray:
+    """A 3×3 nested list, or a table with URDF's keys ixx … izz (missing products are 0)."""
+    if isinstance(value, Mapping):
+        unknown = sorted(set(value) - set(_URDF_INERTIA_KEYS))
+        if unknown:
+            raise InputError(source, f"{key}.{unknown[0]}",
+                             f"unknown inertia key; expected some of {', '.join(_URDF_INERTIA_KEYS)}")
+        for diagonal in ("ixx", "iyy", "izz"):
+            if diagonal not in value:
+                raise InputError(source, f"{key}.{diagonal}", "missing principal moment")
+        e = {k: _number(value.get(k, 0.0), source, f"{key}.{k}") for k in _URDF_INERTIA_KEYS}
+        return np.array([[e["ixx"], e["ixy"], e["ixz"]],
+                         [e["ixy"], e["iyy"], e["iyz"]],
+                         [e["ixz"], e["iyz"], e["izz"]]])
+    if (not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 3
+            or any(not isinstance(row, Sequence) or isinstance(row, str) or len(row) != 3
+                   for row in value)):
+        raise InputError(source, key, "expected a 3×3 matrix (list of 3 rows of 3 numbers) "
+                                      f"or a table of ixx, iyy, izz, ixy, ixz, iyz; got {value!r}")
+    tensor = np.array([[_number(v, source, f"{key}[{i}][{j}]") for j, v in enumerate(row)]
+                       for i, row in enumerate(value)])
+    scale = max(1.0, float(np.abs(tensor).max()))
+    if np.abs(tensor - tensor.T).max() > _RELATIVE_TOLERANCE * scale:
+        raise InputError(source, key, "inertia tensor is not symmetric")
+    return tensor
+
+
+def check_physical(inertial: Inertial, source: str | Path | None, key: str) -> None:
+    """Refuse a negative mass, an indefinite tensor or principal moments that break the
+    triangle inequality (no rigid body has them)."""
+    if inertial.mass < 0.0:
+        raise InputError(source, f"{key}.mass", f"mass must be non-negative, got {inertial.mass}")
+    tensor = inertial.tensor()
+    moments = np.linalg.eigvalsh(tensor)
+    tolerance = _RELATIVE_TOLERANCE * max(1.0, float(np.abs(moments).max()))
+    if moments[0] < -tolerance:
+        raise InputError(source, f"{key}.inertia",
+                         f"inertia tensor is not positive semi-definite (principal moments "
+                         f"{', '.join(f'{m:.6g}' for m in moments)})")
+    a, b, c = moments
+    if a + b < c - tolerance:
+        raise InputError(source, f"{key}.inertia",
+                         f"principal moments {a:.6g}, {b:.6g}, {c:.6g} violate the triangle "
+                         f"inequality ({a:.6g} + {b:.6g} < {c:.6g}): no rigid body has them")
+
+
+def parse_inertial(table: object, source: str | Path | None, key: str) -> Inertial:
+    """Read and validate ``{mass, com, inertia}`` from a TOML table at ``key``."""
+    if not isinstance(table, Mapping):
+        raise InputError(source, key, f"expected a table with {', '.join(_INERTIAL_KEYS)}")
+    unknown = sorted(set(table) - set(_INERTIAL_KEYS))
+    if unknown:
+        raise InputError(source, f"{key}.{unknown[0]}",
+                         f"unknown key; an inertial has {', '.join(_INERTIAL_KEYS)}")
+    for required in _INERTIAL_KEYS:
+        if required not in table:
+            raise InputError(source, f"{key}.{required}", "missing key")
+    tensor = _inertia_tensor(table["inertia"], source, f"{key}.inertia")
+    inertial = Inertial(mass=_number(table["mass"], source, f"{key}.mass"),
+                        com=_vector3(table["com"], source, f"{key}.com"),
+                        inertia=tuple(tuple(float(v) for v in row) for row in tensor))
+    check_physical(inertial, source, key)
+    return inertial
+
+
+def standard_parameters(inertial: Inertial) -> dict[str, float]:
+    """The 10 standard parameters about the frame origin (parallel-axis theorem, SPEC §1)."""
+    m = inertial.mass
+    c = np.array(inertial.com)
+    about_origin = inertial.tensor() + m * (c @ c * np.eye(3) - np.outer(c, c))
+    values = [m, m * c[0], m * c[1], m * c[2],
+              about_origin[0, 0], about_origin[0, 1], about_origin[0, 2],
+              about_origin[1, 1], about_origin[1, 2], about_origin[2, 2]]
+    return dict(zip(STANDARD_PARAMETERS, (float(v) for v in values)))
+
+
+def body_parameters(inertial: Inertial, names: Sequence[str],
+                    source: str | Path | None, key: str) -> list[float]:
+    """The body's parameters ``names`` (a subset of the standard ones), refusing an inertial
+    that the subset cannot represent (e.g. a wheel that is not axisymmetric about y)."""
+    full = standard_parameters(inertial)
+    if tuple(names) == AXISYMMETRIC_Y_PARAMETERS:
+        scale = max(1.0, *(abs(v) for v in full.values()))
+        off = {"com": max(abs(v) for v in inertial.com),
+               "ixy, ixz, iyz": max(abs(full[k]) for k in ("Ixy", "Ixz", "Iyz")),
+               "ixx - izz": abs(full["Ixx"] - full["Izz"])}
+        for what, size in off.items():
+            if size > _RELATIVE_TOLERANCE * scale:
+                raise InputError(source, key, "this body must be axisymmetric about its y axis "
+                                              f"with its mass centre at the origin ({what} must be 0)")
+    elif tuple(names) != STANDARD_PARAMETERS:
+        raise ValueError(f"no rule for the parameter subset {names}")
+    return [full[name] for name in names]

@@ -1,0 +1,97 @@
+"""Shared fixtures: the compiled robot models and generators of random states and of random,
+physically valid inertials. Every property test draws many samples from these."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coopctl.kernels import RobotKernels, load_robot
+
+PROJECT = Path(__file__).resolve().parent.parent
+ROBOTS = PROJECT / "modelgen" / "robots"
+N_SAMPLES = 120
+
+
+def generate(robot_file: Path, out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "modelgen", "generate", str(robot_file),
+                           "--out", str(out)], capture_output=True, text=True, cwd=PROJECT)
+
+
+@pytest.fixture(scope="session")
+def generated_long_arm(tmp_path_factory) -> Path:
+    """The second robot file, generated for this test session (it is not committed)."""
+    out = tmp_path_factory.mktemp("long_arm")
+    result = generate(ROBOTS / "long_arm.toml", out)
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+@pytest.fixture(scope="session")
+def paper() -> RobotKernels:
+    return load_robot("paper")
+
+
+@pytest.fixture(scope="session", params=["paper", "long_arm"])
+def robot(request, generated_long_arm) -> RobotKernels:
+    """Both robots: the paper's (unicycle quasi-velocities) and one with other geometry and
+    the paper's quasi-velocities."""
+    return load_robot("paper" if request.param == "paper" else generated_long_arm)
+
+
+def random_inertia(rng: np.random.Generator, axisymmetric_y: bool = False) -> list[list[float]]:
+    """A random inertia tensor of a real body: principal moments a = y + z, b = x + z,
+    c = x + y from positive second moments x, y, z (so the triangle inequality holds),
+    turned by a random rotation."""
+    x, y, z = rng.uniform(0.01, 2.0, 3)
+    if axisymmetric_y:
+        return [[x + y, 0.0, 0.0], [0.0, 2 * x, 0.0], [0.0, 0.0, x + y]]
+    moments = np.diag([y + z, x + z, x + y])
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return (Q @ moments @ Q.T).tolist()
+
+
+def random_inertials(rng: np.random.Generator) -> dict[str, dict]:
+    out = {}
+    for body in ("platform", "link1", "link2"):
+        out[body] = {"mass": float(rng.uniform(0.2, 10.0)),
+                     "com": rng.uniform(-0.5, 0.5, 3).tolist(),
+                     "inertia": random_inertia(rng)}
+    out["wheel"] = {"mass": float(rng.uniform(0.0, 2.0)), "com": [0.0, 0.0, 0.0],
+                    "inertia": random_inertia(rng, axisymmetric_y=True)}
+    return out
+
+
+def random_parameters(rob: RobotKernels, rng: np.random.Generator) -> np.ndarray:
+    return rob.physical_from_inertials(random_inertials(rng))
+
+
+def random_q(rob: RobotKernels, rng: np.random.Generator) -> np.ndarray:
+    """A random configuration; for the paper's quasi-velocities |sin θ| ≥ 0.3 (its H is
+    singular at sin θ = 0)."""
+    q = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi, 3)])
+    if rob.quasi_velocities == "paper":
+        q[2] = rng.choice([-1.0, 1.0]) * rng.uniform(0.3, np.pi - 0.3)
+    return q
+
+
+def relative_error(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))
+                 / max(1.0, np.max(np.abs(b)), np.max(np.abs(a))))
+
+
+def derivative(f, x: np.ndarray, direction: np.ndarray, h: float = 2e-4) -> np.ndarray:
+    """d/ds f(x + s·direction) at s = 0 by Richardson-extrapolated central differences
+    (error O(h⁴), steps taken along the unit direction): an independent route to time
+    derivatives."""
+    norm = float(np.linalg.norm(direction))
+    if norm == 0.0:
+        return np.zeros_like(np.asarray(f(x), dtype=float))
+    unit = direction / norm
+
+    def central(step):
+        return (f(x + step * unit) - f(x - step * unit)) / (2 * step)
+    return norm * (4 * central(h / 2) - central(h)) / 3

@@ -1,0 +1,88 @@
+"""Bad robot files are refused before any derivation, with a message that names the file,
+the key and the reason, and no traceback (issue 2)."""
+import subprocess
+import sys
+
+import pytest
+
+from conftest import PROJECT, ROBOTS
+from coopctl.errors import InputError
+from modelgen.robot_file import load_robot_file
+
+GOOD = (ROBOTS / "paper.toml").read_text()
+
+
+def _edit(old: str, new: str) -> str:
+    assert old in GOOD, old
+    return GOOD.replace(old, new, 1)
+
+
+CASES = {
+    "unknown top-level key": ("colour = 'red'\n" + GOOD, "colour", "unknown key"),
+    "unknown geometry key": (_edit("d_c = 0.0", "d_c = 0.0\nwidth = 2.0"), "geometry.width", "unknown key"),
+    "unknown inertial key": (_edit("mass = 6.0", "mass = 6.0\nvolume = 1.0"), "platform.volume", "unknown key"),
+    "missing geometry key": (_edit("r = 0.5      # wheel radius\n", ""), "geometry.r", "missing key"),
+    "missing body": (GOOD[:GOOD.index("[link2]")], "link2", "missing inertial table"),
+    "missing mass": (_edit("mass = 1.0\ncom = [0.3", "com = [0.3"), "link2.mass", "missing key"),
+    "wrong type": (_edit("l = 1.0 ", 'l = "one" '), "geometry.l", "expected a number"),
+    "wrong type of com": (_edit("com = [0.3, 0.0, 0.0]", "com = [0.3, 0.0]"), "link2.com", "list of 3"),
+    "non-positive length": (_edit("l_2 = 0.3", "l_2 = -0.3"), "geometry.l_2", "positive length"),
+    "zero radius": (_edit("r = 0.5 ", "r = 0.0 "), "geometry.r", "positive length"),
+    "negative mass": (_edit("mass = 1.0\ncom = [0.3", "mass = -1.0\ncom = [0.3"), "link2.mass", "non-negative"),
+    "asymmetric inertia": (_edit("[[0.5, 0.0, 0.0], [0.0, 0.5, 0.0]", "[[0.5, 0.1, 0.0], [0.0, 0.5, 0.0]"),
+                           "link1.inertia", "not symmetric"),
+    "indefinite inertia": (_edit("[[9.5, 0.0, 0.0], [0.0, 9.5, 0.0], [0.0, 0.0, 19.0]]",
+                                 "[[9.5, 0.0, 0.0], [0.0, -9.5, 0.0], [0.0, 0.0, 19.0]]"),
+                           "platform.inertia", "positive semi-definite"),
+    "triangle inequality": (_edit("[[9.5, 0.0, 0.0], [0.0, 9.5, 0.0], [0.0, 0.0, 19.0]]",
+                                  "[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 19.0]]"),
+                            "platform.inertia", "triangle inequality"),
+    "wheel not axisymmetric": (_edit("[[6.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 6.0]]",
+                                     "[[6.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 5.5]]"),
+                               "wheel", "axisymmetric"),
+    "arm on the axle": (_edit("d = 0.3      #", "d = 0.0      #"), "geometry.d", "singular everywhere"),
+    "unknown quasi-velocities": (_edit('quasi_velocities = "unicycle"', 'quasi_velocities = "mecanum"'),
+                                 "quasi_velocities", "expected one of"),
+    "com disagrees with d_c": (_edit("d_c = 0.0", "d_c = 0.1"), "platform.com", "d_c"),
+    "syntax error": (_edit("[link1]", "[link1"), None, "line"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_refused_with_file_key_and_reason(case, tmp_path):
+    text, key, reason = CASES[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(InputError) as error:
+        load_robot_file(path)
+    message = str(error.value)
+    assert str(path) in message and reason in message, message
+    if key:
+        assert f"[{key}]" in message, message
+
+
+def test_syntax_error_reports_its_line(tmp_path):
+    path = tmp_path / "bad.toml"
+    text, _, _ = CASES["syntax error"]
+    path.write_text(text)
+    line = text[:text.index("[link1")].count("\n") + 1
+    with pytest.raises(InputError, match=f"line {line}"):
+        load_robot_file(path)
+
+
+@pytest.mark.parametrize("case", ["arm on the axle", "negative mass", "syntax error"])
+def test_command_line_prints_no_traceback(case, tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(CASES[case][0])
+    result = subprocess.run([sys.executable, "-m", "modelgen", "generate", str(path),
+                             "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                            cwd=PROJECT)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert str(path) in result.stderr and CASES[case][2] in result.stderr
+    assert not (tmp_path / "out").exists()   # refused before any derivation or output
+
+
+def test_good_files_load():
+    for path in ROBOTS.glob("*.toml"):
+        assert load_robot_file(path).name == path.stem
