@@ -20,7 +20,8 @@ test: generate
 	$(PY) -m pytest -q
 
 run: generate
-	$(PY) -m coopctl info paper
+	$(PY) -m coopctl run paper
+	$(PY) -m coopctl compare paper_mass_switch
 
 bench: generate
 	$(PY) -m coopctl info paper

@@ -12,7 +12,10 @@ import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
+
+import casadi as ca
 
 from coopctl.errors import CoopctlError
 
@@ -25,6 +28,25 @@ KERNEL_FLAGS = ("-O2", "-fPIC", "-shared", "-fno-semantic-interposition")
 
 class BuildError(CoopctlError):
     """The C compiler is missing or refused the generated code."""
+
+
+def generate_c(stem: str, functions: Sequence[ca.Function]) -> bytes:
+    """The C of ``functions`` (one ``casadi.CodeGenerator``, file ``<stem>.c``) as bytes."""
+    with tempfile.TemporaryDirectory() as tmp:
+        generator = ca.CodeGenerator(f"{stem}.c", {"with_header": False})
+        for f in functions:
+            generator.add(f)
+        generator.generate(tmp + os.sep)
+        return Path(tmp, f"{stem}.c").read_bytes()
+
+
+def write_atomically(path: Path, data: bytes, mode: int = 0o644) -> None:
+    """Write through a temporary file in the same folder and rename it into place."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "wb") as handle:
+        handle.write(data)
+    os.chmod(tmp, mode)
+    os.replace(tmp, path)
 
 
 def library_path(source: Path, flags: tuple[str, ...], build_dir: Path | None = None) -> Path:

@@ -10,7 +10,9 @@ copy-out (about a microsecond) instead of the ≈ 15 µs + 9 µs per argument of
 """
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
+from functools import cached_property
 from pathlib import Path
 
 import casadi as ca
@@ -24,6 +26,13 @@ from coopctl.manifest import PROJECT_DIR, load_manifest, resolve_robot_file
 GENERATED_DIR = PROJECT_DIR / "generated"
 
 
+def model_folders() -> list[Path]:
+    """Where generated models are looked up by name: ``generated/``, then the folders of
+    ``COOPCTL_MODELS`` (separated like PATH)."""
+    extra = [Path(p) for p in os.environ.get("COOPCTL_MODELS", "").split(os.pathsep) if p]
+    return [GENERATED_DIR, *extra]
+
+
 class Kernel:
     """A compiled function with numpy inputs and outputs, called without casadi's
     per-call overhead. ``kernel.function`` is the ``casadi.Function`` itself."""
@@ -35,6 +44,10 @@ class Kernel:
         self._inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self._outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         self._shapes = [function.size_out(i) for i in range(function.n_out())]
+        sparse = [function.name_out(i) for i, (r, c) in enumerate(self._shapes)
+                  if function.nnz_out(i) != r * c]
+        if sparse:
+            raise ValueError(f"{self.name}: outputs {sparse} are sparse; densify them")
         for i, array in enumerate(self._inputs):
             self._buffer.set_arg(i, memoryview(array))
         for i, array in enumerate(self._outputs):
@@ -45,6 +58,8 @@ class Kernel:
             raise TypeError(f"{self.name} takes {len(self._inputs)} arguments "
                             f"({', '.join(self.function.name_in())}), got {len(args)}")
         for i, (target, value) in enumerate(zip(self._inputs, args)):
+            if isinstance(value, np.ndarray) and value.ndim > 1:
+                value = value.ravel(order="F")     # CasADi matrices are column-major
             try:
                 target[:] = value
             except ValueError:
@@ -102,28 +117,39 @@ class RobotKernels:
             setattr(self, name, kernels[name])
         self.object = ObjectKernels(kernels)
 
+    @cached_property
+    def symbolic(self) -> dict[str, ca.Function]:
+        """The same functions as SX (deserialized), to inline into larger CasADi expressions
+        such as the closed loop; keys as the kernel attributes (``"M1"``, ``"J_io"``, …)."""
+        functions = ca.FileDeserializer(str(self.directory / f"{self.name}_kernels.casadi")).unpack()
+        return {f.name()[len(self.name) + 1:]: f for f in functions}
+
     # ---- parameters ------------------------------------------------------------------
     def physical_defaults(self) -> np.ndarray:
         """The robot file's standard parameters, in ``physical_names`` order."""
         return np.array(self.manifest["parameters"]["defaults"], dtype=float)
 
     def physical_from_inertials(self, inertials: Mapping[str, Mapping],
-                                source: str | Path | None = None) -> np.ndarray:
+                                source: str | Path | None = None,
+                                base: np.ndarray | None = None) -> np.ndarray:
         """Standard parameters from URDF-style inertials ``{body: {mass, com, inertia}}``;
-        bodies left out keep the robot file's values."""
+        bodies left out keep their values in ``base`` (default: the robot file's). A key may
+        carry a prefix for error messages (``"true_inertials.link2"``): the body is its last
+        part."""
         names = self.physical_names
-        values = self.physical_defaults()
+        values = self.physical_defaults() if base is None else np.array(base, dtype=float)
         bodies: dict[str, list[str]] = {}
         for name in names:
             body, param = name.split(".", 1)
             bodies.setdefault(body, []).append(param)
-        for body, table in inertials.items():
+        for key, table in inertials.items():
+            body = key.rsplit(".", 1)[-1]
             if body not in bodies:
-                raise InputError(source, body, f"unknown body; {self.name} has "
-                                               f"{', '.join(bodies)}")
-            inertial = parse_inertial(table, source, body)
+                raise InputError(source, key, f"unknown body; {self.name} has "
+                                              f"{', '.join(bodies)}")
+            inertial = parse_inertial(table, source, key)
             for param, value in zip(bodies[body], body_parameters(inertial, bodies[body],
-                                                                  source, body)):
+                                                                  source, key)):
                 values[names.index(f"{body}.{param}")] = value
         return values
 
@@ -143,16 +169,17 @@ class RobotKernels:
 
 
 def find_model(robot: str | Path) -> Path:
-    """A robot name under ``generated/`` or the path of a generated model directory."""
+    """A robot name (see :func:`model_folders`) or the path of a generated model directory."""
     path = Path(robot)
     if path.is_dir():
         return path
-    candidate = GENERATED_DIR / str(robot)
-    if candidate.is_dir():
-        return candidate
-    known = sorted(p.parent.name for p in GENERATED_DIR.glob("*/manifest.json")) if GENERATED_DIR.exists() else []
-    raise InputError(None, None, f"no generated model {robot!r} (looked in {GENERATED_DIR}; "
-                                 f"generated: {', '.join(p for p in known) or 'none'}); "
+    for folder in model_folders():
+        if (folder / str(robot) / "manifest.json").exists():
+            return folder / str(robot)
+    known = sorted(p.parent.name for f in model_folders() for p in f.glob("*/manifest.json"))
+    raise InputError(None, None, f"no generated model {robot!r} (looked in "
+                                 f"{', '.join(map(str, model_folders()))}; generated: "
+                                 f"{', '.join(known) or 'none'}); "
                                  "run `python -m modelgen generate ROBOT.toml`")
 
 

@@ -25,12 +25,20 @@ def generator_dir() -> Path:
     return Path(spec.origin).resolve().parent
 
 
+GENERATOR_RUNTIME_MODULES = ("build.py", "inertial.py", "identifiability.py")
+"""The runtime modules whose code shapes what the generator writes (parameter values,
+base-parameter sets): part of the generator for staleness."""
+
+
 def generator_sha256() -> str:
     """Hash of the generator's sources: a changed generator makes every model stale."""
     root = generator_dir()
+    here = Path(__file__).resolve().parent
+    sources = [(p.relative_to(root).as_posix(), p) for p in sorted(root.rglob("*.py"))]
+    sources += [(f"coopctl/{name}", here / name) for name in GENERATOR_RUNTIME_MODULES]
     digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+    for name, path in sources:
+        digest.update(name.encode() + b"\0")
         digest.update(path.read_bytes() + b"\0")
     return digest.hexdigest()
 
@@ -63,7 +71,9 @@ def check_manifest(directory: Path, robot_file: Path | None = None) -> str | Non
     if _sha256(source) != manifest.get("robot_file_sha256"):
         return f"the robot file {source} changed since the model was generated"
     if generator_sha256() != manifest.get("generator_sha256"):
-        return "the generator (modelgen/) changed since the model was generated"
+        return ("the generator (modelgen/ and the coopctl modules it uses: "
+                f"{', '.join(GENERATOR_RUNTIME_MODULES)}) "
+                "changed since the model was generated")
     for name, digest in manifest.get("sources", {}).items():
         path = directory / name
         if not path.exists():

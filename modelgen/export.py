@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import tempfile
 import time
 from collections.abc import Callable
@@ -25,9 +24,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from coopctl.build import COMPILER, KERNEL_FLAGS
+from coopctl.build import COMPILER, KERNEL_FLAGS, generate_c, write_atomically
+from coopctl.identifiability import BaseParameters, find_base_parameters
 from coopctl.manifest import PROJECT_DIR, generator_sha256
-from modelgen.base_parameters import BaseParameters, find_base_parameters
 from modelgen.kinematics import COORDINATES, VELOCITIES
 from modelgen.nonholonomic import QUASI_VELOCITY_MEANING, ZETA_DOT
 from modelgen.object_model import (GRASP, LEVER_ARMS, OBJECT_COORDINATES, OBJECT_PARAMETERS,
@@ -36,7 +35,6 @@ from modelgen.parameters import PARAMETER_NAMES
 from modelgen.regressor import ZETA_DDOT_R, ZETA_DOT_R
 from modelgen.robot_model import SymbolicRobotModel
 from modelgen.to_casadi import CasadiConverter
-from modelgen.trig_polynomials import TrigPolynomialRing
 
 MANIFEST_VERSION = 1
 
@@ -190,14 +188,6 @@ def _signature(f: ca.Function) -> dict:
             "n_instructions": f.n_instructions()}
 
 
-def _write_atomically(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "wb") as handle:
-        handle.write(data)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def write_model(out: Path, model: SymbolicRobotModel, object_model: SymbolicObjectModel,
                 timings: dict[str, float]) -> dict:
     """Generate every file of ``out`` and return the manifest."""
@@ -210,19 +200,14 @@ def write_model(out: Path, model: SymbolicRobotModel, object_model: SymbolicObje
 
     t = time.perf_counter()
     stem = f"{description.name}_kernels"
-    with tempfile.TemporaryDirectory() as tmp:
-        generator = ca.CodeGenerator(f"{stem}.c", {"with_header": False})
-        for f in functions:
-            generator.add(f)
-        generator.generate(tmp + os.sep)
-        c_source = Path(tmp, f"{stem}.c").read_bytes()
-    _write_atomically(out / f"{stem}.c", c_source)
+    c_source = generate_c(stem, functions)
+    write_atomically(out / f"{stem}.c", c_source)
     with tempfile.TemporaryDirectory() as tmp:
         serializer = ca.FileSerializer(str(Path(tmp, "functions.casadi")))
         serializer.pack(functions)
         del serializer
         serialized = Path(tmp, "functions.casadi").read_bytes()
-    _write_atomically(out / f"{stem}.casadi", serialized)
+    write_atomically(out / f"{stem}.casadi", serialized)
     timings["C generation"] = time.perf_counter() - t
 
     manifest = {
@@ -250,5 +235,5 @@ def write_model(out: Path, model: SymbolicRobotModel, object_model: SymbolicObje
                       for f in functions},
     }
     text = json.dumps(manifest, indent=1, ensure_ascii=False) + "\n"
-    _write_atomically(out / "manifest.json", text.encode())
+    write_atomically(out / "manifest.json", text.encode())
     return manifest

@@ -95,3 +95,24 @@ def derivative(f, x: np.ndarray, direction: np.ndarray, h: float = 2e-4) -> np.n
     def central(step):
         return (f(x + step * unit) - f(x - step * unit)) / (2 * step)
     return norm * (4 * central(h / 2) - central(h)) / 3
+
+
+SCENARIOS = PROJECT / "coopctl" / "scenarios"
+PAPER_SCENARIO = (SCENARIOS / "paper.toml").read_text()
+
+
+def scenario_text(*edits: tuple[str, str], base: str = PAPER_SCENARIO) -> str:
+    """The paper scenario with text replacements (each must apply), robot file made absolute
+    so that the file can live anywhere."""
+    text = base.replace('robot_file = "../../modelgen/robots/paper.toml"',
+                        f'robot_file = "{ROBOTS / "paper.toml"}"')
+    for old, new in edits:
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    return text
+
+
+def write_scenario(folder: Path, text: str, name: str = "variant") -> Path:
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return path

@@ -1,8 +1,5 @@
 """Generated code is reproducible and a stale model is refused (DEVELOPERS.md, issue 2)."""
 import json
-import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest

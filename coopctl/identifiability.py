@@ -1,12 +1,14 @@
-"""A minimal identifiable (base) parameter set and the standard → base map (SPEC §4).
+"""Minimal identifiable (base) parameter sets of a linear-in-parameters model (SPEC §4).
 
-Algorithm (the numerical method of SymPyBotics / Gautier's QR, made deterministic and
-exact where it can be):
+Used by the generator for one robot (standard → base parameters) and by the runtime for
+the coupled system of a scenario (stacked robot, object and bias parameters → coupled base
+set). The algorithm (the numerical method of SymPyBotics / Gautier's QR, made
+deterministic and exact where it can be):
 
-1. Stack the regressor over the standard parameters, ``Y_std(s_k)``, at N random states
-   s_k drawn from a fixed-seed generator (numpy's PCG64 is platform-independent): a
-   matrix 𝒲 of 4N rows, one column per standard parameter.
-2. Walk the columns in the standard order and keep a column when it is not (to a relative
+1. Stack the regressor over the full parameter set, ``Y(s_k)``, at N random states s_k
+   drawn from a fixed-seed generator (numpy's PCG64 is platform-independent): a matrix 𝒲
+   of N·rows rows, one column per parameter.
+2. Walk the columns in the given order and keep a column when it is not (to a relative
    tolerance of 1e-8, columns scaled to unit norm) a linear combination of those kept
    before it — modified Gram–Schmidt with re-orthogonalisation. Columns that are zero
    everywhere are parameters that never act and are dropped.
@@ -17,9 +19,9 @@ exact where it can be):
 4. Check ``𝒲_dep = 𝒲_kept K`` at a fresh set of states; refuse the result otherwise.
 
 The base parameters are ``β = P π`` with ``P = [I K]`` up to the column order: each base
-parameter is a kept standard parameter plus the dropped ones that act only through it,
-and it is named ``beta.<kept parameter>``. Because the kept columns of Y_std are the base
-regressor, ``Y_base β = Y_std π`` holds exactly.
+parameter is a kept parameter plus the dropped ones that act only through it, and it is
+named ``beta.<kept parameter>``. Because the kept columns of Y are the base regressor,
+``Y_base β = Y π`` holds exactly.
 """
 from __future__ import annotations
 
@@ -36,13 +38,14 @@ MAX_DENOMINATOR = 10**6
 
 @dataclass(frozen=True)
 class BaseParameters:
-    standard_names: tuple[str, ...]
-    kept: tuple[int, ...]                  # indices of the standard parameters that lead
-    map: tuple[tuple[Fraction | float, ...], ...]   # P (n_base × n_standard)
+    full_names: tuple[str, ...]        # the full parameter set, in column order
+    kept: tuple[int, ...]                  # indices of the parameters that lead
+    map: tuple[tuple[Fraction | float, ...], ...]   # P (n_base × n_full)
+    prefix: str = "beta."
 
     @property
     def names(self) -> list[str]:
-        return [f"beta.{self.standard_names[k]}" for k in self.kept]
+        return [f"{self.prefix}{self.full_names[k]}" for k in self.kept]
 
     def matrix(self) -> np.ndarray:
         return np.array([[float(v) for v in row] for row in self.map])
@@ -52,7 +55,7 @@ class BaseParameters:
         out = {}
         for name, row in zip(self.names, self.map):
             terms = []
-            for coeff, std in zip(row, self.standard_names):
+            for coeff, std in zip(row, self.full_names):
                 if coeff == 0:
                     continue
                 c = Fraction(coeff) if isinstance(coeff, Fraction) else coeff
@@ -97,9 +100,9 @@ def _independent_columns(stacked: np.ndarray) -> list[int]:
 
 
 def find_base_parameters(regressor: Callable[[np.random.Generator], np.ndarray],
-                         standard_names: Sequence[str], samples: int = 40,
-                         seed: int = 20260101) -> BaseParameters:
-    """``regressor(rng)`` returns Y_std at one random state drawn from ``rng``."""
+                         full_names: Sequence[str], samples: int = 40,
+                         seed: int = 20260101, prefix: str = "beta.") -> BaseParameters:
+    """``regressor(rng)`` returns Y (full parameter set) at one random state drawn from ``rng``."""
     rng = np.random.default_rng(seed)
     stacked = np.vstack([regressor(rng) for _ in range(samples)])
     check = np.vstack([regressor(rng) for _ in range(samples)])
@@ -117,5 +120,5 @@ def find_base_parameters(regressor: Callable[[np.random.Generator], np.ndarray],
         P[row][j] = Fraction(1)
         for col, d in enumerate(dropped):
             P[row][d] = K_exact[row][col]
-    return BaseParameters(standard_names=tuple(standard_names), kept=tuple(kept),
-                          map=tuple(tuple(r) for r in P))
+    return BaseParameters(full_names=tuple(full_names), kept=tuple(kept),
+                          map=tuple(tuple(r) for r in P), prefix=prefix)

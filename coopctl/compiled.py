@@ -1,0 +1,37 @@
+"""Generate C for CasADi functions built at run time, compile once, load, cache.
+
+The closed loop and the controller depend on a scenario's structure (number of robots,
+grasps, coupled base set, κ setting), so they are generated when a scenario is set up.
+The C lands in a cache folder under a hash of its own text; the library beside it is
+built only when missing, so a second run of the same structure costs no compilation.
+``COOPCTL_CACHE`` moves the cache (default ``build/`` in the project).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import casadi as ca
+
+from coopctl.build import compile_library, generate_c, write_atomically
+from coopctl.manifest import PROJECT_DIR
+
+CACHE_DIR = Path(os.environ.get("COOPCTL_CACHE", PROJECT_DIR / "build"))
+# Large generated functions: -O1 compiles 25–40 % faster than -O2 and runs within 5 %.
+LOOP_FLAGS = ("-O1", "-fPIC", "-shared", "-fno-semantic-interposition")
+
+
+def compile_functions(stem: str, functions: Sequence[ca.Function],
+                      flags: tuple[str, ...] = LOOP_FLAGS) -> dict[str, ca.Function]:
+    """Compiled (``casadi.external``) versions of ``functions``, by name."""
+    source_text = generate_c(stem, functions)
+    digest = hashlib.sha256(source_text).hexdigest()[:16]
+    folder = CACHE_DIR / f"{stem}-{digest}"
+    folder.mkdir(parents=True, exist_ok=True)
+    source = folder / f"{stem}.c"
+    if not source.exists():
+        write_atomically(source, source_text)
+    library = compile_library(source, flags)
+    return {f.name(): ca.external(f.name(), str(library)) for f in functions}

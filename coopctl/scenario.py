@@ -1,0 +1,421 @@
+"""Read and validate a scenario TOML file (SPEC §5, §6).
+
+A scenario names its robot file, lists each robot's grasp and initial heading, states the
+plant's true inertials and disturbances and the controller's nominal model and gains, the
+desired motion, the duration and the step. Everything is checked here, before any model
+is built; an error names the file, the key and the reason. See the README's "Scenario
+files" for every key.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from coopctl.closure import closure_residual, grasp_configuration, wrap_angle
+from coopctl.errors import InputError
+from coopctl.kernels import RobotKernels, find_model, load_robot
+from coopctl.trajectory import DesiredMotion, families, parameter_size
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+KAPPA_SETTINGS = ("paper", "off", "model")
+N_OBJECT = 4
+_REQUIRED = object()
+
+
+class Section:
+    """One TOML table: typed access by key, and a refusal of keys nobody asked for."""
+
+    def __init__(self, data: object, source: Path, path: str):
+        if not isinstance(data, Mapping):
+            raise InputError(source, path or None, f"expected a table, got {data!r}")
+        self.data, self.source, self.path, self.used = data, source, path, set()
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def error(self, name: str, reason: str) -> InputError:
+        return InputError(self.source, self.key(name), reason)
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def raw(self, name: str, default=_REQUIRED):
+        self.used.add(name)
+        if name not in self.data:
+            if default is _REQUIRED:
+                raise self.error(name, "missing key")
+            return default
+        return self.data[name]
+
+    def number(self, name: str, default=_REQUIRED, minimum: float | None = None,
+               positive: bool = False) -> float:
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.error(name, f"expected a finite number, got {value!r}")
+        if positive and value <= 0:
+            raise self.error(name, f"must be positive, got {value}")
+        if minimum is not None and value < minimum:
+            raise self.error(name, f"must be at least {minimum}, got {value}")
+        return float(value)
+
+    def vector(self, name: str, size: int | None, default=_REQUIRED) -> np.ndarray:
+        value = self.raw(name, default)
+        if (not isinstance(value, (list, tuple, np.ndarray)) or
+                any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+            raise self.error(name, f"expected a list of numbers, got {value!r}")
+        if size is not None and len(value) != size:
+            raise self.error(name, f"expected {size} numbers, got {len(value)}")
+        array = np.array(value, dtype=float)
+        if not np.all(np.isfinite(array)):
+            raise self.error(name, "entries must be finite")
+        return array
+
+    def choice(self, name: str, options: Sequence[str], default=_REQUIRED) -> str:
+        value = self.raw(name, default)
+        if value not in options:
+            raise self.error(name, f"expected one of {', '.join(options)}, got {value!r}")
+        return value
+
+    def boolean(self, name: str, default=_REQUIRED) -> bool:
+        value = self.raw(name, default)
+        if not isinstance(value, bool):
+            raise self.error(name, f"expected true or false, got {value!r}")
+        return value
+
+    def text(self, name: str, default=_REQUIRED) -> str:
+        value = self.raw(name, default)
+        if not isinstance(value, str):
+            raise self.error(name, f"expected a string, got {value!r}")
+        return value
+
+    def section(self, name: str, default=_REQUIRED) -> Section:
+        return Section(self.raw(name, default), self.source, self.key(name))
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise self.error(unknown[0], "unknown key")
+
+
+def gain_matrix(section: Section, name: str, n: int, default=_REQUIRED,
+                allow_zero: bool = False) -> np.ndarray:
+    """A gain as a scalar (× I), a list (diagonal) or an n×n matrix; symmetric positive
+    definite (semi-definite when ``allow_zero``)."""
+    value = section.raw(name, default)
+    shape = np.shape(value) if isinstance(value, (list, tuple, int, float)) and not isinstance(value, bool) else None
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or shape is None or array.ndim > 2 or not np.all(np.isfinite(array)):
+        raise section.error(name, f"expected a number, a list of {n} or a {n}×{n} matrix, got {value!r}")
+    if array.ndim == 0:
+        matrix = float(array) * np.eye(n)
+    elif array.ndim == 1 and array.shape == (n,):
+        matrix = np.diag(array)
+    elif array.shape == (n, n):
+        matrix = array
+    else:
+        raise section.error(name, f"wrong shape {array.shape}: expected a number, a list of {n} "
+                                  f"or a {n}×{n} matrix")
+    if np.abs(matrix - matrix.T).max() > 1e-12 * max(1.0, np.abs(matrix).max()):
+        raise section.error(name, "gain matrix must be symmetric")
+    smallest = np.linalg.eigvalsh(matrix).min()
+    if smallest < 0 or (smallest == 0 and not allow_zero):
+        raise section.error(name, "gain must be positive definite" + (" or zero" if allow_zero else ""))
+    return matrix
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """d_i(t) = bias + amplitude ∘ sin(ω t + ϕ), in q coordinates (SPEC §6)."""
+
+    bias: np.ndarray
+    amplitude: np.ndarray
+    frequency: float
+    phase: float
+
+    def vector(self) -> np.ndarray:
+        return np.concatenate([self.bias, self.amplitude, [self.frequency, self.phase]])
+
+
+@dataclass(frozen=True)
+class RobotSetup:
+    grasp: np.ndarray              # [a_x, a_y, a_z, β_0]
+    q0: np.ndarray                 # initial configuration (closes the chain)
+    disturbance: Disturbance
+    true_parameters: np.ndarray    # the plant's standard parameters π_i
+
+
+@dataclass(frozen=True)
+class ObjectSchedule:
+    """True (m_o, I_o) cycling through ``values`` every ``period`` seconds from t = 0."""
+
+    period: float
+    values: tuple[tuple[float, float], ...]
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        index = np.floor(np.asarray(t) / self.period + 1e-9).astype(int) % len(self.values)
+        return np.array(self.values)[index]
+
+
+@dataclass(frozen=True)
+class Gains:
+    K_p: np.ndarray
+    K_o: np.ndarray
+    K_f: np.ndarray
+    Gamma: float | np.ndarray      # scalar or diagonal over the coupled base set
+    lambda_Id: np.ndarray
+
+
+@dataclass(frozen=True)
+class Monitor:
+    max_cond_J_e: float
+    max_closure_residual: float
+    min_abs_sin_heading: float
+    max_state: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    source: Path
+    robot: RobotKernels
+    duration: float
+    dt: float
+    robots: tuple[RobotSetup, ...]
+    object_true: ObjectSchedule
+    object_nominal: np.ndarray
+    nominal_parameters: np.ndarray
+    adaptive: bool
+    gains: Gains
+    kappa: str
+    desired: DesiredMotion
+    x_o0: np.ndarray
+    xdot_o0: np.ndarray
+    monitor: Monitor
+    window: tuple[float, float]
+
+    @property
+    def m(self) -> int:
+        return len(self.robots)
+
+    @property
+    def n_lambda(self) -> int:
+        return 4 * (self.m - 1)
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    def with_changes(self, **changes) -> Scenario:
+        return replace(self, **changes)
+
+
+def find_scenario(name_or_path: str | Path) -> Path:
+    """A scenario name under coopctl/scenarios/ or a path."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.exists():
+            raise InputError(path, None, "scenario file does not exist")
+        return path
+    candidate = SCENARIO_DIR / f"{name_or_path}.toml"
+    if candidate.exists():
+        return candidate
+    known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
+    raise InputError(None, None, f"no scenario {name_or_path!r}: not a file, and not one of {known}")
+
+
+def _robot_model(section: Section, source: Path) -> RobotKernels:
+    recorded = section.text("robot_file")
+    robot_file = (source.parent / recorded).resolve()
+    if not robot_file.exists():
+        raise section.error("robot_file", f"robot file {robot_file} does not exist")
+    try:
+        name = tomllib.loads(robot_file.read_text()).get("name", robot_file.stem)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise section.error("robot_file", f"robot file {robot_file} is not valid TOML: {error}") from None
+    try:
+        directory = find_model(str(name))
+    except InputError:
+        raise section.error("robot_file", f"no generated model for {robot_file}; run "
+                                          f"`python -m modelgen generate {robot_file}`") from None
+    rob = load_robot(directory)
+    if rob.robot_file.resolve() != robot_file:
+        raise section.error("robot_file", f"{directory} was generated from {rob.robot_file}, "
+                                          f"not {robot_file}")
+    return rob
+
+
+def _inertials(section: Section, name: str, rob: RobotKernels, base: np.ndarray) -> np.ndarray:
+    if not section.has(name):
+        return base
+    table = section.raw(name)
+    if not isinstance(table, Mapping):
+        raise section.error(name, "expected a table of bodies")
+    return rob.physical_from_inertials(
+        {f"{section.key(name)}.{body}": inertial for body, inertial in table.items()},
+        section.source, base)
+
+
+def _disturbance(section: Section) -> Disturbance:
+    if not section.has("disturbance"):
+        return Disturbance(np.zeros(5), np.zeros(5), 1.0, 0.0)
+    d = section.section("disturbance")
+    out = Disturbance(bias=d.vector("bias", 5, [0.0] * 5), amplitude=d.vector("amplitude", 5, [0.0] * 5),
+                      frequency=d.number("frequency", 1.0), phase=d.number("phase", 0.0))
+    d.finish()
+    return out
+
+
+def _initial_configuration(entry: Section, rob: RobotKernels, x_o0: np.ndarray,
+                           grasp: np.ndarray) -> np.ndarray:
+    target = rob.object.grasp_pose(x_o0, grasp)
+    if entry.has("q0"):
+        q0 = entry.vector("q0", 5)
+        residual = closure_residual(rob, [q0], x_o0, [grasp])
+        if residual > 1e-9:
+            raise entry.error("q0", f"initial pose does not close the chain: the gripper is "
+                                    f"{residual:.3g} (m or rad) from its grasp point")
+        return q0
+    heading = entry.number("heading")
+    pitch = entry.number("pitch", 1.5 * np.pi)
+    q0 = grasp_configuration(rob, target, heading, pitch)
+    if q0 is None or abs(wrap_angle(q0[4] - pitch)) > 1e-6:
+        raise entry.error("pitch" if entry.has("pitch") else "heading",
+                          f"initial pose does not close the chain: with heading {heading:g} and arm "
+                          f"pitch {pitch:g} the gripper cannot reach the grasp point "
+                          f"{np.round(target, 6).tolist()}")
+    return q0
+
+
+def _merge(data: dict, overrides: Mapping) -> dict:
+    merged = dict(data)
+    for key, value in overrides.items():
+        if isinstance(value, Mapping):
+            base = merged.get(key, {})
+            merged[key] = _merge(base if isinstance(base, Mapping) else {}, value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None) -> Scenario:
+    """Read a scenario; ``overrides`` (nested like the file, e.g. ``{"dt": 0.002,
+    "controller": {"adaptive": False}}``) replace its values before validation."""
+    source = find_scenario(name_or_path)
+    try:
+        data = tomllib.loads(source.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise InputError(source, None, f"TOML syntax error: {error}") from None
+    except UnicodeDecodeError as error:
+        raise InputError(source, None, f"not UTF-8 text: {error}") from None
+    top = Section(_merge(data, overrides or {}), source, "")
+    name = top.text("name", source.stem)
+    description = top.text("description", "")
+    rob = _robot_model(top, source)
+    duration = top.number("duration", positive=True)
+    dt = top.number("dt", 1e-3, positive=True)
+    if dt > duration:
+        raise top.error("dt", f"step {dt} is longer than the run ({duration} s)")
+
+    desired_section = top.section("desired")
+    family = desired_section.choice("type", sorted(families()))
+    params = {}
+    for key, default in families()[family].items():
+        if parameter_size(default) > 1:
+            params[key] = desired_section.vector(key, parameter_size(default), default).tolist()
+        else:
+            params[key] = desired_section.number(key, default)
+    x0 = desired_section.vector("x0", N_OBJECT)
+    desired_section.finish()
+    desired = DesiredMotion(family, params, tuple(x0))
+
+    initial = top.section("initial", {})
+    x_o0 = initial.vector("x_o", N_OBJECT, x0.tolist())
+    xdot_o0 = initial.vector("xdot_o", N_OBJECT, [0.0] * N_OBJECT)
+    initial.finish()
+
+    obj = top.section("object")
+    nominal_object = np.array([obj.number("nominal_mass", minimum=0.0),
+                               obj.number("nominal_inertia", minimum=0.0)])
+    if obj.has("schedule"):
+        if obj.has("mass") or obj.has("inertia"):
+            raise obj.error("schedule", "give either mass and inertia or a schedule, not both")
+        sched = obj.section("schedule")
+        period = sched.number("period", positive=True)
+        masses, inertias = sched.vector("mass", None), sched.vector("inertia", None)
+        if len(masses) != len(inertias) or len(masses) == 0:
+            raise sched.error("inertia", "mass and inertia must list the same number of values")
+        if np.any(masses < 0) or np.any(inertias < 0):
+            raise sched.error("mass", "masses and inertias must be non-negative")
+        steps = period / dt
+        if abs(steps - round(steps)) > 1e-9 * steps:
+            raise sched.error("period", f"switch times must fall on step boundaries: period "
+                                        f"{period} is not a multiple of dt = {dt}")
+        sched.finish()
+        schedule = ObjectSchedule(period, tuple(zip(masses.tolist(), inertias.tolist())))
+    else:
+        schedule = ObjectSchedule(duration + dt, ((obj.number("mass", minimum=0.0),
+                                                   obj.number("inertia", minimum=0.0)),))
+    obj.finish()
+
+    true_shared = _inertials(top, "true_inertials", rob, rob.physical_defaults())
+    nominal = _inertials(top, "nominal_inertials", rob, rob.physical_defaults())
+
+    entries = top.raw("robot")
+    if not isinstance(entries, list) or len(entries) < 2:
+        raise top.error("robot", "expected at least two [[robot]] tables (robots carrying the object)")
+    robots = []
+    for i, entry_data in enumerate(entries):
+        entry = Section(entry_data, source, f"robot[{i}]")
+        grasp = entry.vector("grasp", 4)
+        q0 = _initial_configuration(entry, rob, x_o0, grasp)
+        robots.append(RobotSetup(grasp=grasp, q0=q0, disturbance=_disturbance(entry),
+                                 true_parameters=_inertials(entry, "true_inertials", rob, true_shared)))
+        entry.finish()
+
+    m = len(robots)
+    n_lambda = 4 * (m - 1)
+    ctrl = top.section("controller")
+    adaptive = ctrl.boolean("adaptive", True)
+    kappa = ctrl.choice("kappa", KAPPA_SETTINGS, "paper")
+    if kappa == "paper" and m != 2:
+        raise ctrl.error("kappa", f"the paper's κ-term adds an acceleration (4 entries) to a force "
+                                  f"({n_lambda} entries for {m} robots): it only fits m = 2; "
+                                  "use \"off\" or \"model\"")
+    gamma_raw = ctrl.raw("Gamma", 0.5)
+    if isinstance(gamma_raw, list):
+        gamma = ctrl.vector("Gamma", None)
+        if np.any(gamma < 0):
+            raise ctrl.error("Gamma", "adaptation gains must be non-negative")
+    else:
+        gamma = ctrl.number("Gamma", 0.5, minimum=0.0)
+    gains = Gains(K_p=gain_matrix(ctrl, "K_p", N_OBJECT), K_o=gain_matrix(ctrl, "K_o", N_OBJECT),
+                  K_f=gain_matrix(ctrl, "K_f", n_lambda), Gamma=gamma,
+                  lambda_Id=ctrl.vector("lambda_Id", n_lambda))
+    ctrl.finish()
+
+    mon = top.section("monitor", {})
+    monitor = Monitor(max_cond_J_e=mon.number("max_cond_J_e", 1e6, positive=True),
+                      max_closure_residual=mon.number("max_closure_residual", 1e-4, positive=True),
+                      min_abs_sin_heading=mon.number("min_abs_sin_heading", 0.05, minimum=0.0),
+                      max_state=mon.number("max_state", 1e6, positive=True))
+    mon.finish()
+    metrics = top.section("metrics", {})
+    window = tuple(metrics.vector("window", 2, [duration / 2, duration]).tolist())
+    if not 0 <= window[0] < window[1]:
+        raise metrics.error("window", f"expected 0 ≤ start < end, got {list(window)}")
+    metrics.finish()
+    top.finish()
+    return Scenario(name=name, description=description, source=source, robot=rob,
+                    duration=duration, dt=dt, robots=tuple(robots), object_true=schedule,
+                    object_nominal=nominal_object, nominal_parameters=nominal, adaptive=adaptive,
+                    gains=gains, kappa=kappa, desired=desired, x_o0=x_o0, xdot_o0=xdot_o0,
+                    monitor=monitor, window=window)

@@ -1,0 +1,354 @@
+"""Closed-loop right-hand side, RK4, compiled rollout, monitoring, partial results.
+
+The plant is the coupled model (10) with the scenario's true parameters, disturbances and
+object schedule; the controller is :mod:`coopctl.controller`'s law with the nominal model;
+the internal-force loop is resolved exactly at every evaluation (SPEC §5):
+``e_I = (I + K_f)⁻¹ (λ_I⁰ + F)``, ``λ_I⁰ = Z (U_a − C* ẋ_o − G* − D)``.
+
+State ``s = [x_o, ẋ_o, q_1 … q_m, ϑ̂, x_od, ∫ rᵀK_p r]``. Because U_b cannot move the
+object (Lᵀ J_eᵀ W = J_oᵀ W = 0), the state derivative needs neither the force loop nor κ:
+an RK4 step evaluates the full right-hand side (state derivative and the recorded
+outputs: λ_I, τ, closure residual, cond J_e, …) once, at its start, and the state
+derivative alone at the three other stages. N steps are one CasADi ``mapaccum``, generated
+to C and compiled; Python calls it once per chunk of steps, checks the chunk (non-finite
+values, cond J_e, closure, headings, divergence) and stops at the first bad step with
+everything before it kept.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from coopctl.controller import ControlLaw, nominal_dynamics, tracking
+from coopctl.coupled import (CoupledDynamics, CoupledKinematics,
+                             coupled_base_parameters)
+from coopctl.compiled import compile_functions
+from coopctl.identifiability import BaseParameters
+from coopctl.kernels import Kernel
+from coopctl.layout import Layout
+from coopctl.linalg import condition_number
+from coopctl.scenario import Scenario
+
+CHUNK = 500
+"""Steps per compiled rollout call: the granularity of monitoring and of progress."""
+
+
+def _angle_difference(a: ca.SX, b: ca.SX) -> ca.SX:
+    d = a - b
+    return ca.atan2(ca.sin(d), ca.cos(d))
+
+
+class ClosedLoopStructure:
+    """Everything about a scenario that is baked into the compiled code: number of robots,
+    grasps, coupled base set, κ setting, desired-motion family, robot model. Values (gains,
+    true and nominal parameters, disturbances, dt) are inputs, so one compiled loop serves
+    every scenario of the same structure (sweeps, Γ studies, --no-adapt)."""
+
+    def __init__(self, scenario: Scenario):
+        self.rob = scenario.robot
+        self.m = scenario.m
+        self.grasps = tuple(np.asarray(r.grasp, dtype=float) for r in scenario.robots)
+        self.kappa = scenario.kappa
+        self.desired = scenario.desired
+        self.base: BaseParameters = coupled_base_parameters(self.rob, self.grasps)
+        self.law = ControlLaw(self.base, self.kappa)
+        n_p, m, n_theta = len(self.rob.physical_names), self.m, len(self.base.kept)
+        self.n_lambda = 4 * (m - 1)
+        self.state = (Layout("s").add("x_o", 4).add("xdot_o", 4).add("q", 5, m)
+                      .add("theta_hat", n_theta).add("x_od", 4).add("dissipation", 1))
+        self.params = (Layout("P").add("dt", 1).add("robot_true", n_p, m)
+                       .add("robot_nominal", n_p).add("object_nominal", 2)
+                       .add("disturbance", 12, m).add("K_p", 4, 4).add("K_o", 4, 4)
+                       .add("K_f", self.n_lambda, self.n_lambda).add("gamma", n_theta)
+                       .add("lambda_Id", self.n_lambda).add("desired", self.desired.vector_size()))
+        self.schedule = Layout("u").add("object_true", 2)
+        self.outputs = (Layout("y").add("xdot_od", 4).add("xddot_od", 4).add("xddot_o", 4)
+                        .add("zeta_dot", 4, m).add("lambda_I", self.n_lambda)
+                        .add("lambda_Id", self.n_lambda).add("tau", 4, m).add("e_o", 4)
+                        .add("r", 4).add("closure_residual", 1).add("cond_J_e", m)
+                        .add("kappa", 1).add("rMr", 1))
+
+    @property
+    def theta_names(self) -> list[str]:
+        return self.base.names
+
+    # ---- numeric values of the inputs ----------------------------------------------
+    def parameters(self, scenario: Scenario) -> np.ndarray:
+        g = scenario.gains
+        gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float) if scenario.adaptive else 0.0,
+                                (len(self.base.kept),))
+        return self.params.pack({
+            "dt": scenario.dt,
+            "robot_true": np.column_stack([r.true_parameters for r in scenario.robots]),
+            "robot_nominal": scenario.nominal_parameters, "object_nominal": scenario.object_nominal,
+            "disturbance": np.column_stack([r.disturbance.vector() for r in scenario.robots]),
+            "K_p": g.K_p, "K_o": g.K_o, "K_f": g.K_f, "gamma": gamma, "lambda_Id": g.lambda_Id,
+            "desired": scenario.desired.vector()})
+
+    def full_parameters(self, robot_standard: np.ndarray, object_params, biases) -> np.ndarray:
+        """The full coupled parameter vector [robot base; m_o, I_o; d_1 … d_m]."""
+        return np.concatenate([self.rob.to_base(robot_standard), object_params,
+                               np.concatenate(biases)])
+
+    def theta_hat0(self, scenario: Scenario) -> np.ndarray:
+        """ϑ̂(0): the nominal model on the coupled base set, biases 0."""
+        full = self.full_parameters(scenario.nominal_parameters, scenario.object_nominal,
+                                    [np.zeros(5)] * self.m)
+        return self.base.matrix() @ full
+
+    def theta_true(self, scenario: Scenario, t: float = 0.0) -> np.ndarray:
+        """The plant's ϑ on the coupled base set (exact for identical robots with constant
+        bias disturbances)."""
+        full = self.full_parameters(scenario.robots[0].true_parameters,
+                                    scenario.object_true.at(t),
+                                    [r.disturbance.bias for r in scenario.robots])
+        return self.base.matrix() @ full
+
+    def initial_state(self, scenario: Scenario) -> np.ndarray:
+        return self.state.pack({
+            "x_o": scenario.x_o0, "xdot_o": scenario.xdot_o0,
+            "q": np.column_stack([r.q0 for r in scenario.robots]),
+            "theta_hat": self.theta_hat0(scenario), "x_od": scenario.desired.x0, "dissipation": 0.0})
+
+    # ---- symbolic right-hand side --------------------------------------------------
+    def _kinematics(self, x_o, xdot_o, q) -> CoupledKinematics:
+        return CoupledKinematics(self.rob, self.grasps, x_o, xdot_o,
+                                 tuple(q[:, i] for i in range(self.m)))
+
+    def _rhs(self, full: bool) -> ca.Function:
+        t = ca.SX.sym("t")
+        s_vec, s = self.state.symbols()
+        P_vec, P = self.params.symbols()
+        u_vec, u = self.schedule.symbols()
+        kin = self._kinematics(s["x_o"], s["xdot_o"], s["q"])
+        d = P["disturbance"]
+        disturbances = [d[0:5, i] + d[5:10, i] * ca.sin(d[10, i] * t + d[11, i]) for i in range(self.m)]
+        plant = CoupledDynamics(kin, [P["robot_true"][:, i] for i in range(self.m)],
+                                u["object_true"], disturbances)
+        xdot_od, xddot_od = self.desired.symbolic(t, P["desired"])
+        trk = tracking(s["x_o"], s["xdot_o"], s["x_od"], xdot_od, xddot_od, P["K_o"])
+        motion = self.law.motion(kin, trk, s["theta_hat"], P["K_p"], P["gamma"])
+        xddot_o = plant.object_acceleration(motion.LT_U_a)
+        s_dot = self.state.join({
+            "x_o": s["xdot_o"], "xdot_o": xddot_o,
+            "q": ca.horzcat(*(ca.mtimes(H, zd) for H, zd in zip(kin.H_bar, kin.zeta_dot))),
+            "theta_hat": motion.theta_hat_dot, "x_od": xdot_od,
+            "dissipation": ca.mtimes([trk.r.T, P["K_p"], trk.r])})
+        inputs, names = [t, s_vec, u_vec, P_vec], ["t", "s", "u", "P"]
+        if not full:
+            return ca.Function("rhs_state", inputs, [s_dot], names, ["s_dot"], {"cse": True})
+        nominal = (nominal_dynamics(kin, P["robot_nominal"], P["object_nominal"], self.m)
+                   if self.kappa != "off" else None)
+        F, kappa = self.law.feedforward(kin, nominal, motion, xddot_od)
+        lambda_0 = plant.internal_force(motion.U_a)
+        e_I = ca.solve(ca.SX.eye(self.n_lambda) + P["K_f"], lambda_0 + F)
+        U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], e_I, F)
+        U = self.law.generalized_input(kin, motion.U_a, U_b)
+        k = self.rob.symbolic
+        closure = [ca.vertcat(k["fk"](q)[:3] - k["grasp_pose"](s["x_o"], g)[:3],
+                              _angle_difference(k["fk"](q)[3], k["grasp_pose"](s["x_o"], g)[3]))
+                   for q, g in zip(kin.qs, self.grasps)]
+        y = self.outputs.join({
+            "xdot_od": xdot_od, "xddot_od": xddot_od, "xddot_o": xddot_o,
+            "zeta_dot": ca.horzcat(*kin.zeta_dot), "lambda_I": P["lambda_Id"] + e_I,
+            "lambda_Id": P["lambda_Id"], "tau": ca.horzcat(*self.law.torques(kin, U)),
+            "e_o": trk.e_o, "r": trk.r,
+            "closure_residual": ca.mmax(ca.fabs(ca.vertcat(*closure))),
+            "cond_J_e": ca.vertcat(*(condition_number(J) for J in kin.J_ie)),
+            "kappa": kappa, "rMr": ca.mtimes([trk.r.T, plant.inertia, trk.r])})
+        return ca.Function("rhs_full", inputs, [s_dot, y], names, ["s_dot", "y"], {"cse": True})
+
+    @cached_property
+    def rhs_full(self) -> ca.Function:
+        return self._rhs(full=True)
+
+    @cached_property
+    def rhs_state(self) -> ca.Function:
+        return self._rhs(full=False)
+
+    def step_function(self) -> ca.Function:
+        """One RK4 step: (s, t, u, P) → (s_next, y(t, s))."""
+        s = ca.MX.sym("s", self.state.size)
+        t = ca.MX.sym("t")
+        u = ca.MX.sym("u", self.schedule.size)
+        P = ca.MX.sym("P", self.params.size)
+        dt = P[self.params.slice("dt")]
+        k1, y = self.rhs_full(t, s, u, P)
+        k2 = self.rhs_state(t + dt / 2, s + dt / 2 * k1, u, P)
+        k3 = self.rhs_state(t + dt / 2, s + dt / 2 * k2, u, P)
+        k4 = self.rhs_state(t + dt, s + dt * k3, u, P)
+        s_next = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function("rk4_step", [s, t, u, P], [s_next, y], ["s", "t", "u", "P"], ["s_next", "y"])
+
+    @cached_property
+    def compiled(self) -> dict[str, ca.Function]:
+        """rollout (CHUNK steps), rk4_step and rhs_full, compiled (cached by source hash)."""
+        step = self.step_function()
+        rollout = step.mapaccum("rollout", CHUNK)
+        stem = f"closed_loop_{self.rob.name}_m{self.m}"
+        return compile_functions(stem, [rollout, step, self.rhs_full])
+
+    # ---- the controller on its own ---------------------------------------------------
+    def controller_function(self) -> ca.Function:
+        """(x_o, ẋ_o, q, ϑ̂, λ_I measured, [x_od; ẋ_od; ẍ_od], P) → τ, ϑ̂̇, U_a, U_b, e_o, r, κ."""
+        x_o, xdot_o = ca.SX.sym("x_o", 4), ca.SX.sym("xdot_o", 4)
+        q = ca.SX.sym("q", 5, self.m)
+        theta_hat = ca.SX.sym("theta_hat", len(self.base.kept))
+        lambda_I = ca.SX.sym("lambda_I", self.n_lambda)
+        desired = ca.SX.sym("desired", 12)
+        P_vec, P = self.params.symbols()
+        kin = self._kinematics(x_o, xdot_o, q)
+        trk = tracking(x_o, xdot_o, desired[0:4], desired[4:8], desired[8:12], P["K_o"])
+        motion = self.law.motion(kin, trk, theta_hat, P["K_p"], P["gamma"])
+        nominal = (nominal_dynamics(kin, P["robot_nominal"], P["object_nominal"], self.m)
+                   if self.kappa != "off" else None)
+        F, kappa = self.law.feedforward(kin, nominal, motion, desired[8:12])
+        U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], lambda_I - P["lambda_Id"], F)
+        U = self.law.generalized_input(kin, motion.U_a, U_b)
+        return ca.Function(
+            "controller_step", [x_o, xdot_o, ca.vec(q), theta_hat, lambda_I, desired, P_vec],
+            [ca.vertcat(*self.law.torques(kin, U)), motion.theta_hat_dot, motion.U_a, U_b,
+             trk.e_o, trk.r, kappa],
+            ["x_o", "xdot_o", "q", "theta_hat", "lambda_I", "desired", "P"],
+            ["tau", "theta_hat_dot", "U_a", "U_b", "e_o", "r", "kappa"], {"cse": True})
+
+    def controller_kernel(self) -> Kernel:
+        f = self.controller_function()
+        stem = f"controller_{self.rob.name}_m{self.m}"
+        return Kernel(compile_functions(stem, [f])["controller_step"])
+
+
+_STRUCTURES: dict[tuple, ClosedLoopStructure] = {}
+
+
+def closed_loop_structure(scenario: Scenario) -> ClosedLoopStructure:
+    """The (cached) structure of a scenario's closed loop."""
+    key = (scenario.robot.directory, tuple(tuple(r.grasp) for r in scenario.robots),
+           scenario.kappa, scenario.desired.family)
+    if key not in _STRUCTURES:
+        _STRUCTURES[key] = ClosedLoopStructure(scenario)
+    return _STRUCTURES[key]
+
+
+@dataclass
+class RunResult:
+    """Records of a run, one per step from t = 0 to the last good step."""
+
+    scenario: Scenario
+    structure: ClosedLoopStructure
+    t: np.ndarray
+    states: dict[str, np.ndarray]
+    outputs: dict[str, np.ndarray]
+    schedule: np.ndarray
+    completed: bool
+    message: str
+    wall_time_s: float
+    stopped_at: float | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _first_problem(scenario: Scenario, structure: ClosedLoopStructure, states: np.ndarray,
+                   outputs: np.ndarray) -> tuple[int, str] | None:
+    """Index and cause of the first record that must stop the run, or None."""
+    mon = scenario.monitor
+    checks = []
+    finite = np.isfinite(states).all(axis=1) & np.isfinite(outputs).all(axis=1)
+    checks.append((~finite, "non-finite values (the simulation diverged)"))
+    big = np.abs(states).max(axis=1) > mon.max_state
+    checks.append((big, f"state beyond {mon.max_state:g} (diverging)"))
+    y = structure.outputs.unpack(outputs)
+    cond = np.nan_to_num(y["cond_J_e"], nan=np.inf).max(axis=1)
+    checks.append((cond > mon.max_cond_J_e,
+                   f"cond(J_e) above {mon.max_cond_J_e:g}: a robot reached a singular "
+                   "configuration (arm stretched or folded vertically, sin θ_2 ≈ 0)"))
+    checks.append((np.nan_to_num(y["closure_residual"][:, 0], nan=np.inf) > mon.max_closure_residual,
+                   f"closure residual above {mon.max_closure_residual:g}: the grippers left "
+                   "their grasp points"))
+    if scenario.robot.quasi_velocities == "paper":
+        q = structure.state.unpack(states)["q"]
+        sin_heading = np.abs(np.sin(q[:, 2, :])).min(axis=1)
+        checks.append((sin_heading < mon.min_abs_sin_heading,
+                       f"|sin θ_i| below {mon.min_abs_sin_heading:g}: the paper's quasi-velocities "
+                       "[ẏ, θ̇] are singular where a platform heads along X"))
+    first = None
+    for mask, cause in checks:
+        hits = np.flatnonzero(mask)
+        if hits.size and (first is None or hits[0] < first[0]):
+            first = (int(hits[0]), cause)
+    return first
+
+
+def _diagnosis(structure: ClosedLoopStructure, state: np.ndarray, output: np.ndarray) -> str:
+    """The singularity indicators at a record: what a stopped run's message adds."""
+    q = structure.state.unpack(state[None, :])["q"][0]
+    cond = structure.outputs.unpack(output[None, :])["cond_J_e"][0]
+    return (f"at the last good step cond(J_e) = {np.nanmax(cond):.3g} and "
+            f"min |sin θ_2| = {np.abs(np.sin(q[4])).min():.3g} (J_e is singular at sin θ_2 = 0)")
+
+
+def simulate(scenario: Scenario, progress: Callable[[float, float], None] | None = None) -> RunResult:
+    """Run the scenario's closed loop with the compiled rollout, chunk by chunk."""
+    structure = closed_loop_structure(scenario)
+    compiled = structure.compiled
+    rollout = Kernel(compiled["rollout"])
+    final = Kernel(compiled["rhs_full"])
+    n, dt = scenario.steps, scenario.dt
+    P = structure.parameters(scenario)
+    P_rep = np.tile(P, CHUNK)             # one column of P per step, column-major
+    s = structure.initial_state(scenario)
+    states, outputs, schedule, times = [], [], [], []
+    stop = None
+    if progress is not None:
+        progress(0.0, scenario.duration)
+    start = time.perf_counter()
+    for first in range(0, n, CHUNK):
+        k = np.arange(first, first + CHUNK)
+        t = k * dt
+        u = scenario.object_true.at(t)
+        X, Y = rollout(s, t, u.T, P_rep)
+        taken = min(CHUNK, n - first)
+        chunk_states = np.column_stack([s, X[:, :taken - 1]]).T
+        chunk_outputs = Y[:, :taken].T
+        problem = _first_problem(scenario, structure, chunk_states, chunk_outputs)
+        if problem is not None:
+            index, cause = problem
+            states.append(chunk_states[:index])
+            outputs.append(chunk_outputs[:index])
+            schedule.append(u[:index])
+            times.append(t[:index])
+            last = max(index - 1, 0)
+            stop = (float(t[index]), f"{cause}; {_diagnosis(structure, chunk_states[last], chunk_outputs[last])}")
+            break
+        states.append(chunk_states)
+        outputs.append(chunk_outputs)
+        schedule.append(u[:taken])
+        times.append(t[:taken])
+        s = X[:, taken - 1]
+        if progress is not None:
+            progress(float(t[taken - 1] + dt), scenario.duration)
+    if stop is None:
+        t_end = n * dt
+        u_end = scenario.object_true.at(np.array([t_end]))
+        _, y_end = final(t_end, s, u_end[0], P)
+        problem = _first_problem(scenario, structure, s[None, :], y_end[None, :])
+        if problem is None:
+            states.append(s[None, :])
+            outputs.append(y_end[None, :])
+            schedule.append(u_end)
+            times.append(np.array([t_end]))
+        else:
+            stop = (t_end, f"{problem[1]}; {_diagnosis(structure, s, y_end)}")
+    wall = time.perf_counter() - start
+    all_states = np.vstack(states) if states else np.zeros((0, structure.state.size))
+    all_outputs = np.vstack(outputs) if outputs else np.zeros((0, structure.outputs.size))
+    message = "completed" if stop is None else f"stopped at t = {stop[0]:.4f} s: {stop[1]}"
+    return RunResult(scenario=scenario, structure=structure, t=np.concatenate(times) if times else np.zeros(0),
+                     states=structure.state.unpack(all_states), outputs=structure.outputs.unpack(all_outputs),
+                     schedule=np.vstack(schedule) if schedule else np.zeros((0, 2)),
+                     completed=stop is None, message=message, wall_time_s=wall,
+                     stopped_at=None if stop is None else stop[0])

@@ -1,0 +1,98 @@
+"""The coupled system (SPEC §3, §4, §7): ℳ symmetric positive definite, ℳ̇ − 2𝒞
+skew-symmetric, coupled regressor identity over the coupled base set, at random states
+that close the chain, with random inertials."""
+import casadi as ca
+import numpy as np
+import pytest
+
+from conftest import derivative, random_parameters, relative_error
+from coopctl.coupled import (CoupledDynamics, CoupledKinematics, coupled_base_parameters,
+                             coupled_regressor, random_coupled_state)
+
+PAPER_GRASPS = (np.array([-0.5, 0, 0, 0.0]), np.array([0.5, 0, 0, np.pi]))
+THREE_GRASPS = (np.array([-0.5, 0, 0, 0.0]), np.array([0.5, 0, 0, np.pi]),
+                np.array([0.0, 0.4, 0.1, -np.pi / 2]))
+
+
+class CoupledFunctions:
+    """Numeric ℳ, 𝒞, 𝒢 + 𝒟 and 𝒴 for one grasp set (CasADi VM evaluation)."""
+
+    def __init__(self, rob, grasps):
+        m = len(grasps)
+        self.m = m
+        x_o, xdot_o, xdr, xddr = (ca.SX.sym(n, 4) for n in ("x_o", "xd", "xdr", "xddr"))
+        q, p, p_o, d = ca.SX.sym("q", 5 * m), ca.SX.sym("p", 33), ca.SX.sym("p_o", 2), ca.SX.sym("d", 5 * m)
+        kin = CoupledKinematics(rob, tuple(grasps), x_o, xdot_o, tuple(q[5 * i:5 * i + 5] for i in range(m)))
+        dyn = CoupledDynamics(kin, [p] * m, p_o, [d[5 * i:5 * i + 5] for i in range(m)])
+        args = [x_o, xdot_o, q, p, p_o, d]
+        self.M = ca.Function("M", args, [dyn.inertia])
+        self.C = ca.Function("C", args, [dyn.coriolis_matrix()])
+        self.rest = ca.Function("rest", args, [dyn.gravity + dyn.disturbance, dyn.coriolis_force])
+        self.Y = ca.Function("Y", [x_o, xdot_o, q, xdr, xddr], [coupled_regressor(kin, xdr, xddr)])
+        self.qdot = ca.Function("qdot", [x_o, xdot_o, q],
+                                [ca.vertcat(*(ca.mtimes(H, zd) for H, zd in zip(kin.H_bar, kin.zeta_dot)))])
+
+
+@pytest.fixture(scope="module", params=["two robots", "three robots"])
+def coupled(request, paper):
+    grasps = PAPER_GRASPS if request.param == "two robots" else THREE_GRASPS
+    return paper, grasps, CoupledFunctions(paper, grasps)
+
+
+def _sample(rob, grasps, rng):
+    x_o, qs = random_coupled_state(rob, grasps, rng)
+    return x_o, rng.normal(size=4), np.concatenate(qs)
+
+
+def test_inertia_spd_and_skew_symmetry(coupled):
+    rob, grasps, f = coupled
+    rng = np.random.default_rng(70)
+    for _ in range(100):
+        x_o, xdot_o, q = _sample(rob, grasps, rng)
+        p, p_o, d = random_parameters(rob, rng), rng.uniform(0.1, 5, 2), rng.normal(size=5 * f.m)
+        M = np.array(f.M(x_o, xdot_o, q, p, p_o, d))
+        assert np.allclose(M, M.T, atol=1e-10 * np.abs(M).max())
+        assert np.linalg.eigvalsh(M).min() > 0
+        direction = np.concatenate([xdot_o, np.zeros(4), np.array(f.qdot(x_o, xdot_o, q)).ravel()])
+        state = np.concatenate([x_o, xdot_o, q])
+        M_dot = derivative(lambda s: np.array(f.M(s[:4], s[4:8], s[8:], p, p_o, d)), state, direction)
+        C = np.array(f.C(x_o, xdot_o, q, p, p_o, d))
+        N = M_dot - 2 * C
+        assert np.abs(N + N.T).max() < 1e-8 * max(1.0, np.abs(M_dot).max(), np.abs(C).max())
+        _, coriolis_force = f.rest(x_o, xdot_o, q, p, p_o, d)
+        assert relative_error(np.array(coriolis_force).ravel(), C @ xdot_o) < 1e-12
+
+
+def test_coupled_regressor_identity_over_the_base_set(coupled):
+    rob, grasps, f = coupled
+    base = coupled_base_parameters(rob, grasps)
+    P = base.matrix()
+    rng = np.random.default_rng(71)
+    for _ in range(100):
+        x_o, xdot_o, q = _sample(rob, grasps, rng)
+        xdr, xddr = rng.normal(size=4), rng.normal(size=4)
+        p, p_o, d = random_parameters(rob, rng), rng.uniform(0.1, 5, 2), rng.normal(size=5 * f.m)
+        theta = P @ np.concatenate([rob.to_base(p), p_o, d])
+        Y = np.array(f.Y(x_o, xdot_o, q, xdr, xddr))[:, list(base.kept)]
+        M = np.array(f.M(x_o, xdot_o, q, p, p_o, d))
+        C = np.array(f.C(x_o, xdot_o, q, p, p_o, d))
+        G_plus_D, _ = f.rest(x_o, xdot_o, q, p, p_o, d)
+        expected = M @ xddr + C @ xdr + np.array(G_plus_D).ravel()
+        assert relative_error(Y @ theta, expected) < 1e-9
+
+
+def test_coupled_base_set_is_minimal(coupled):
+    rob, grasps, f = coupled
+    base = coupled_base_parameters(rob, grasps)
+    rng = np.random.default_rng(72)
+    rows = []
+    for _ in range(60):
+        x_o, xdot_o, q = _sample(rob, grasps, rng)
+        rows.append(np.array(f.Y(x_o, xdot_o, q, rng.normal(size=4), rng.normal(size=4)))[:, list(base.kept)])
+    stacked = np.vstack(rows)
+    s = np.linalg.svd(stacked / np.linalg.norm(stacked, axis=0), compute_uv=False)
+    assert s[-1] / s[0] > 1e-6
+    if f.m == 2:
+        # SPEC §4: about 21 for the paper's case; 8 of the 10 bias combinations identifiable
+        assert 19 <= len(base.kept) <= 23
+        assert sum(1 for n in base.names if n.startswith("d_")) == 8
