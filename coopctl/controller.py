@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from coopctl.coupled import (CoupledDynamics, CoupledKinematics, coupled_regressor)
+from coopctl.coupled import CoupledDynamics, CoupledKinematics, coupled_regressor_products
 from coopctl.identifiability import BaseParameters
 from coopctl.linalg import largest_eigenvalue, spectral_norm
 
@@ -46,7 +46,6 @@ def tracking(x_o, xdot_o, x_od, xdot_od, xddot_od, K_o) -> Tracking:
 
 @dataclass(frozen=True)
 class MotionControl:
-    regressor: ca.SX          # 𝒴 over the coupled base set (4 × n_θ)
     LT_U_a: ca.SX             # Lᵀ U_a = −K_p r + 𝒴 ϑ̂
     U_a: ca.SX                # (Lᵀ)⁺ Lᵀ U_a (4m)
     theta_hat_dot: ca.SX      # −Γ 𝒴ᵀ r
@@ -61,15 +60,20 @@ class ControlLaw:
 
     def motion(self, kin: CoupledKinematics, trk: Tracking, theta_hat: ca.SX, K_p: ca.SX,
                gamma: ca.SX) -> MotionControl:
-        """(16) and (18); ``gamma`` is the diagonal of Γ."""
-        Y = coupled_regressor(kin, trk.xdot_or, trk.xddot_or)[:, list(self.base.kept)]
-        LT_U_a = -ca.mtimes(K_p, trk.r) + ca.mtimes(Y, theta_hat)
-        return MotionControl(regressor=Y, LT_U_a=LT_U_a, U_a=ca.mtimes(kin.LT_pinv, LT_U_a),
-                             theta_hat_dot=-gamma * ca.mtimes(Y.T, trk.r))
+        """(16) and (18); ``gamma`` is the diagonal of Γ. 𝒴 over the coupled base set is the
+        full 𝒴's kept columns, so 𝒴ϑ̂ is the full 𝒴 times ϑ̂ placed on those columns."""
+        n_full = len(self.base.full_names)
+        theta_full = ca.SX.zeros(n_full)
+        for position, column in enumerate(self.base.kept):
+            theta_full[column] = theta_hat[position]
+        Y_theta, YT_r = coupled_regressor_products(kin, trk.xdot_or, trk.xddot_or, theta_full, trk.r)
+        LT_U_a = -ca.mtimes(K_p, trk.r) + Y_theta
+        return MotionControl(LT_U_a=LT_U_a, U_a=ca.mtimes(kin.LT_pinv, LT_U_a),
+                             theta_hat_dot=-gamma * YT_r[list(self.base.kept)])
 
     def kappa(self, kin: CoupledKinematics, nominal: CoupledDynamics) -> ca.SX:
         """κ = λ_max(ℳ̂) ‖Ẑ (Lᵀ)⁺‖₂, exact (Jacobi), from the nominal model."""
-        return largest_eigenvalue(nominal.inertia) * spectral_norm(ca.mtimes(nominal.Z, kin.LT_pinv))
+        return largest_eigenvalue(nominal.inertia) * spectral_norm(nominal.internal_force_map())
 
     def feedforward(self, kin: CoupledKinematics, nominal: CoupledDynamics | None,
                     motion: MotionControl, xddot_od: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -80,7 +84,8 @@ class ControlLaw:
         if self.kappa_setting == "paper":
             kappa = self.kappa(kin, nominal)
             return -kappa * xddot_od, kappa
-        return -nominal.internal_force(motion.U_a), ca.SX(0)
+        predicted = nominal.object_acceleration(motion.LT_U_a)
+        return -nominal.internal_force_of_motion(predicted), ca.SX(0)
 
     @staticmethod
     def internal_force_input(lambda_Id: ca.SX, K_f: ca.SX, e_I: ca.SX, F: ca.SX) -> ca.SX:

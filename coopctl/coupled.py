@@ -28,7 +28,7 @@ import numpy as np
 
 from coopctl.identifiability import BaseParameters, find_base_parameters
 from coopctl.kernels import RobotKernels
-from coopctl.linalg import cholesky_solve
+from coopctl.linalg import cholesky_solve, symmetric_triple_product
 
 N_OBJECT = 4   # x_o = [x, y, z, φ]
 N_QUASI = 4    # ζ̇_i
@@ -64,12 +64,29 @@ class CoupledKinematics:
         self.J_io = [k["J_io"](self.x_o, g) for g in self.grasps]
         self.J_io_dot = [k["J_io_dot"](self.x_o, self.xdot_o, g) for g in self.grasps]
         self.J_ie = [k["J_e"](q) for q in self.qs]
-        self.L = [ca.solve(J_e, J_o) for J_e, J_o in zip(self.J_ie, self.J_io)]
+        self.J_ie_inv = [k["J_e_inv"](q) for q in self.qs]     # closed form, generated
+        self.L = [ca.mtimes(Ji, J_o) for Ji, J_o in zip(self.J_ie_inv, self.J_io)]
         self.zeta_dot = [ca.mtimes(L, self.xdot_o) for L in self.L]
         self.J_ie_dot = [k["J_e_dot"](q, zd) for q, zd in zip(self.qs, self.zeta_dot)]
-        self.L_dot = [ca.solve(J_e, J_o_dot - ca.mtimes(J_e_dot, L)) for J_e, J_o_dot, J_e_dot, L
-                      in zip(self.J_ie, self.J_io_dot, self.J_ie_dot, self.L)]
         self.H_bar = [k["H_bar"](q) for q in self.qs]
+
+    @cached_property
+    def L_dot(self) -> list[ca.SX]:
+        """L̇_i = J_ie⁻¹ (J̇_io − J̇_ie L_i) as matrices (only 𝒞 itself needs them)."""
+        return [ca.mtimes(Ji, J_o_dot - ca.mtimes(J_e_dot, L)) for Ji, J_o_dot, J_e_dot, L
+                in zip(self.J_ie_inv, self.J_io_dot, self.J_ie_dot, self.L)]
+
+    def L_dot_times(self, v: ca.SX, L_v: Sequence[ca.SX] | None = None) -> list[ca.SX]:
+        """L̇_i v = J_ie⁻¹ (J̇_io v − J̇_ie (L_i v)) without forming L̇_i (``L_v``: the L_i v
+        already at hand)."""
+        L_v = L_v if L_v is not None else [ca.mtimes(L, v) for L in self.L]
+        return [ca.mtimes(Ji, ca.mtimes(J_o_dot, v) - ca.mtimes(J_e_dot, Lv)) for Ji, J_o_dot, J_e_dot, Lv
+                in zip(self.J_ie_inv, self.J_io_dot, self.J_ie_dot, L_v)]
+
+    @cached_property
+    def L_dot_xdot_o(self) -> list[ca.SX]:
+        """L̇_i ẋ_o, the velocity-product part of ζ̈_i."""
+        return self.L_dot_times(self.xdot_o, self.zeta_dot)
 
     @property
     def m(self) -> int:
@@ -131,7 +148,7 @@ class CoupledDynamics:
     @cached_property
     def inertia(self) -> ca.SX:
         """ℳ = Σ L_iᵀ M¹_i L_i + M_o."""
-        return sum((ca.mtimes([L.T, M, L]) for L, M in zip(self.kin.L, self.M1)), self.M_o)
+        return sum((symmetric_triple_product(L, M) for L, M in zip(self.kin.L, self.M1)), self.M_o)
 
     def coriolis_matrix(self) -> ca.SX:
         """𝒞 = Σ L_iᵀ (M¹_i L̇_i + C¹_i L_i) + C_o."""
@@ -141,8 +158,8 @@ class CoupledDynamics:
     @cached_property
     def robot_bias(self) -> list[ca.SX]:
         """M¹_i L̇_i ẋ_o + C¹_i ζ̇_i: the robots' velocity-product forces along the motion."""
-        return [ca.mtimes(M, ca.mtimes(Ld, self.kin.xdot_o)) + ca.mtimes(C, zd)
-                for M, Ld, C, zd in zip(self.M1, self.kin.L_dot, self.C1, self.kin.zeta_dot)]
+        return [ca.mtimes(M, Ldx) + ca.mtimes(C, zd)
+                for M, Ldx, C, zd in zip(self.M1, self.kin.L_dot_xdot_o, self.C1, self.kin.zeta_dot)]
 
     @cached_property
     def coriolis_force(self) -> ca.SX:
@@ -195,18 +212,73 @@ class CoupledDynamics:
         """λ_I = Z (U − C* ẋ_o − G* − D) (11)."""
         return ca.mtimes(self.Z, U - self.C_star_xdot - self.G_star - self.D)
 
+    # ---- the same through the robots' equations: no M*, no Z ---------------------------
+    @cached_property
+    def _sensor_map(self) -> ca.SX:
+        """−(WᵀW)⁻¹ Wᵀ: gripper wrenches F_e → the internal force a sensor reads (SPEC §2)."""
+        W = self.kin.W
+        return -cholesky_solve(ca.mtimes(W.T, W), W.T)
+
+    def internal_force_of_motion(self, xddot_o: ca.SX) -> ca.SX:
+        """λ_I⁰ for the object acceleration ẍ_o that U_a produces (SPEC §5's corrected (24)):
+        λ_I⁰ = −(WᵀW)⁻¹ Wᵀ J_e⁻ᵀ (M ζ̈ + C ζ̇ + G + D),  ζ̈_i = L_i ẍ_o + L̇_i ẋ_o.
+
+        The robots' equations give the gripper wrenches F_e = J_e⁻ᵀ(Mζ̈ + Cζ̇ + G + D − U),
+        and U_a = (Lᵀ)⁺(…) drops out because Wᵀ J_e⁻ᵀ (Lᵀ)⁺ = Wᵀ (J_oᵀ)⁺ = 0. Equal to
+        Z(U_a − C*ẋ_o − G* − D) (tested) at a fraction of the cost: no 4m × 4m system."""
+        wrenches = [ca.mtimes(Ji.T, ca.mtimes(M, ca.mtimes(L, xddot_o)) + b + G + d)
+                    for Ji, M, L, b, G, d in zip(self.kin.J_ie_inv, self.M1, self.kin.L,
+                                                 self.robot_bias, self.G1, self.d1)]
+        return ca.mtimes(self._sensor_map, ca.vertcat(*wrenches))
+
+    def internal_force_map(self) -> ca.SX:
+        """Z (Lᵀ)⁺ = −(WᵀW)⁻¹ Wᵀ J_e⁻ᵀ M L ℳ⁻¹ (n_λ × 4): the internal force an object-space
+        force (Lᵀ)⁺f causes; the (Lᵀ)⁺ part itself drops out as above."""
+        inverse = cholesky_solve(self.inertia, ca.SX.eye(N_OBJECT))
+        blocks = [ca.mtimes([Ji.T, M, L, inverse])
+                  for Ji, M, L in zip(self.kin.J_ie_inv, self.M1, self.kin.L)]
+        return ca.mtimes(self._sensor_map, ca.vertcat(*blocks))
+
+
+def _regressor_blocks(kin: CoupledKinematics, xdot_or: ca.SX,
+                      xddot_or: ca.SX) -> tuple[list[ca.SX], ca.SX]:
+    """Y_i(q_i, ζ̇_i, L_i ẋ_or, L_i ẍ_or + L̇_i ẋ_or) per robot, and Y_o(ẍ_or)."""
+    k = kin.rob.symbolic
+    zeta_r = [ca.mtimes(L, xdot_or) for L in kin.L]
+    zeta_r_dot = [ca.mtimes(L, xddot_or) + Ld
+                  for L, Ld in zip(kin.L, kin.L_dot_times(xdot_or, zeta_r))]
+    robots = [k["Y"](q, zd, zr, zrd)
+              for q, zd, zr, zrd in zip(kin.qs, kin.zeta_dot, zeta_r, zeta_r_dot)]
+    return robots, k["Y_o"](xddot_or)
+
 
 def coupled_regressor(kin: CoupledKinematics, xdot_or: ca.SX, xddot_or: ca.SX) -> ca.SX:
     """𝒴 over the full coupled parameter set [robot base parameters (shared by identical
     robots); m_o, I_o; biases d_1 … d_m (5 each, q coordinates)] (SPEC §4):
     𝒴 = Σ L_iᵀ Y_i(q_i, ζ̇_i, L_i ẋ_or, L_i ẍ_or + L̇_i ẋ_or) | Y_o(ẍ_or) | L_iᵀ H̄_iᵀ …"""
-    k = kin.rob.symbolic
-    robots = sum((ca.mtimes(L.T, k["Y"](q, zd, ca.mtimes(L, xdot_or),
-                                        ca.mtimes(L, xddot_or) + ca.mtimes(Ld, xdot_or)))
-                  for q, zd, L, Ld in zip(kin.qs, kin.zeta_dot, kin.L, kin.L_dot)),
+    robots, Y_o = _regressor_blocks(kin, xdot_or, xddot_or)
+    shared = sum((ca.mtimes(L.T, Y) for L, Y in zip(kin.L, robots)),
                  ca.SX.zeros(N_OBJECT, len(kin.rob.base_names)))
     biases = [ca.mtimes(L.T, H.T) for L, H in zip(kin.L, kin.H_bar)]
-    return ca.horzcat(robots, k["Y_o"](xddot_or), *biases)
+    return ca.horzcat(shared, Y_o, *biases)
+
+
+def coupled_regressor_products(kin: CoupledKinematics, xdot_or: ca.SX, xddot_or: ca.SX,
+                               theta: ca.SX, r: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """(𝒴 ϑ, 𝒴ᵀ r) over the full coupled set without forming 𝒴: matrix–vector products
+    robot by robot instead of 4 × n products of matrices.
+    𝒴ϑ = Σ L_iᵀ (Y_i ϑ_r + H̄_iᵀ ϑ_di) + Y_o ϑ_o,  𝒴ᵀr = [Σ Y_iᵀ L_i r; Y_oᵀ r; H̄_i L_i r …]."""
+    robots, Y_o = _regressor_blocks(kin, xdot_or, xddot_or)
+    nb = len(kin.rob.base_names)
+    theta_r, theta_o = theta[:nb], theta[nb:nb + 2]
+    theta_d = [theta[nb + 2 + 5 * i:nb + 7 + 5 * i] for i in range(kin.m)]
+    Y_theta = ca.mtimes(Y_o, theta_o)
+    for L, Y, H, td in zip(kin.L, robots, kin.H_bar, theta_d):
+        Y_theta += ca.mtimes(L.T, ca.mtimes(Y, theta_r) + ca.mtimes(H.T, td))
+    L_r = [ca.mtimes(L, r) for L in kin.L]
+    shared = sum((ca.mtimes(Y.T, Lr) for Y, Lr in zip(robots, L_r)), ca.SX.zeros(nb))
+    YT_r = ca.vertcat(shared, ca.mtimes(Y_o.T, r), *(ca.mtimes(H, Lr) for H, Lr in zip(kin.H_bar, L_r)))
+    return Y_theta, YT_r
 
 
 def coupled_parameter_names(rob: RobotKernels, m: int) -> list[str]:

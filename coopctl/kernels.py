@@ -92,8 +92,8 @@ class RobotKernels:
     """Compiled kernels of one generated robot model (see the README's Python API)."""
 
     NAMES = ("M", "C", "G", "kinetic_energy", "potential_energy", "A", "B", "H_bar",
-             "H_bar_dot", "M1", "C1", "G1", "B1", "fk", "J_e", "J_e_dot", "Y", "Y_standard",
-             "to_base")
+             "H_bar_dot", "M1", "C1", "G1", "B1", "fk", "J_e", "J_e_dot", "J_e_inv", "J_e_det",
+             "Y", "Y_standard", "to_base")
 
     def __init__(self, directory: Path):
         self.directory = directory

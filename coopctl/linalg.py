@@ -2,8 +2,11 @@
 
 CasADi SX has no eigenvalue decomposition or SVD, and ``casadi.eig_symbolic`` loses
 accuracy (and returns NaN) when eigenvalues nearly coincide; unrolled cyclic Jacobi sweeps
-are exact. Measured on 3000 random 4×4 matrices with near-equal eigenvalue pairs: four
-sweeps leave errors up to 6e-11 relative, five 1e-15, so five are used. The
+are exact. Measured on 3000 random 4×4 matrices: after four sweeps the largest eigenvalue
+of a Gram matrix AᵀA is within 2e-12 (relative), every eigenvalue of a symmetric matrix
+with near-equal pairs within 6e-11 (five sweeps: 1e-15). The controller needs λ_max only,
+so four are used. cond(A) from the eigenvalues of AᵀA is limited by the squaring, not by
+the sweeps: within 1e-12 for cond ≤ 10, 1e-6 at 1e4, 1e-2 at 1e6. The
 symmetric positive-definite systems of the coupled model are solved by Cholesky, which
 costs about a quarter fewer instructions than a general solve.
 """
@@ -11,7 +14,18 @@ from __future__ import annotations
 
 import casadi as ca
 
-JACOBI_SWEEPS = 5
+JACOBI_SWEEPS = 4
+
+
+def symmetric_triple_product(L: ca.SX, M: ca.SX) -> ca.SX:
+    """Lᵀ M L for symmetric M, computing each entry of the symmetric result once."""
+    ML = ca.mtimes(M, L)
+    n = L.shape[1]
+    out = ca.SX.zeros(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            out[i, j] = out[j, i] = ca.dot(L[:, i], ML[:, j])
+    return out
 
 
 def cholesky(A: ca.SX) -> ca.SX:

@@ -145,7 +145,7 @@ class ClosedLoopStructure:
         nominal = (nominal_dynamics(kin, P["robot_nominal"], P["object_nominal"], self.m)
                    if self.kappa != "off" else None)
         F, kappa = self.law.feedforward(kin, nominal, motion, xddot_od)
-        lambda_0 = plant.internal_force(motion.U_a)
+        lambda_0 = plant.internal_force_of_motion(xddot_o)
         e_I = ca.solve(ca.SX.eye(self.n_lambda) + P["K_f"], lambda_0 + F)
         U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], e_I, F)
         U = self.law.generalized_input(kin, motion.U_a, U_b)
@@ -252,103 +252,102 @@ class RunResult:
     extra: dict = field(default_factory=dict)
 
 
-def _first_problem(scenario: Scenario, structure: ClosedLoopStructure, states: np.ndarray,
-                   outputs: np.ndarray) -> tuple[int, str] | None:
-    """Index and cause of the first record that must stop the run, or None."""
-    mon = scenario.monitor
-    checks = []
-    finite = np.isfinite(states).all(axis=1) & np.isfinite(outputs).all(axis=1)
-    checks.append((~finite, "non-finite values (the simulation diverged)"))
-    big = np.abs(states).max(axis=1) > mon.max_state
-    checks.append((big, f"state beyond {mon.max_state:g} (diverging)"))
-    y = structure.outputs.unpack(outputs)
-    cond = np.nan_to_num(y["cond_J_e"], nan=np.inf).max(axis=1)
-    checks.append((cond > mon.max_cond_J_e,
-                   f"cond(J_e) above {mon.max_cond_J_e:g}: a robot reached a singular "
-                   "configuration (arm stretched or folded vertically, sin θ_2 ≈ 0)"))
-    checks.append((np.nan_to_num(y["closure_residual"][:, 0], nan=np.inf) > mon.max_closure_residual,
-                   f"closure residual above {mon.max_closure_residual:g}: the grippers left "
-                   "their grasp points"))
-    if scenario.robot.quasi_velocities == "paper":
-        q = structure.state.unpack(states)["q"]
-        sin_heading = np.abs(np.sin(q[:, 2, :])).min(axis=1)
-        checks.append((sin_heading < mon.min_abs_sin_heading,
-                       f"|sin θ_i| below {mon.min_abs_sin_heading:g}: the paper's quasi-velocities "
-                       "[ẏ, θ̇] are singular where a platform heads along X"))
-    first = None
-    for mask, cause in checks:
-        hits = np.flatnonzero(mask)
-        if hits.size and (first is None or hits[0] < first[0]):
-            first = (int(hits[0]), cause)
-    return first
+class Monitor:
+    """The checks that stop a run, on blocks of records (SPEC §1, §3, §6a)."""
 
+    def __init__(self, scenario: Scenario, structure: ClosedLoopStructure):
+        self.limits = scenario.monitor
+        self.paper_quasi = scenario.robot.quasi_velocities == "paper"
+        self.cond = structure.outputs.slice("cond_J_e")
+        self.closure = structure.outputs.slice("closure_residual").start
+        q = structure.state.slice("q")
+        self.heading = np.arange(q.start + 2, q.stop, 5)       # θ_i in the column-major q block
+        self.pitch = np.arange(q.start + 4, q.stop, 5)         # θ_i2
 
-def _diagnosis(structure: ClosedLoopStructure, state: np.ndarray, output: np.ndarray) -> str:
-    """The singularity indicators at a record: what a stopped run's message adds."""
-    q = structure.state.unpack(state[None, :])["q"][0]
-    cond = structure.outputs.unpack(output[None, :])["cond_J_e"][0]
-    return (f"at the last good step cond(J_e) = {np.nanmax(cond):.3g} and "
-            f"min |sin θ_2| = {np.abs(np.sin(q[4])).min():.3g} (J_e is singular at sin θ_2 = 0)")
+    def first_problem(self, states: np.ndarray, outputs: np.ndarray) -> tuple[int, str] | None:
+        """Index and cause of the first record (row) that must stop the run, or None."""
+        mon = self.limits
+        with np.errstate(invalid="ignore"):
+            checks = [
+                (~(np.isfinite(states).all(axis=1) & np.isfinite(outputs).all(axis=1)),
+                 "non-finite values (the simulation diverged)"),
+                (np.abs(states).max(axis=1) > mon.max_state, f"state beyond {mon.max_state:g} (diverging)"),
+                (outputs[:, self.cond].max(axis=1) > mon.max_cond_J_e,
+                 f"cond(J_e) above {mon.max_cond_J_e:g}: a robot reached a singular configuration "
+                 "(arm stretched or folded vertically, sin θ_2 ≈ 0)"),
+                (outputs[:, self.closure] > mon.max_closure_residual,
+                 f"closure residual above {mon.max_closure_residual:g}: the grippers left their "
+                 "grasp points"),
+            ]
+            if self.paper_quasi:
+                checks.append((np.abs(np.sin(states[:, self.heading])).min(axis=1) < mon.min_abs_sin_heading,
+                               f"|sin θ_i| below {mon.min_abs_sin_heading:g}: the paper's quasi-velocities "
+                               "[ẏ, θ̇] are singular where a platform heads along X"))
+        first = None
+        for mask, cause in checks:
+            hits = np.flatnonzero(mask)
+            if hits.size and (first is None or hits[0] < first[0]):
+                first = (int(hits[0]), cause)
+        return first
+
+    def diagnosis(self, state: np.ndarray, output: np.ndarray) -> str:
+        """The singularity indicators at a record: what a stopped run's message adds."""
+        return (f"at the last good step cond(J_e) = {np.nanmax(output[self.cond]):.3g} and "
+                f"min |sin θ_2| = {np.abs(np.sin(state[self.pitch])).min():.3g} "
+                "(J_e is singular at sin θ_2 = 0)")
 
 
 def simulate(scenario: Scenario, progress: Callable[[float, float], None] | None = None) -> RunResult:
-    """Run the scenario's closed loop with the compiled rollout, chunk by chunk."""
+    """Run the scenario's closed loop with the compiled rollout, chunk by chunk.
+
+    Record k holds the state at t_k = k dt and the outputs evaluated there; the last record
+    is the final state with the outputs of one more full right-hand-side evaluation."""
     structure = closed_loop_structure(scenario)
     compiled = structure.compiled
     rollout = Kernel(compiled["rollout"])
     final = Kernel(compiled["rhs_full"])
+    monitor = Monitor(scenario, structure)
     n, dt = scenario.steps, scenario.dt
     P = structure.parameters(scenario)
     P_rep = np.tile(P, CHUNK)             # one column of P per step, column-major
-    s = structure.initial_state(scenario)
-    states, outputs, schedule, times = [], [], [], []
-    stop = None
+    t_all = np.arange(n + 1) * dt
+    u_all = scenario.object_true.at(t_all)
+    states = np.empty((n + 1, structure.state.size))
+    outputs = np.empty((n + 1, structure.outputs.size))
+    states[0] = structure.initial_state(scenario)
+    stop, done = None, 0
     if progress is not None:
         progress(0.0, scenario.duration)
     start = time.perf_counter()
-    for first in range(0, n, CHUNK):
-        k = np.arange(first, first + CHUNK)
-        t = k * dt
-        u = scenario.object_true.at(t)
-        X, Y = rollout(s, t, u.T, P_rep)
-        taken = min(CHUNK, n - first)
-        chunk_states = np.column_stack([s, X[:, :taken - 1]]).T
-        chunk_outputs = Y[:, :taken].T
-        problem = _first_problem(scenario, structure, chunk_states, chunk_outputs)
+    while done < n:
+        taken = min(CHUNK, n - done)
+        t = np.arange(done, done + CHUNK) * dt
+        u = scenario.object_true.at(t) if taken < CHUNK else u_all[done:done + CHUNK]
+        X, Y = rollout(states[done], t, u.T, P_rep)
+        states[done + 1:done + taken + 1] = X[:, :taken].T
+        outputs[done:done + taken] = Y[:, :taken].T
+        problem = monitor.first_problem(states[done:done + taken], outputs[done:done + taken])
         if problem is not None:
-            index, cause = problem
-            states.append(chunk_states[:index])
-            outputs.append(chunk_outputs[:index])
-            schedule.append(u[:index])
-            times.append(t[:index])
+            index = done + problem[0]
             last = max(index - 1, 0)
-            stop = (float(t[index]), f"{cause}; {_diagnosis(structure, chunk_states[last], chunk_outputs[last])}")
+            stop = (float(t_all[index]), f"{problem[1]}; {monitor.diagnosis(states[last], outputs[last])}")
+            done = index
             break
-        states.append(chunk_states)
-        outputs.append(chunk_outputs)
-        schedule.append(u[:taken])
-        times.append(t[:taken])
-        s = X[:, taken - 1]
+        done += taken
         if progress is not None:
-            progress(float(t[taken - 1] + dt), scenario.duration)
+            progress(done * dt, scenario.duration)
+    recorded = done
     if stop is None:
-        t_end = n * dt
-        u_end = scenario.object_true.at(np.array([t_end]))
-        _, y_end = final(t_end, s, u_end[0], P)
-        problem = _first_problem(scenario, structure, s[None, :], y_end[None, :])
+        _, outputs[n] = final(t_all[n], states[n], u_all[n], P)
+        problem = monitor.first_problem(states[n:n + 1], outputs[n:n + 1])
         if problem is None:
-            states.append(s[None, :])
-            outputs.append(y_end[None, :])
-            schedule.append(u_end)
-            times.append(np.array([t_end]))
+            recorded = n + 1
         else:
-            stop = (t_end, f"{problem[1]}; {_diagnosis(structure, s, y_end)}")
+            stop = (float(t_all[n]), f"{problem[1]}; {monitor.diagnosis(states[n - 1], outputs[n - 1])}")
     wall = time.perf_counter() - start
-    all_states = np.vstack(states) if states else np.zeros((0, structure.state.size))
-    all_outputs = np.vstack(outputs) if outputs else np.zeros((0, structure.outputs.size))
     message = "completed" if stop is None else f"stopped at t = {stop[0]:.4f} s: {stop[1]}"
-    return RunResult(scenario=scenario, structure=structure, t=np.concatenate(times) if times else np.zeros(0),
-                     states=structure.state.unpack(all_states), outputs=structure.outputs.unpack(all_outputs),
-                     schedule=np.vstack(schedule) if schedule else np.zeros((0, 2)),
-                     completed=stop is None, message=message, wall_time_s=wall,
-                     stopped_at=None if stop is None else stop[0])
+    return RunResult(scenario=scenario, structure=structure, t=t_all[:recorded],
+                     states=structure.state.unpack(states[:recorded]),
+                     outputs=structure.outputs.unpack(outputs[:recorded]),
+                     schedule=u_all[:recorded], completed=stop is None, message=message,
+                     wall_time_s=wall, stopped_at=None if stop is None else stop[0])

@@ -109,7 +109,8 @@ def robot_functions(model: SymbolicRobotModel, timings: dict[str, float]) -> tup
     name = model.description.name
     inputs = _robot_inputs()
     t = time.perf_counter()
-    conv = CasadiConverter(model.ring, inputs.symbols, PARAMETER_NAMES)
+    conv = CasadiConverter(model.ring, inputs.symbols,
+                           [(*VELOCITIES, *ZETA_DOT, *ZETA_DOT_R, *ZETA_DDOT_R), PARAMETER_NAMES])
     Y_std = conv.convert_array(model.regressor_standard)
     v = inputs.vectors
     Y_std_fun = ca.Function("Y_std", [v["q"], v["zeta_dot"], v["zeta_dot_r"], v["zeta_ddot_r"]],
@@ -144,6 +145,8 @@ def robot_functions(model: SymbolicRobotModel, timings: dict[str, float]) -> tup
            "gripper pose [x_e, y_e, z_e, β_e] (SPEC §1)")
     fs.add("J_e", ["q"], {"J_e": model.J_e}, "gripper Jacobian J_e = ∂p_e/∂q H̄ (SPEC §1)")
     fs.add("J_e_dot", ["q", "zeta_dot"], {"J_e_dot": model.J_e_dot}, "dJ_e/dt along q̇ = H̄ζ̇")
+    fs.add("J_e_inv", ["q"], {"J_e_inv": model.J_e_inv}, "J_e⁻¹ = adj(J_e)/det J_e, closed form")
+    fs.add("J_e_det", ["q"], {"det": np.array([model.J_e_det])}, "det J_e (SPEC §1)")
     fs.add("Y", ["q", "zeta_dot", "zeta_dot_r", "zeta_ddot_r"],
            {"Y": Y_std[:, list(base.kept)]},
            "Slotine–Li regressor over the base parameters: Y b = M¹ζ̈_r + C¹ζ̇_r + G¹ (SPEC §4)")
@@ -162,7 +165,8 @@ def object_functions(prefix: str, model: SymbolicObjectModel) -> FunctionSet:
     inputs.add("grasp", GRASP)
     inputs.add("xddot_r", XDDOT_R)
     inputs.add("l_c", LEVER_ARMS)
-    fs = FunctionSet(prefix, inputs, CasadiConverter(model.ring, inputs.symbols, OBJECT_PARAMETERS))
+    fs = FunctionSet(prefix, inputs, CasadiConverter(model.ring, inputs.symbols,
+                                                     [(*OBJECT_VELOCITIES, *XDDOT_R), OBJECT_PARAMETERS]))
     lag = model.lagrangian
     fs.add("M_o", ["p_o"], {"M_o": lag.inertia_matrix}, "object inertia M_o (6)")
     fs.add("C_o", ["xdot_o", "p_o"], {"C_o": lag.coriolis_matrix}, "object Coriolis C_o (6)")

@@ -12,7 +12,8 @@ import numpy as np
 from modelgen.kinematics import (COORDINATES, VELOCITIES, RobotKinematics, body_velocity,
                                  coordinate_velocities)
 from modelgen.lagrangian import LagrangianDynamics
-from modelgen.trig_polynomials import Array, TrigPolynomialRing, block_diag, matmul
+from modelgen.trig_polynomials import (Array, Poly, TrigPolynomialRing, adjugate, block_diag,
+                                       determinant, matmul)
 
 N_QUASI = 4
 ZETA_DOT = tuple(f"zeta_dot_{i}" for i in range(N_QUASI))
@@ -80,6 +81,19 @@ def reduced_dynamics(ring: TrigPolynomialRing, kin: RobotKinematics, lag: Lagran
         C1=ring.reduce_all(matmul(Ht, matmul(M, H_bar_dot) + matmul(C_on_motion, H_bar))),
         G1=ring.reduce_all(matmul(Ht, lag.gravity_vector)),
         B1=ring.reduce_all(matmul(Ht, B)))
+
+
+def gripper_jacobian_inverse(ring: TrigPolynomialRing, J_e: Array) -> tuple[Array, Poly]:
+    """(J_e⁻¹, det J_e) in closed form: adj(J_e)/det J_e. For this robot class det J_e is a
+    single term, −2 d l_2 sin θ2 (times csc θ for the paper's quasi-velocities, SPEC §1),
+    so its reciprocal is a trig polynomial again (with csc θ2): 61 instructions instead of
+    a general 4×4 solve."""
+    zero = ring.ring.zero
+    det = ring.reduce(determinant(J_e, zero))
+    reciprocal = ring.reciprocal_of_term(det)
+    if reciprocal is None:
+        raise ValueError(f"det J_e = {ring.to_sympy(det)} is not a single trig term")
+    return ring.reduce_all(adjugate(J_e, zero) * reciprocal), det
 
 
 def gripper_jacobian(ring: TrigPolynomialRing, kin: RobotKinematics,

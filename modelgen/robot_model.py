@@ -11,11 +11,12 @@ from dataclasses import dataclass
 
 from modelgen.kinematics import ANGLES, COORDINATES, VELOCITIES, RobotKinematics, robot_kinematics
 from modelgen.lagrangian import LagrangianDynamics, lagrangian_dynamics
-from modelgen.nonholonomic import ZETA_DOT, ReducedDynamics, gripper_jacobian, reduced_dynamics
+from modelgen.nonholonomic import (ZETA_DOT, ReducedDynamics, gripper_jacobian,
+                                   gripper_jacobian_inverse, reduced_dynamics)
 from modelgen.parameters import PARAMETER_NAMES, body_parameters
 from modelgen.regressor import ZETA_DDOT_R, ZETA_DOT_R, slotine_li_regressor
 from modelgen.robot_file import RobotDescription
-from modelgen.trig_polynomials import Array, TrigPolynomialRing
+from modelgen.trig_polynomials import Array, Poly, TrigPolynomialRing
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,8 @@ class SymbolicRobotModel:
     reduced: ReducedDynamics
     J_e: Array                    # J_e(q) (4×4)
     J_e_dot: Array                # J̇_e(q, ζ̇)
+    J_e_inv: Array                # J_e⁻¹(q), closed form
+    J_e_det: Poly                 # det J_e(q)
     regressor_standard: Array     # Y_std(q, ζ̇, ζ̇_r, ζ̈_r) (4×33)
 
 
@@ -42,7 +45,8 @@ def derive_robot_model(description: RobotDescription) -> SymbolicRobotModel:
     lag = lagrangian_dynamics(ring, kin.bodies, body_parameters(ring), COORDINATES, VELOCITIES)
     reduced = reduced_dynamics(ring, kin, lag, description.quasi_velocities)
     J_e, J_e_dot = gripper_jacobian(ring, kin, reduced.H_bar)
+    J_e_inv, J_e_det = gripper_jacobian_inverse(ring, J_e)
     return SymbolicRobotModel(
         description=description, ring=ring, kinematics=kin, lagrangian=lag, reduced=reduced,
-        J_e=J_e, J_e_dot=J_e_dot,
+        J_e=J_e, J_e_dot=J_e_dot, J_e_inv=J_e_inv, J_e_det=J_e_det,
         regressor_standard=slotine_li_regressor(ring, reduced, PARAMETER_NAMES))

@@ -90,28 +90,65 @@ class TrigPolynomialRing:
 
     # ---- normal form ---------------------------------------------------------------
     def reduce(self, p: Poly) -> Poly:
-        """Normal form: cancel sin·csc, then sinⁿ → sin^(n mod 2) (1 − cos²)^(n div 2).
+        """Normal form modulo sin² + cos² = 1 and sin · csc = 1, per angle:
 
-        Unique for polynomials without csc, so equal functions give equal polynomials."""
+        - without csc: sinⁿ → sin^(n mod 2) (1 − cos²)^(n div 2), basis {cosᵏ, sin cosᵏ};
+        - with csc anywhere in p (the paper's quasi-velocities): cosⁿ → cos^(n mod 2)
+          (1 − sin²)^(n div 2) and sinᵃ cscᵇ → sin^(a−b) or csc^(b−a): the Laurent basis
+          {sinᵏ, cos sinᵏ, k ∈ ℤ}.
+
+        Both are unique representations, so equal functions give equal polynomials."""
         ring_ = self.ring
+        angles = [(self._index[g.sin], self._index[g.cos], self._index[g.csc])
+                  for g in self.angles.values()]
+        monoms = list(p.itermonoms())
+        laurent = [any(m[i_csc] for m in monoms) for _, _, i_csc in angles]
+
+        def cancelled(exps: list[int]) -> None:
+            for i_sin, _, i_csc in angles:
+                common = min(exps[i_sin], exps[i_csc])
+                exps[i_sin] -= common
+                exps[i_csc] -= common
+
         result = ring_.zero
-        reductions = [(self._index[g.sin], self._index[g.cos], self._index[g.csc])
-                      for g in self.angles.values()]
         for monom, coeff in p.iterterms():
             exps = list(monom)
+            cancelled(exps)
             factor = ring_.one
-            for i_sin, i_cos, i_csc in reductions:
-                cancel = min(exps[i_sin], exps[i_csc])
-                exps[i_sin] -= cancel
-                exps[i_csc] -= cancel
-                half, exps[i_sin] = divmod(exps[i_sin], 2)
+            for (i_sin, i_cos, _), use_laurent in zip(angles, laurent):
+                reduced, other = (i_cos, i_sin) if use_laurent else (i_sin, i_cos)
+                half, exps[reduced] = divmod(exps[reduced], 2)
                 if half:
-                    factor *= (ring_.one - ring_.gens[i_cos] ** 2) ** half
+                    factor *= (ring_.one - ring_.gens[other] ** 2) ** half
             result += factor.mul_term((tuple(exps), coeff))
-        return result
+        if not any(laurent):
+            return result
+        final = ring_.zero
+        for monom, coeff in result.iterterms():
+            exps = list(monom)
+            cancelled(exps)
+            final += ring_({tuple(exps): coeff})
+        return final
 
     def reduce_all(self, arr: Array) -> Array:
         return np.vectorize(self.reduce, otypes=[object])(arr)
+
+    def reciprocal_of_term(self, p: Poly) -> Poly | None:
+        """1/p for a single term c · Π sinᵃ cscᵇ (csc θ = 1/sin θ), else None."""
+        if len(p) != 1:
+            return None
+        (monom, coeff), = p.iterterms()
+        swap = {}
+        for g in self.angles.values():
+            swap[self._index[g.sin]] = self._index[g.csc]
+            swap[self._index[g.csc]] = self._index[g.sin]
+        exps = [0] * len(monom)
+        for i, e in enumerate(monom):
+            if e and i not in swap:
+                return None
+            if e:
+                exps[swap[i]] = e
+        return self.ring({tuple(exps): 1 / coeff})
 
     # ---- calculus ------------------------------------------------------------------
     def diff(self, p: Poly, variable: str) -> Poly:
@@ -169,6 +206,26 @@ class TrigPolynomialRing:
             replacement[symbols[g.sin]] = sp.sin(a)
             replacement[symbols[g.csc]] = 1 / sp.sin(a)
         return p.as_expr().xreplace(replacement)
+
+
+def determinant(A: Array, zero) -> Poly:
+    """Laplace expansion along the first row (small matrices)."""
+    n = A.shape[0]
+    if n == 1:
+        return A[0, 0]
+    return sum(((-1) ** j * A[0, j] * determinant(np.delete(A[1:], j, axis=1), zero)
+                for j in range(n) if A[0, j]), zero)
+
+
+def adjugate(A: Array, zero) -> Array:
+    """adj(A), so that A adj(A) = det(A) I."""
+    n = A.shape[0]
+    out = np.empty((n, n), dtype=object)
+    for i in range(n):
+        for j in range(n):
+            minor = np.delete(np.delete(A, i, axis=0), j, axis=1)
+            out[j, i] = (-1) ** (i + j) * determinant(minor, zero)
+    return out
 
 
 def matmul(a: Array, b: Array) -> Array:

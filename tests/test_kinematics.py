@@ -51,6 +51,17 @@ def test_det_J_e_matches_spec(robot):
         assert np.isclose(np.linalg.det(robot.J_e(q)), expected, rtol=1e-10, atol=1e-13)
 
 
+def test_closed_form_inverse_and_determinant(robot):
+    rng = np.random.default_rng(17)
+    for _ in range(N_SAMPLES):
+        q = random_q(robot, rng)
+        if abs(np.sin(q[4])) < 1e-3:
+            continue
+        J = robot.J_e(q)
+        assert relative_error(robot.J_e_inv(q) @ J, np.eye(4)) < 1e-10 * np.linalg.cond(J)
+        assert np.isclose(robot.J_e_det(q)[0], np.linalg.det(J), rtol=1e-12, atol=1e-14)
+
+
 def test_constraint_annihilates_the_allowed_motion(robot):
     rng = np.random.default_rng(15)
     for _ in range(N_SAMPLES):
