@@ -24,7 +24,7 @@ run: generate
 	$(PY) -m coopctl compare paper_mass_switch
 
 bench: generate
-	$(PY) -m coopctl info paper
+	$(PY) tests/bench.py
 
 clean:
 	rm -rf results build .pytest_cache

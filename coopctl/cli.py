@@ -154,6 +154,40 @@ def _compare(args: argparse.Namespace) -> int:
     return EXIT_STOPPED if stopped else 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from coopctl.errors import InputError
+    from coopctl.plots import sweep_histograms
+    from coopctl.results import write_directory
+    from coopctl.scenario import load_scenario
+    from coopctl.sweep import METRICS, perturbed_scenarios, run_batch, sweep_summary, sweep_table
+
+    if args.n < 1:
+        raise InputError(None, "--n", f"needs at least one run, got {args.n}")
+    if not 0 <= args.spread < 1:
+        raise InputError(None, "--spread", f"expected 0 ≤ spread < 1, got {args.spread}")
+    scenario = load_scenario(args.scenario, _overrides(args))
+    plants = perturbed_scenarios(scenario, args.n, args.spread, args.seed)
+    result = run_batch(plants, args.threads)
+    summary = sweep_summary(result, scenario, args.seed, args.spread)
+    out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}-sweep"
+
+    def write(folder: Path) -> None:
+        (folder / "sweep.csv").write_text(sweep_table(result, args.seed, args.spread))
+        (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        sweep_histograms(result.metrics, summary, folder)
+
+    write_directory(out, write)
+    print(f"{scenario.name}: {summary['completed']}/{summary['runs']} runs completed, true parameters "
+          f"±{100 * args.spread:.0f} %, {result.runs_per_second:.1f} runs/s on {args.threads} threads")
+    print(f"  {'metric':<24} {'min':>9} {'median':>9} {'p95':>9} {'max':>9}")
+    for key in METRICS:
+        st = summary["metrics"][key]
+        if st:
+            print(f"  {key:<24} {st['min']:9.4g} {st['median']:9.4g} {st['p95']:9.4g} {st['max']:9.4g}")
+    print(f"  results in {out}")
+    return 0 if summary["completed"] == summary["runs"] else EXIT_STOPPED
+
+
 def _plot(args: argparse.Namespace) -> int:
     from coopctl.errors import InputError
     from coopctl.plots import comparison_figures, run_figures
@@ -225,6 +259,14 @@ def main(argv: list[str] | None = None) -> int:
     compare = commands.add_parser("compare", help="adaptive vs non-adaptive on the same plant")
     _scenario_options(compare)
     compare.set_defaults(run=_compare)
+    sweep = commands.add_parser("sweep", help="many runs with randomly perturbed true parameters")
+    _scenario_options(sweep)
+    sweep.add_argument("--n", type=int, default=256, help="number of runs (default 256)")
+    sweep.add_argument("--spread", type=float, default=0.3, help="relative perturbation (default 0.3)")
+    sweep.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sweep.add_argument("--threads", type=int, default=2, help="threads (default 2)")
+    sweep.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
+    sweep.set_defaults(run=_sweep)
     plot = commands.add_parser("plot", help="redraw the figures of a results directory")
     plot.add_argument("results", help="a results directory (of run or of compare)")
     plot.set_defaults(run=_plot)

@@ -23,8 +23,16 @@ CACHE_DIR = Path(os.environ.get("COOPCTL_CACHE", PROJECT_DIR / "build"))
 LOOP_FLAGS = ("-O1", "-fPIC", "-shared", "-fno-semantic-interposition")
 
 
+class CompiledFunctions(dict):
+    """name → compiled ``casadi.external`` function; ``library`` is the shared object."""
+
+    def __init__(self, functions: dict[str, ca.Function], library: Path):
+        super().__init__(functions)
+        self.library = library
+
+
 def compile_functions(stem: str, functions: Sequence[ca.Function],
-                      flags: tuple[str, ...] = LOOP_FLAGS) -> dict[str, ca.Function]:
+                      flags: tuple[str, ...] = LOOP_FLAGS) -> CompiledFunctions:
     """Compiled (``casadi.external``) versions of ``functions``, by name."""
     source_text = generate_c(stem, functions)
     digest = hashlib.sha256(source_text).hexdigest()[:16]
@@ -34,4 +42,5 @@ def compile_functions(stem: str, functions: Sequence[ca.Function],
     if not source.exists():
         write_atomically(source, source_text)
     library = compile_library(source, flags)
-    return {f.name(): ca.external(f.name(), str(library)) for f in functions}
+    return CompiledFunctions({f.name(): ca.external(f.name(), str(library)) for f in functions},
+                             library)

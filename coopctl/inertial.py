@@ -130,6 +130,22 @@ def standard_parameters(inertial: Inertial) -> dict[str, float]:
     return dict(zip(STANDARD_PARAMETERS, (float(v) for v in values)))
 
 
+def inertial_from_standard(values: dict[str, float]) -> Inertial:
+    """The inverse of :func:`standard_parameters` (missing parameters are 0, and I_xx = I_zz
+    for an axisymmetric subset); a massless body keeps its inertia and has its centre at
+    the origin."""
+    v = {name: float(values.get(name, 0.0)) for name in STANDARD_PARAMETERS}
+    if "Ixx" not in values:
+        v["Ixx"] = v["Izz"]
+    m = v["m"]
+    c = np.array([v["mx"], v["my"], v["mz"]]) / m if m > 0 else np.zeros(3)
+    about_origin = np.array([[v["Ixx"], v["Ixy"], v["Ixz"]], [v["Ixy"], v["Iyy"], v["Iyz"]],
+                             [v["Ixz"], v["Iyz"], v["Izz"]]])
+    about_com = about_origin - m * (c @ c * np.eye(3) - np.outer(c, c))
+    return Inertial(mass=m, com=tuple(float(x) for x in c),
+                    inertia=tuple(tuple(float(x) for x in row) for row in about_com))
+
+
 def body_parameters(inertial: Inertial, names: Sequence[str],
                     source: str | Path | None, key: str) -> list[float]:
     """The body's parameters ``names`` (a subset of the standard ones), refusing an inertial

@@ -54,6 +54,12 @@ class Kernel:
             self._buffer.set_res(i, memoryview(array))
 
     def __call__(self, *args: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
+        results = tuple(out.copy() for out in self.views(*args))
+        return results[0] if len(results) == 1 else results
+
+    def views(self, *args: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The outputs as views of the kernel's own buffers, without a copy: valid until the
+        next call (for large outputs consumed at once)."""
         if len(args) != len(self._inputs):
             raise TypeError(f"{self.name} takes {len(self._inputs)} arguments "
                             f"({', '.join(self.function.name_in())}), got {len(args)}")
@@ -66,9 +72,8 @@ class Kernel:
                 raise ValueError(f"{self.name}: argument {self.function.name_in(i)} must have "
                                  f"{target.size} entries, got shape {np.shape(value)}") from None
         self._evaluate()
-        results = tuple(out.copy().reshape(shape, order="F") if shape[1] > 1 else out.copy()
-                        for out, shape in zip(self._outputs, self._shapes))
-        return results[0] if len(results) == 1 else results
+        return tuple(out.reshape(shape, order="F") if shape[1] > 1 else out
+                     for out, shape in zip(self._outputs, self._shapes))
 
     def __repr__(self) -> str:
         signature = ", ".join(self.function.name_in())

@@ -131,3 +131,20 @@ def comparison_figures(adaptive: dict[str, np.ndarray], baseline: dict[str, np.n
     written.append(folder / "tracking_error_comparison.png")
     _save(fig, written[-1])
     return written
+
+
+def sweep_histograms(metrics: dict[str, np.ndarray], summary: dict, folder: Path) -> Path:
+    """One histogram per metric of a sweep."""
+    labels = {"max_e_o_window": "max ‖e_o‖ over the window", "rms_e_o_window": "RMS ‖e_o‖ over the window",
+              "max_e_I_after_1s": "max ‖e_I‖ after 1 s [N]", "max_abs_tau_after_1s": "max |τ| after 1 s [N m]"}
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6))
+    for ax, (key, label) in zip(axes.ravel(), labels.items()):
+        values = metrics[key][np.isfinite(metrics[key])]
+        ax.hist(values, bins=24, color="tab:blue", alpha=0.8)
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{summary['scenario']}: {summary['completed']}/{summary['runs']} runs, true parameters "
+                 f"±{100 * summary['spread']:.0f} % (seed {summary['seed']})")
+    path = Path(folder) / "sweep_histograms.png"
+    _save(fig, path)
+    return path

@@ -9,17 +9,21 @@ State ``s = [x_o, ẋ_o, q_1 … q_m, ϑ̂, x_od, ∫ rᵀK_p r]``. Because U_b 
 object (Lᵀ J_eᵀ W = J_oᵀ W = 0), the state derivative needs neither the force loop nor κ:
 an RK4 step evaluates the full right-hand side (state derivative and the recorded
 outputs: λ_I, τ, closure residual, cond J_e, …) once, at its start, and the state
-derivative alone at the three other stages. N steps are one CasADi ``mapaccum``, generated
-to C and compiled; Python calls it once per chunk of steps, checks the chunk (non-finite
-values, cond J_e, closure, headings, divergence) and stops at the first bad step with
-everything before it kept.
+derivative alone at the three other stages. A chunk of steps is one generated function, a
+tower of unrolled loops of the compiled step (10 × 10 × 5, like CasADi's ``mapaccum`` but
+with the parameter vector passed once rather than once per step), generated to C and
+compiled; Python calls it once per chunk, checks the chunk (non-finite values, cond J_e,
+closure, headings, divergence) and stops at the first bad step with everything before it
+kept. Batches of runs map the chunk over runs on threads (:mod:`coopctl.sweep`).
 """
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from functools import cached_property
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -27,15 +31,43 @@ import numpy as np
 from coopctl.controller import ControlLaw, nominal_dynamics, tracking
 from coopctl.coupled import (CoupledDynamics, CoupledKinematics,
                              coupled_base_parameters)
-from coopctl.compiled import compile_functions
+from coopctl.compiled import CompiledFunctions, compile_functions
 from coopctl.identifiability import BaseParameters
 from coopctl.kernels import Kernel
 from coopctl.layout import Layout
 from coopctl.linalg import condition_number
 from coopctl.scenario import Scenario
 
-CHUNK = 500
+CHUNK_LEVELS = (10, 10, 5)
+CHUNK = int(np.prod(CHUNK_LEVELS))
 """Steps per compiled rollout call: the granularity of monitoring and of progress."""
+WORKER_RECORDS = 440
+"""With two threads, the records of a chunk whose outputs the second thread computes; the
+main thread, which also runs the rollout, takes the rest. Measured on the paper scenario:
+an RK4 step (four state derivatives) costs 2.3 µs, the outputs of a record 2.9 µs, so
+about 88 % of the outputs on the second thread balances the two."""
+
+
+def repeated(step: ca.Function, levels: tuple[int, ...], name: str) -> ca.Function:
+    """``step`` (s, t, u, P) → s_next applied Π levels times in sequence: nested functions
+    of unrolled calls, each level feeding the last state on. Inputs t, u and the output X
+    (the states after each step) are stacked horizontally over the steps; P is the same for
+    every step."""
+    f = step
+    for depth, count in enumerate(levels):
+        width = f.size2_in(1)
+        s0 = ca.MX.sym("s", f.size1_in(0))
+        t = ca.MX.sym("t", 1, count * width)
+        u = ca.MX.sym("u", f.size1_in(2), count * width)
+        P = ca.MX.sym("P", f.size1_in(3))
+        s, states = s0, []
+        for k in range(count):
+            X = f(s, t[:, k * width:(k + 1) * width], u[:, k * width:(k + 1) * width], P)
+            states.append(X)
+            s = X[:, -1]
+        level_name = name if depth == len(levels) - 1 else f"{name}_level{depth}"
+        f = ca.Function(level_name, [s0, t, u, P], [ca.horzcat(*states)], ["s", "t", "u", "P"], ["X"])
+    return f
 
 
 def _angle_difference(a: ca.SX, b: ca.SX) -> ca.SX:
@@ -142,6 +174,8 @@ class ClosedLoopStructure:
         inputs, names = [t, s_vec, u_vec, P_vec], ["t", "s", "u", "P"]
         if not full:
             return ca.Function("rhs_state", inputs, [s_dot], names, ["s_dot"], {"cse": True})
+        # Recorded outputs: the internal-force loop, κ, torques and monitors. U_b cannot move
+        # the object, so none of this feeds back into the state.
         nominal = (nominal_dynamics(kin, P["robot_nominal"], P["object_nominal"], self.m)
                    if self.kappa != "off" else None)
         F, kappa = self.law.feedforward(kin, nominal, motion, xddot_od)
@@ -161,37 +195,56 @@ class ClosedLoopStructure:
             "closure_residual": ca.mmax(ca.fabs(ca.vertcat(*closure))),
             "cond_J_e": ca.vertcat(*(condition_number(J) for J in kin.J_ie)),
             "kappa": kappa, "rMr": ca.mtimes([trk.r.T, plant.inertia, trk.r])})
-        return ca.Function("rhs_full", inputs, [s_dot, y], names, ["s_dot", "y"], {"cse": True})
+        return ca.Function("outputs", inputs, [y], names, ["y"], {"cse": True})
 
     @cached_property
-    def rhs_full(self) -> ca.Function:
+    def outputs_function(self) -> ca.Function:
+        """(t, s, u, P) → y, the recorded outputs at one state."""
         return self._rhs(full=True)
 
     @cached_property
     def rhs_state(self) -> ca.Function:
+        """(t, s, u, P) → ṡ."""
         return self._rhs(full=False)
 
     def step_function(self) -> ca.Function:
-        """One RK4 step: (s, t, u, P) → (s_next, y(t, s))."""
+        """One RK4 step: (s, t, u, P) → s_next."""
         s = ca.MX.sym("s", self.state.size)
         t = ca.MX.sym("t")
         u = ca.MX.sym("u", self.schedule.size)
         P = ca.MX.sym("P", self.params.size)
         dt = P[self.params.slice("dt")]
-        k1, y = self.rhs_full(t, s, u, P)
+        k1 = self.rhs_state(t, s, u, P)
         k2 = self.rhs_state(t + dt / 2, s + dt / 2 * k1, u, P)
         k3 = self.rhs_state(t + dt / 2, s + dt / 2 * k2, u, P)
         k4 = self.rhs_state(t + dt, s + dt * k3, u, P)
         s_next = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function("rk4_step", [s, t, u, P], [s_next, y], ["s", "t", "u", "P"], ["s_next", "y"])
+        return ca.Function("rk4_step", [s, t, u, P], [s_next], ["s", "t", "u", "P"], ["s_next"])
 
     @cached_property
-    def compiled(self) -> dict[str, ca.Function]:
-        """rollout (CHUNK steps), rk4_step and rhs_full, compiled (cached by source hash)."""
+    def compiled(self) -> CompiledFunctions:
+        """rollout (CHUNK steps), rk4_step, rhs_state and outputs, compiled (cached by source
+        hash)."""
         step = self.step_function()
-        rollout = step.mapaccum("rollout", CHUNK)
+        rollout = repeated(step, CHUNK_LEVELS, "rollout")
         stem = f"closed_loop_{self.rob.name}_m{self.m}"
-        return compile_functions(stem, [rollout, step, self.rhs_full])
+        return compile_functions(stem, [rollout, step, self.rhs_state, self.outputs_function])
+
+    def outputs_over_steps(self, records: int = CHUNK, runs: int = 1) -> Kernel:
+        """The recorded outputs of consecutive records (t 1×records, s and u stacked over the
+        records, P shared); with ``runs`` > 1, of that many runs at once (every input stacked
+        over the runs, P one column per run)."""
+        return Kernel(self._outputs_map(records, runs))
+
+    @lru_cache(maxsize=None)
+    def _outputs_map(self, records: int, runs: int) -> ca.Function:
+        per_run = self.compiled["outputs"].map("outputs_chunk", "serial", records, [3], [])
+        return per_run if runs == 1 else per_run.map(runs, "serial")
+
+    @lru_cache(maxsize=None)
+    def rollout_over_runs(self, runs: int) -> ca.Function:
+        """The chunk rollout of ``runs`` runs at once (inputs and outputs stacked over runs)."""
+        return self.compiled["rollout"].map(runs, "serial")
 
     # ---- the controller on its own ---------------------------------------------------
     def controller_function(self) -> ca.Function:
@@ -249,7 +302,6 @@ class RunResult:
     message: str
     wall_time_s: float
     stopped_at: float | None = None
-    extra: dict = field(default_factory=dict)
 
 
 class Monitor:
@@ -264,31 +316,45 @@ class Monitor:
         self.heading = np.arange(q.start + 2, q.stop, 5)       # θ_i in the column-major q block
         self.pitch = np.arange(q.start + 4, q.stop, 5)         # θ_i2
 
-    def first_problem(self, states: np.ndarray, outputs: np.ndarray) -> tuple[int, str] | None:
-        """Index and cause of the first record (row) that must stop the run, or None."""
+    def _checks(self, states: np.ndarray, outputs: np.ndarray) -> list[tuple[np.ndarray, str]]:
+        """(mask over records, cause) per check; records along the second-to-last axis."""
         mon = self.limits
         with np.errstate(invalid="ignore"):
             checks = [
-                (~(np.isfinite(states).all(axis=1) & np.isfinite(outputs).all(axis=1)),
+                (~(np.isfinite(states).all(axis=-1) & np.isfinite(outputs).all(axis=-1)),
                  "non-finite values (the simulation diverged)"),
-                (np.abs(states).max(axis=1) > mon.max_state, f"state beyond {mon.max_state:g} (diverging)"),
-                (outputs[:, self.cond].max(axis=1) > mon.max_cond_J_e,
+                (np.abs(states).max(axis=-1) > mon.max_state, f"state beyond {mon.max_state:g} (diverging)"),
+                (outputs[..., self.cond].max(axis=-1) > mon.max_cond_J_e,
                  f"cond(J_e) above {mon.max_cond_J_e:g}: a robot reached a singular configuration "
                  "(arm stretched or folded vertically, sin θ_2 ≈ 0)"),
-                (outputs[:, self.closure] > mon.max_closure_residual,
+                (outputs[..., self.closure] > mon.max_closure_residual,
                  f"closure residual above {mon.max_closure_residual:g}: the grippers left their "
                  "grasp points"),
             ]
             if self.paper_quasi:
-                checks.append((np.abs(np.sin(states[:, self.heading])).min(axis=1) < mon.min_abs_sin_heading,
+                checks.append((np.abs(np.sin(states[..., self.heading])).min(axis=-1) < mon.min_abs_sin_heading,
                                f"|sin θ_i| below {mon.min_abs_sin_heading:g}: the paper's quasi-velocities "
                                "[ẏ, θ̇] are singular where a platform heads along X"))
+        return checks
+
+    def first_problem(self, states: np.ndarray, outputs: np.ndarray) -> tuple[int, str] | None:
+        """Index and cause of the first record (row) that must stop the run, or None."""
         first = None
-        for mask, cause in checks:
+        for mask, cause in self._checks(states, outputs):
             hits = np.flatnonzero(mask)
             if hits.size and (first is None or hits[0] < first[0]):
                 first = (int(hits[0]), cause)
         return first
+
+    def first_problems(self, states: np.ndarray, outputs: np.ndarray) -> list[tuple[int, str] | None]:
+        """:meth:`first_problem` of many runs at once (runs × records × entries)."""
+        found: list[tuple[int, str] | None] = [None] * states.shape[0]
+        for mask, cause in self._checks(states, outputs):
+            for run in np.flatnonzero(mask.any(axis=1)):
+                index = int(np.argmax(mask[run]))
+                if found[run] is None or index < found[run][0]:
+                    found[run] = (index, cause)
+        return found
 
     def diagnosis(self, state: np.ndarray, output: np.ndarray) -> str:
         """The singularity indicators at a record: what a stopped run's message adds."""
@@ -297,57 +363,69 @@ class Monitor:
                 "(J_e is singular at sin θ_2 = 0)")
 
 
-def simulate(scenario: Scenario, progress: Callable[[float, float], None] | None = None) -> RunResult:
+def simulate(scenario: Scenario, progress: Callable[[float, float], None] | None = None,
+             threads: int = 2) -> RunResult:
     """Run the scenario's closed loop with the compiled rollout, chunk by chunk.
 
-    Record k holds the state at t_k = k dt and the outputs evaluated there; the last record
-    is the final state with the outputs of one more full right-hand-side evaluation."""
+    Record k holds the state at t_k = k dt and the outputs evaluated there. A chunk is the
+    compiled rollout of CHUNK steps (states only), and the recorded outputs of its records;
+    these do not feed back, so with two threads most of a chunk's outputs are computed on
+    the second thread while the main thread advances the next chunk (the compiled calls
+    release Python's lock) and then takes the rest (see WORKER_RECORDS)."""
     structure = closed_loop_structure(scenario)
-    compiled = structure.compiled
-    rollout = Kernel(compiled["rollout"])
-    final = Kernel(compiled["rhs_full"])
+    rollout = Kernel(structure.compiled["rollout"])
+    split = WORKER_RECORDS if threads > 1 else 0
+    worker_outputs = structure.outputs_over_steps(split) if split else None
+    main_outputs = structure.outputs_over_steps(CHUNK - split)
     monitor = Monitor(scenario, structure)
     n, dt = scenario.steps, scenario.dt
     P = structure.parameters(scenario)
-    P_rep = np.tile(P, CHUNK)             # one column of P per step, column-major
-    t_all = np.arange(n + 1) * dt
+    padded = (n // CHUNK + 1) * CHUNK            # records 0..n, in whole chunks
+    t_all = np.arange(padded + CHUNK + 1) * dt
     u_all = scenario.object_true.at(t_all)
-    states = np.empty((n + 1, structure.state.size))
-    outputs = np.empty((n + 1, structure.outputs.size))
+    states = np.empty((padded + CHUNK + 1, structure.state.size))
+    outputs = np.empty((padded, structure.outputs.size))
     states[0] = structure.initial_state(scenario)
-    stop, done = None, 0
+
+    def advance(first: int) -> None:
+        """States of records first+1 … first+CHUNK; past the end, valid copies (so that the
+        padding of the last chunk stays finite)."""
+        block = slice(first, first + CHUNK)
+        if first < n:
+            states[first + 1:first + CHUNK + 1] = rollout(states[first], t_all[block], u_all[block].T, P).T
+        else:
+            states[first + 1:first + CHUNK + 1] = states[first]
+
+    def record(kernel: Kernel, block: slice) -> None:
+        outputs[block] = kernel(t_all[block], states[block].T, u_all[block].T, P).T
+
+    stop, checked = None, 0
     if progress is not None:
         progress(0.0, scenario.duration)
     start = time.perf_counter()
-    while done < n:
-        taken = min(CHUNK, n - done)
-        t = np.arange(done, done + CHUNK) * dt
-        u = scenario.object_true.at(t) if taken < CHUNK else u_all[done:done + CHUNK]
-        X, Y = rollout(states[done], t, u.T, P_rep)
-        states[done + 1:done + taken + 1] = X[:, :taken].T
-        outputs[done:done + taken] = Y[:, :taken].T
-        problem = monitor.first_problem(states[done:done + taken], outputs[done:done + taken])
-        if problem is not None:
-            index = done + problem[0]
-            last = max(index - 1, 0)
-            stop = (float(t_all[index]), f"{problem[1]}; {monitor.diagnosis(states[last], outputs[last])}")
-            done = index
-            break
-        done += taken
-        if progress is not None:
-            progress(done * dt, scenario.duration)
-    recorded = done
-    if stop is None:
-        _, outputs[n] = final(t_all[n], states[n], u_all[n], P)
-        problem = monitor.first_problem(states[n:n + 1], outputs[n:n + 1])
-        if problem is None:
-            recorded = n + 1
-        else:
-            stop = (float(t_all[n]), f"{problem[1]}; {monitor.diagnosis(states[n - 1], outputs[n - 1])}")
+    advance(0)
+    with ThreadPoolExecutor(max_workers=1) if split else nullcontext() as pool:
+        for first in range(0, padded, CHUNK):
+            pending = pool.submit(record, worker_outputs, slice(first, first + split)) if split else None
+            advance(first + CHUNK)
+            record(main_outputs, slice(first + split, first + CHUNK))
+            if pending is not None:
+                pending.result()
+            taken = min(CHUNK, n + 1 - first)
+            problem = monitor.first_problem(states[first:first + taken], outputs[first:first + taken])
+            if problem is not None:
+                index = first + problem[0]
+                last = max(index - 1, 0)
+                stop = (float(t_all[index]), f"{problem[1]}; {monitor.diagnosis(states[last], outputs[last])}")
+                checked = index
+                break
+            checked = first + taken
+            if progress is not None:
+                progress(min(checked, n) * dt, scenario.duration)
     wall = time.perf_counter() - start
     message = "completed" if stop is None else f"stopped at t = {stop[0]:.4f} s: {stop[1]}"
-    return RunResult(scenario=scenario, structure=structure, t=t_all[:recorded],
-                     states=structure.state.unpack(states[:recorded]),
-                     outputs=structure.outputs.unpack(outputs[:recorded]),
-                     schedule=u_all[:recorded], completed=stop is None, message=message,
+    return RunResult(scenario=scenario, structure=structure, t=t_all[:checked],
+                     states=structure.state.unpack(states[:checked]),
+                     outputs=structure.outputs.unpack(outputs[:checked]),
+                     schedule=u_all[:checked], completed=stop is None, message=message,
                      wall_time_s=wall, stopped_at=None if stop is None else stop[0])

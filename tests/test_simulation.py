@@ -21,34 +21,44 @@ def paper_run(paper_scenario):
     return simulate(paper_scenario.with_changes(duration=1.5))
 
 
-def test_compiled_rollout_equals_per_step_evaluation(paper_scenario):
-    """The mapaccum rollout is the compiled RK4 step applied step by step (across a chunk
-    boundary), and the step is RK4 on the compiled right-hand sides."""
+@pytest.mark.parametrize("threads", [1, 2])
+def test_compiled_rollout_equals_per_step_evaluation(paper_scenario, threads):
+    """The chunked rollout (sequential, or pipelined on two threads) is the compiled RK4 step
+    applied step by step across a chunk boundary, the step is RK4 on the compiled
+    state derivative, and each record's outputs are the compiled outputs at its state."""
     sc = paper_scenario.with_changes(duration=(CHUNK + 100) * paper_scenario.dt)
-    result = simulate(sc)
+    result = simulate(sc, threads=threads)
     structure = closed_loop_structure(sc)
     step = Kernel(structure.compiled["rk4_step"])
-    rhs = Kernel(structure.compiled["rhs_full"])
+    rhs = Kernel(structure.compiled["rhs_state"])
+    outputs = Kernel(structure.compiled["outputs"])
     P = structure.parameters(sc)
+    dt = sc.dt
     s = structure.initial_state(sc)
-    records = []
-    for k in range(sc.steps):
-        t = k * sc.dt
+    states, records = [], []
+    for k in range(sc.steps + 1):
+        t = k * dt
         u = sc.object_true.at(np.array([t]))[0]
-        s_next, y = step(s, t, u, P)
-        # RK4 by hand on the right-hand side, for the first steps
-        if k < 3:
-            k1, y_full = rhs(t, s, u, P)
-            assert np.allclose(y_full, y, rtol=0, atol=1e-12 * np.abs(y).max())
-        records.append(s)
+        states.append(s)
+        records.append(outputs(t, s, u, P))
+        if k == sc.steps:
+            break
+        s_next = step(s, t, u, P)
+        if k < 3:                       # RK4 by hand on the state derivative
+            k1 = rhs(t, s, u, P)
+            k2 = rhs(t + dt / 2, s + dt / 2 * k1, u, P)
+            k3 = rhs(t + dt / 2, s + dt / 2 * k2, u, P)
+            k4 = rhs(t + dt, s + dt * k3, u, P)
+            assert np.allclose(s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), s_next, rtol=0, atol=1e-14)
         s = s_next
-    states = np.array(records)
+    states, records = np.array(states), np.array(records)
     assert len(result.t) == sc.steps + 1
     packed = np.column_stack([result.states[b].reshape(len(result.t), -1, order="F")
-                              if result.states[b].ndim == 3 else result.states[b]
                               for b in structure.state.blocks])
-    assert np.abs(packed[:-1] - states).max() < 1e-12 * max(1.0, np.abs(states).max())
-    assert np.abs(packed[-1] - s).max() < 1e-12 * max(1.0, np.abs(s).max())
+    outputs_packed = np.column_stack([result.outputs[b].reshape(len(result.t), -1, order="F")
+                                      for b in structure.outputs.blocks])
+    assert np.abs(packed - states).max() < 1e-12 * max(1.0, np.abs(states).max())
+    assert np.abs(outputs_packed - records).max() < 1e-12 * max(1.0, np.abs(records).max())
 
 
 def test_force_loop_matches_the_constrained_dynamics(paper_run, paper_scenario):

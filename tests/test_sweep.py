@@ -1,0 +1,76 @@
+"""Batches of perturbed plants (issue 4): the batch computes what single runs compute."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import PROJECT, random_inertia
+from coopctl.inertial import Inertial, inertial_from_standard, standard_parameters
+from coopctl.scenario import load_scenario
+from coopctl.simulate import simulate
+from coopctl.sweep import METRICS, perturbed_scenarios, run_batch
+
+SHORT = {"duration": 2.5, "metrics": {"window": [1.0, 2.5]}}
+
+
+@pytest.fixture(scope="module")
+def base():
+    return load_scenario("paper", SHORT)
+
+
+def test_inertial_round_trip():
+    rng = np.random.default_rng(90)
+    for _ in range(50):
+        inertial = Inertial(float(rng.uniform(0.1, 5)), tuple(rng.uniform(-1, 1, 3)),
+                            tuple(map(tuple, random_inertia(rng))))
+        back = inertial_from_standard(standard_parameters(inertial))
+        assert np.isclose(back.mass, inertial.mass)
+        assert np.allclose(back.com, inertial.com) and np.allclose(back.inertia, inertial.inertia)
+
+
+def test_perturbation_is_deterministic_bounded_and_physical(base):
+    a = perturbed_scenarios(base, 5, 0.3, seed=3)
+    b = perturbed_scenarios(base, 5, 0.3, seed=3)
+    c = perturbed_scenarios(base, 5, 0.3, seed=4)
+    assert all(np.array_equal(x.robots[0].true_parameters, y.robots[0].true_parameters) for x, y in zip(a, b))
+    assert not np.array_equal(a[0].robots[0].true_parameters, c[0].robots[0].true_parameters)
+    names = base.robot.physical_names
+    mass = names.index("platform.m")
+    for plant in a:
+        for robot, reference in zip(plant.robots, base.robots):
+            ratio = robot.true_parameters[mass] / reference.true_parameters[mass]
+            assert 0.7 <= ratio <= 1.3
+        m_o = plant.object_true.values[0][0] / base.object_true.values[0][0]
+        assert 0.7 <= m_o <= 1.3
+    assert a[0].robots[0].true_parameters[mass] != a[0].robots[1].true_parameters[mass]
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_batch_metrics_equal_single_runs(base, threads):
+    plants = perturbed_scenarios(base, 3, 0.3, seed=5)
+    batch = run_batch(plants, threads)
+    assert batch.completed.all()
+    for i, plant in enumerate(plants):
+        res = simulate(plant)
+        e = np.linalg.norm(res.outputs["e_o"], axis=1)
+        window = (res.t >= 1.0) & (res.t <= 2.5 + 1e-12)
+        e_I = np.linalg.norm(res.outputs["lambda_I"] - res.outputs["lambda_Id"], axis=1)[res.t >= 1.0]
+        expected = {"max_e_o_window": e[window].max(), "rms_e_o_window": np.sqrt(np.mean(e[window] ** 2)),
+                    "max_e_I_after_1s": e_I.max(),
+                    "max_abs_tau_after_1s": np.abs(res.outputs["tau"][res.t >= 1.0]).max()}
+        for key in METRICS:
+            assert np.isclose(batch.metrics[key][i], expected[key], rtol=1e-10), key
+
+
+def test_command_line_sweep(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "coopctl", "sweep", "paper", "--n", "4", "--duration", "1.5",
+                             "--seed", "2", "--out", str(tmp_path)], capture_output=True, text=True, cwd=PROJECT)
+    assert result.returncode == 0, result.stderr
+    rows = (tmp_path / "sweep.csv").read_text().splitlines()
+    assert rows[0].startswith("run,completed,") and len(rows) == 5
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["runs"] == summary["completed"] == 4 and summary["seed"] == 2
+    assert (tmp_path / "sweep_histograms.png").stat().st_size > 1000
+    assert "runs/s" in result.stdout
