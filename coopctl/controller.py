@@ -75,12 +75,15 @@ class ControlLaw:
         """κ = λ_max(ℳ̂) ‖Ẑ (Lᵀ)⁺‖₂, exact (Jacobi), from the nominal model."""
         return largest_eigenvalue(nominal.inertia) * spectral_norm(nominal.internal_force_map())
 
-    def feedforward(self, kin: CoupledKinematics, nominal: CoupledDynamics | None,
+    def feedforward(self, kin: CoupledKinematics, robot_nominal: ca.SX, object_nominal: ca.SX,
                     motion: MotionControl, xddot_od: ca.SX) -> tuple[ca.SX, ca.SX]:
-        """(F, κ): the internal-force feed-forward of the κ setting, and κ (0 unless paper)."""
+        """(F, κ): the internal-force feed-forward of the κ setting, and κ (0 unless paper),
+        from the nominal model (nominal inertials, no disturbance)."""
         n_lambda = kin.W.shape[1]
         if self.kappa_setting == "off":
             return ca.SX.zeros(n_lambda), ca.SX(0)
+        nominal = CoupledDynamics(kin, [robot_nominal] * kin.m, object_nominal,
+                                  [ca.SX.zeros(5)] * kin.m)
         if self.kappa_setting == "paper":
             kappa = self.kappa(kin, nominal)
             return -kappa * xddot_od, kappa
@@ -102,12 +105,6 @@ class ControlLaw:
         """τ_i = (B¹_i)⁻¹ u_i: wheel torques τ_l, τ_r and joint torques τ_1, τ_2."""
         B1 = kin.rob.symbolic["B1"]
         return [ca.solve(B1(q), U[4 * i:4 * i + 4]) for i, q in enumerate(kin.qs)]
-
-
-def nominal_dynamics(kin: CoupledKinematics, robot_nominal: ca.SX, object_nominal: ca.SX,
-                     m: int) -> CoupledDynamics:
-    """The controller's model: nominal inertials, no disturbance."""
-    return CoupledDynamics(kin, [robot_nominal] * m, object_nominal, [ca.SX.zeros(5)] * m)
 
 
 @dataclass

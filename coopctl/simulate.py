@@ -5,16 +5,20 @@ object schedule; the controller is :mod:`coopctl.controller`'s law with the nomi
 the internal-force loop is resolved exactly at every evaluation (SPEC §5):
 ``e_I = (I + K_f)⁻¹ (λ_I⁰ + F)``, ``λ_I⁰ = Z (U_a − C* ẋ_o − G* − D)``.
 
+(λ_I⁰ is computed through the robots' equations, equal to that and cheaper: see
+:meth:`coopctl.coupled.CoupledDynamics.internal_force_of_motion`.)
+
 State ``s = [x_o, ẋ_o, q_1 … q_m, ϑ̂, x_od, ∫ rᵀK_p r]``. Because U_b cannot move the
-object (Lᵀ J_eᵀ W = J_oᵀ W = 0), the state derivative needs neither the force loop nor κ:
-an RK4 step evaluates the full right-hand side (state derivative and the recorded
-outputs: λ_I, τ, closure residual, cond J_e, …) once, at its start, and the state
-derivative alone at the three other stages. A chunk of steps is one generated function, a
-tower of unrolled loops of the compiled step (10 × 10 × 5, like CasADi's ``mapaccum`` but
-with the parameter vector passed once rather than once per step), generated to C and
-compiled; Python calls it once per chunk, checks the chunk (non-finite values, cond J_e,
-closure, headings, divergence) and stops at the first bad step with everything before it
-kept. Batches of runs map the chunk over runs on threads (:mod:`coopctl.sweep`).
+object (Lᵀ J_eᵀ W = J_oᵀ W = 0), the state derivative needs neither the force loop nor κ,
+so the RK4 step evaluates the state derivative alone, four times, and the recorded
+outputs (λ_I, τ, closure residual, cond J_e, κ, …) are a separate function of a record's
+state. A chunk of steps is one generated function, a tower of unrolled loops of the
+compiled step (10 × 10 × 5, like CasADi's ``mapaccum`` but with the parameter vector passed
+once rather than once per step); the outputs of a chunk's records follow, mostly on a
+second thread while the next chunk rolls out. Python calls both once per chunk, checks the
+chunk (non-finite values, cond J_e, closure, headings, divergence) and stops at the first
+bad step with everything before it kept. Batches of runs map the chunk over runs
+(:mod:`coopctl.sweep`).
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ from functools import cached_property, lru_cache
 import casadi as ca
 import numpy as np
 
-from coopctl.controller import ControlLaw, nominal_dynamics, tracking
+from coopctl.controller import ControlLaw, tracking
 from coopctl.coupled import (CoupledDynamics, CoupledKinematics,
                              coupled_base_parameters)
 from coopctl.compiled import CompiledFunctions, compile_functions
@@ -176,9 +180,7 @@ class ClosedLoopStructure:
             return ca.Function("rhs_state", inputs, [s_dot], names, ["s_dot"], {"cse": True})
         # Recorded outputs: the internal-force loop, κ, torques and monitors. U_b cannot move
         # the object, so none of this feeds back into the state.
-        nominal = (nominal_dynamics(kin, P["robot_nominal"], P["object_nominal"], self.m)
-                   if self.kappa != "off" else None)
-        F, kappa = self.law.feedforward(kin, nominal, motion, xddot_od)
+        F, kappa = self.law.feedforward(kin, P["robot_nominal"], P["object_nominal"], motion, xddot_od)
         lambda_0 = plant.internal_force_of_motion(xddot_o)
         e_I = ca.solve(ca.SX.eye(self.n_lambda) + P["K_f"], lambda_0 + F)
         U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], e_I, F)
@@ -258,9 +260,8 @@ class ClosedLoopStructure:
         kin = self._kinematics(x_o, xdot_o, q)
         trk = tracking(x_o, xdot_o, desired[0:4], desired[4:8], desired[8:12], P["K_o"])
         motion = self.law.motion(kin, trk, theta_hat, P["K_p"], P["gamma"])
-        nominal = (nominal_dynamics(kin, P["robot_nominal"], P["object_nominal"], self.m)
-                   if self.kappa != "off" else None)
-        F, kappa = self.law.feedforward(kin, nominal, motion, desired[8:12])
+        F, kappa = self.law.feedforward(kin, P["robot_nominal"], P["object_nominal"], motion,
+                                        desired[8:12])
         U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], lambda_I - P["lambda_Id"], F)
         U = self.law.generalized_input(kin, motion.U_a, U_b)
         return ca.Function(

@@ -4,7 +4,7 @@ A family gives the desired velocity ẋ_od(t) in closed form as a CasADi express
 acceleration (and the jerk) are its exact derivatives by AD. The position is the integral,
 x_od(t) = x_od(0) + ∫₀ᵗ ẋ_od: the paper's motion has no closed form, so the closed loop
 carries x_od in its state and integrates it with the same RK4 step (Simpson's rule on a
-function of time, error O(dt⁴)); :meth:`DesiredMotion.evaluate` integrates it by
+function of time, error O(dt⁴)); :meth:`DesiredMotion.advance` integrates it by
 Gauss–Legendre quadrature for users of the controller step API.
 
 Families (``[desired] type``) and their parameters:
