@@ -42,7 +42,7 @@ def test_kernels_match_symbolic(robot_name, paper, generated_long_arm):
     for name, (arr, inputs) in cases.items():
         symbolic = _symbolic(model.ring, arr, inputs)
         kernel = getattr(rob, name)
-        for _ in range(30):
+        for _ in range(100):
             values = {"q": random_q(rob, rng), "p": random_parameters(rob, rng),
                       **{k: rng.normal(size=len(ARGUMENTS[k]))
                          for k in ("qdot", "zeta_dot", "zeta_dot_r", "zeta_ddot_r")}}
@@ -59,6 +59,6 @@ def test_object_kernels_match_symbolic(paper):
     pose = [ring.to_sympy(p) for p in model.grasp_pose]
     names = ["x_o", "y_o", "z_o", "phi", "a_x", "a_y", "a_z", "beta_0"]
     f = sp.lambdify([sp.Symbol(n, real=True) for n in names], pose, "numpy")
-    for _ in range(50):
+    for _ in range(100):
         x_o, grasp = rng.normal(size=4), rng.normal(size=4)
         assert relative_error(paper.object.grasp_pose(x_o, grasp), np.array(f(*x_o, *grasp))) < 1e-12
