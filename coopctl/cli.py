@@ -172,7 +172,7 @@ def _sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}-sweep"
 
     def write(folder: Path) -> None:
-        (folder / "sweep.csv").write_text(sweep_table(result, args.seed, args.spread))
+        (folder / "sweep.csv").write_text(sweep_table(result))
         (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
         sweep_histograms(result.metrics, summary, folder)
 

@@ -130,6 +130,15 @@ class RobotKernels:
         return {f.name()[len(self.name) + 1:]: f for f in functions}
 
     # ---- parameters ------------------------------------------------------------------
+    @cached_property
+    def body_parameter_names(self) -> dict[str, list[str]]:
+        """Each body's parameters, ``{"platform": ["m", "mx", …], "wheel": ["m", "Iyy", "Izz"], …}``."""
+        bodies: dict[str, list[str]] = {}
+        for name in self.physical_names:
+            body, param = name.split(".", 1)
+            bodies.setdefault(body, []).append(param)
+        return bodies
+
     def physical_defaults(self) -> np.ndarray:
         """The robot file's standard parameters, in ``physical_names`` order."""
         return np.array(self.manifest["parameters"]["defaults"], dtype=float)
@@ -143,10 +152,7 @@ class RobotKernels:
         part."""
         names = self.physical_names
         values = self.physical_defaults() if base is None else np.array(base, dtype=float)
-        bodies: dict[str, list[str]] = {}
-        for name in names:
-            body, param = name.split(".", 1)
-            bodies.setdefault(body, []).append(param)
+        bodies = self.body_parameter_names
         for key, table in inertials.items():
             body = key.rsplit(".", 1)[-1]
             if body not in bodies:
@@ -157,9 +163,6 @@ class RobotKernels:
                                                                   source, key)):
                 values[names.index(f"{body}.{param}")] = value
         return values
-
-    def to_base_numpy(self, p: np.ndarray) -> np.ndarray:
-        return self.base_map @ np.asarray(p, dtype=float)
 
     def from_base(self, b: Sequence[float]) -> np.ndarray:
         """Standard parameters with the same dynamics as base parameters ``b``: each base

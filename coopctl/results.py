@@ -49,10 +49,11 @@ def _rms(values: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(values ** 2))) if values.size else None
 
 
-def summary(result: RunResult, total_time_s: float | None = None) -> dict:
+def summary(result: RunResult, arrays: dict[str, np.ndarray]) -> dict:
+    """The metrics of a run from its arrays (:func:`trajectory_arrays`); ``total_time_s`` is
+    filled in by :func:`write_results`."""
     sc = result.scenario
     t = result.t
-    arrays = trajectory_arrays(result)
     e_o = np.linalg.norm(arrays["e_o"], axis=1)
     e_I = np.linalg.norm(arrays["lambda_I"] - arrays["lambda_Id"], axis=1)
     tau = np.abs(arrays["tau"])
@@ -78,7 +79,7 @@ def summary(result: RunResult, total_time_s: float | None = None) -> dict:
         "theta_names": result.structure.theta_names,
         "theta_hat_final": arrays["theta_hat"][-1].tolist() if t.size else None,
         "wall_time_s": result.wall_time_s,
-        "total_time_s": total_time_s,
+        "total_time_s": None,
         "sim_seconds_per_wall_second": simulated / result.wall_time_s if result.wall_time_s > 0 else None,
     }
     return out
@@ -110,8 +111,8 @@ def write_results(result: RunResult, folder: Path, started: float | None = None,
     """trajectory.npz, the figures (``figures(arrays, summary, folder)``, when given) and
     summary.json into ``folder``; ``total_time_s`` counts from ``started``
     (``time.perf_counter()``) to the summary, figures included."""
-    data = summary(result)
     arrays = trajectory_arrays(result)
+    data = summary(result, arrays)
 
     def write(tmp: Path) -> None:
         np.savez_compressed(tmp / TRAJECTORY, **arrays)

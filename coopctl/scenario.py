@@ -102,17 +102,16 @@ class Section:
             raise self.error(unknown[0], "unknown key")
 
 
-def gain_matrix(section: Section, name: str, n: int, default=_REQUIRED,
-                allow_zero: bool = False) -> np.ndarray:
+def gain_matrix(section: Section, name: str, n: int, default=_REQUIRED) -> np.ndarray:
     """A gain as a scalar (× I), a list (diagonal) or an n×n matrix; symmetric positive
-    definite (semi-definite when ``allow_zero``)."""
+    definite."""
     value = section.raw(name, default)
-    shape = np.shape(value) if isinstance(value, (list, tuple, int, float)) and not isinstance(value, bool) else None
+    numeric = isinstance(value, (list, tuple, int, float)) and not isinstance(value, bool)
     try:
-        array = np.array(value, dtype=float)
+        array = np.array(value, dtype=float) if numeric else None
     except (TypeError, ValueError):
         array = None
-    if array is None or shape is None or array.ndim > 2 or not np.all(np.isfinite(array)):
+    if array is None or array.ndim > 2 or not np.all(np.isfinite(array)):
         raise section.error(name, f"expected a number, a list of {n} or a {n}×{n} matrix, got {value!r}")
     if array.ndim == 0:
         matrix = float(array) * np.eye(n)
@@ -125,9 +124,8 @@ def gain_matrix(section: Section, name: str, n: int, default=_REQUIRED,
                                   f"or a {n}×{n} matrix")
     if np.abs(matrix - matrix.T).max() > 1e-12 * max(1.0, np.abs(matrix).max()):
         raise section.error(name, "gain matrix must be symmetric")
-    smallest = np.linalg.eigvalsh(matrix).min()
-    if smallest < 0 or (smallest == 0 and not allow_zero):
-        raise section.error(name, "gain must be positive definite" + (" or zero" if allow_zero else ""))
+    if np.linalg.eigvalsh(matrix).min() <= 0:
+        raise section.error(name, "gain must be positive definite")
     return matrix
 
 

@@ -186,9 +186,10 @@ class ClosedLoopStructure:
         U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], e_I, F)
         U = self.law.generalized_input(kin, motion.U_a, U_b)
         k = self.rob.symbolic
-        closure = [ca.vertcat(k["fk"](q)[:3] - k["grasp_pose"](s["x_o"], g)[:3],
-                              _angle_difference(k["fk"](q)[3], k["grasp_pose"](s["x_o"], g)[3]))
-                   for q, g in zip(kin.qs, self.grasps)]
+        closure = []
+        for q, g in zip(kin.qs, self.grasps):
+            gripper, grasp = k["fk"](q), k["grasp_pose"](s["x_o"], g)
+            closure.append(ca.vertcat(gripper[:3] - grasp[:3], _angle_difference(gripper[3], grasp[3])))
         y = self.outputs.join({
             "xdot_od": xdot_od, "xddot_od": xddot_od, "xddot_o": xddot_o,
             "zeta_dot": ca.horzcat(*kin.zeta_dot), "lambda_I": P["lambda_Id"] + e_I,
@@ -302,7 +303,6 @@ class RunResult:
     completed: bool
     message: str
     wall_time_s: float
-    stopped_at: float | None = None
 
 
 class Monitor:
@@ -429,4 +429,4 @@ def simulate(scenario: Scenario, progress: Callable[[float, float], None] | None
                      states=structure.state.unpack(states[:checked]),
                      outputs=structure.outputs.unpack(outputs[:checked]),
                      schedule=u_all[:checked], completed=stop is None, message=message,
-                     wall_time_s=wall, stopped_at=None if stop is None else stop[0])
+                     wall_time_s=wall)

@@ -32,11 +32,7 @@ def _perturb_robot(scenario: Scenario, parameters: np.ndarray, rng: np.random.Ge
     rob = scenario.robot
     values = dict(zip(rob.physical_names, parameters))
     out = parameters.copy()
-    bodies: dict[str, list[str]] = {}
-    for name in rob.physical_names:
-        body, param = name.split(".", 1)
-        bodies.setdefault(body, []).append(param)
-    for body, params in bodies.items():
+    for body, params in rob.body_parameter_names.items():
         inertial = inertial_from_standard({p: values[f"{body}.{p}"] for p in params})
         k_mass, k_com, k_inertia = 1 + rng.uniform(-spread, spread, 3)
         scaled = type(inertial)(mass=inertial.mass * k_mass,
@@ -164,7 +160,7 @@ def run_batch(scenarios: list[Scenario], threads: int = 2) -> BatchResult:
                        messages=[m for p in parts for m in p[2]], wall_time_s=wall, threads=threads)
 
 
-def sweep_table(result: BatchResult, seed: int, spread: float) -> str:
+def sweep_table(result: BatchResult) -> str:
     """CSV: one row per run."""
     lines = ["run,completed," + ",".join(METRICS) + ",message"]
     for i, ok in enumerate(result.completed):

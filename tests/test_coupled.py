@@ -96,3 +96,25 @@ def test_coupled_base_set_is_minimal(coupled):
         # SPEC §4: about 21 for the paper's case; 8 of the 10 bias combinations identifiable
         assert 19 <= len(base.kept) <= 23
         assert sum(1 for n in base.names if n.startswith("d_")) == 8
+
+
+def test_internal_force_through_the_robots_equations_equals_spec_11(coupled):
+    """The runtime's λ_I⁰ = −(WᵀW)⁻¹Wᵀ J_e⁻ᵀ (Mζ̈ + Cζ̇ + G + D) equals SPEC's (11),
+    Z(U_a − C*ẋ_o − G* − D), for any U_a = (Lᵀ)⁺ f; and Z(Lᵀ)⁺ equals its cheaper form."""
+    rob, grasps, f = coupled
+    m = len(grasps)
+    x_o, xdot_o, force = (ca.SX.sym(n, 4) for n in ("x_o", "xd", "f"))
+    q, p, p_o, d = ca.SX.sym("q", 5 * m), ca.SX.sym("p", 33), ca.SX.sym("p_o", 2), ca.SX.sym("d", 5 * m)
+    kin = CoupledKinematics(rob, tuple(grasps), x_o, xdot_o, tuple(q[5 * i:5 * i + 5] for i in range(m)))
+    dyn = CoupledDynamics(kin, [p] * m, p_o, [d[5 * i:5 * i + 5] for i in range(m)])
+    U_a = ca.mtimes(kin.LT_pinv, force)
+    both = ca.Function("both", [x_o, xdot_o, q, p, p_o, d, force],
+                       [dyn.internal_force(U_a), dyn.internal_force_of_motion(dyn.object_acceleration(force)),
+                        ca.mtimes(dyn.Z, kin.LT_pinv), dyn.internal_force_map()])
+    rng = np.random.default_rng(73)
+    for _ in range(100):
+        x, xd, qs = _sample(rob, grasps, rng)
+        spec, fast, map_spec, map_fast = both(x, xd, qs, random_parameters(rob, rng), rng.uniform(0.1, 5, 2),
+                                              rng.normal(size=5 * m), rng.normal(size=4))
+        assert relative_error(np.array(fast), np.array(spec)) < 1e-9
+        assert relative_error(np.array(map_fast), np.array(map_spec)) < 1e-9
