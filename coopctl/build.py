@@ -17,7 +17,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from coopctl.errors import CoopctlError
+from coopctl.errors import CoopctlError, notice
 
 COMPILER = os.environ.get("CC", "gcc")
 # -fno-semantic-interposition lets gcc inline CasADi's small helpers (casadi_sq, …) inside
@@ -55,12 +55,33 @@ def library_path(source: Path, flags: tuple[str, ...], build_dir: Path | None = 
     return (build_dir or source.parent) / f"{source.stem}.{digest.hexdigest()[:16]}.so"
 
 
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _digest_file(library: Path) -> Path:
+    """The file beside a library that records the hash of the library as it was built."""
+    return library.with_name(library.name + ".sha256")
+
+
+def _verified(library: Path) -> bool:
+    """A cached library is used only when its bytes hash to what its build recorded."""
+    record = _digest_file(library)
+    try:
+        return library.exists() and record.read_text().strip() == _sha256(library)
+    except OSError:
+        return False
+
+
 def compile_library(source: Path, flags: tuple[str, ...] = KERNEL_FLAGS,
                     build_dir: Path | None = None) -> Path:
-    """Build ``source`` into its shared library unless that library exists already."""
+    """Build ``source`` into its shared library unless that library exists already and
+    hashes to what its build recorded; a library that does not is rebuilt, with a notice."""
     target = library_path(source, flags, build_dir)
-    if target.exists():
+    if _verified(target):
         return target
+    if target.exists():
+        notice(f"{target} has no recorded hash or does not match it; rebuilding it")
     if shutil.which(COMPILER) is None:
         raise BuildError(f"C compiler {COMPILER!r} not found: install gcc (or set CC) "
                          f"to build {source}")
@@ -73,11 +94,32 @@ def compile_library(source: Path, flags: tuple[str, ...] = KERNEL_FLAGS,
         if result.returncode != 0:
             raise BuildError(f"{COMPILER} failed on {source}:\n{result.stderr.strip()[:2000]}")
         os.chmod(partial, 0o755)
+        write_atomically(_digest_file(target), _sha256(Path(partial)).encode() + b"\n")
         os.replace(partial, target)
     finally:
         if os.path.exists(partial):
             os.unlink(partial)
     return target
+
+
+def load_functions(source: Path, names: Sequence[str], flags: tuple[str, ...] = KERNEL_FLAGS,
+                   build_dir: Path | None = None) -> tuple[dict[str, ca.Function], Path]:
+    """The functions ``names`` of the (verified, built if needed) library of ``source``,
+    as ``casadi.external`` functions. A library that fails to load is rebuilt once; if the
+    rebuilt one fails too, the error names the file to delete."""
+    for attempt in range(2):
+        library = compile_library(source, flags, build_dir)
+        try:
+            return {name: ca.external(name, str(library)) for name in names}, library
+        except RuntimeError as error:
+            if attempt:
+                raise BuildError(f"cannot load the compiled library {library} "
+                                 f"({str(error).splitlines()[-1][:200]}); delete it and "
+                                 f"{_digest_file(library).name} and try again") from None
+            notice(f"{library} fails to load; rebuilding it")
+            library.unlink(missing_ok=True)          # ours: named by the hash of its source
+            _digest_file(library).unlink(missing_ok=True)
+    raise AssertionError("unreachable")
 
 
 def compiler_version() -> str:

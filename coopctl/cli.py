@@ -1,8 +1,14 @@
-"""``coopctl``: run, compare and plot scenarios, describe models (see the README)."""
+"""``coopctl``: run, compare, sweep and plot scenarios, describe models (see the README).
+
+Exit status: 0 done, 2 bad input (a file, a key or an option, named in the message),
+3 a run that stopped (singular, diverging; its results up to the stop are written),
+130 interrupted by Ctrl-C (what was computed is written).
+"""
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -13,70 +19,86 @@ from coopctl.errors import CoopctlError
 from coopctl.manifest import PROJECT_DIR
 
 RESULTS_DIR = PROJECT_DIR / "results"
-EXIT_INPUT, EXIT_STOPPED = 2, 3
+EXIT_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 2, 3, 130
 
 
-class ProgressBar:
-    """A bar on stderr for runs that take longer than a second (shown from the first
-    chunk whose projected total exceeds one second)."""
+class Progress:
+    """A progress bar (tqdm) on stderr with the simulated time and an ETA, shown only for
+    runs that last longer than a second."""
 
-    def __init__(self, label: str, width: int = 30):
-        self.label, self.width = label, width
-        self.start = time.perf_counter()
-        self.shown = False
+    def __init__(self, label: str):
+        self.label = label
+        self.bar = None
 
     def __call__(self, done: float, total: float) -> None:
-        if done == 0:                       # the rollout starts: time it alone
-            self.start = time.perf_counter()
-            return
-        elapsed = time.perf_counter() - self.start
-        if not self.shown and (done <= 0 or elapsed / done * total < 1.0):
-            return
-        self.shown = True
-        fraction = min(1.0, done / total)
-        bar = "#" * int(round(fraction * self.width))
-        sys.stderr.write(f"\r{self.label} [{bar:<{self.width}}] {done:6.2f}/{total:g} s sim, "
-                         f"{elapsed:5.1f} s")
-        sys.stderr.flush()
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=self.label, unit="s", delay=1.0, file=sys.stderr,
+                            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} s "
+                                       "simulated [{elapsed}<{remaining}]")
+        self.bar.update(done - self.bar.n)
 
     def close(self) -> None:
-        if self.shown:
-            sys.stderr.write("\n")
+        if self.bar is not None:
+            self.bar.close()
 
 
-def _overrides(args: argparse.Namespace, adaptive: bool | None = None) -> dict:
+def _overrides(args: argparse.Namespace, adaptive: bool | None = None) -> tuple[dict, dict]:
+    """The scenario values the options set (nested like the file) and, by dotted key, the
+    option each came from."""
     out: dict = {}
+    origins: dict[str, str] = {}
+
+    def put(key: str, value, option: str) -> None:
+        *path, last = key.split(".")
+        table = out
+        for part in path:
+            table = table.setdefault(part, {})
+        table[last] = value
+        origins[key] = option
+
     if getattr(args, "duration", None) is not None:
-        out["duration"] = args.duration
+        put("duration", args.duration, "--duration")
     if getattr(args, "dt", None) is not None:
-        out["dt"] = args.dt
-    controller: dict = {}
+        put("dt", args.dt, "--dt")
+    if getattr(args, "window", None) is not None:
+        put("metrics.window", list(args.window), "--window")
     if adaptive is not None:
-        controller["adaptive"] = adaptive
+        out.setdefault("controller", {})["adaptive"] = adaptive
     elif getattr(args, "no_adapt", False):
-        controller["adaptive"] = False
+        put("controller.adaptive", False, "--no-adapt")
     if getattr(args, "gamma", None) is not None:
-        controller["Gamma"] = args.gamma
+        put("controller.Gamma", args.gamma, "--gamma")
     if getattr(args, "kappa", None) is not None:
-        controller["kappa"] = args.kappa
-    if controller:
-        out["controller"] = controller
-    return out
+        put("controller.kappa", args.kappa, "--kappa")
+    return out, origins
 
 
-def _default_out(scenario, suffix: str = "") -> Path:
-    return RESULTS_DIR / f"{scenario.name}{suffix}"
+def _load(args: argparse.Namespace, adaptive: bool | None = None):
+    from coopctl.scenario import load_scenario
+
+    overrides, origins = _overrides(args, adaptive)
+    return load_scenario(args.scenario, overrides, origins)
 
 
-def _run_one(scenario, out: Path, started: float) -> tuple[dict, object]:
+def _folder(path: Path, kind: str, from_option: bool):
+    from coopctl.output_folder import OutputFolder
+
+    return OutputFolder(path, kind, "--out" if from_option else None)
+
+
+def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop) -> tuple[dict, object]:
     from coopctl.plots import run_figures
     from coopctl.results import write_results
     from coopctl.simulate import simulate
 
-    bar = ProgressBar(f"{scenario.name}{'' if scenario.adaptive else ' (non-adaptive)'}")
-    result = simulate(scenario, progress=bar)
-    bar.close()
-    return write_results(result, out, started, figures=run_figures), result
+    bar = Progress(f"{scenario.name}{'' if scenario.adaptive else ' (non-adaptive)'}")
+    try:
+        result = simulate(scenario, progress=bar, record_every=args.record_every, stop=stop)
+    finally:
+        bar.close()
+    return write_results(result, folder, started, figures=run_figures), result
 
 
 def _print_summary(data: dict, out: Path) -> None:
@@ -97,86 +119,106 @@ def _print_summary(data: dict, out: Path) -> None:
             ("whole command [s]", data["total_time_s"])]
     for label, value in rows:
         print(f"  {label:<34} {fmt(value)}")
-    tau = np.array(data["max_abs_tau_after_1s"] or data["max_abs_tau"] or [])
+    settled = data["max_abs_tau_after_1s"] is not None
+    tau = np.array(data["max_abs_tau_after_1s"] if settled else data["max_abs_tau"] or [])
+    when = "after 1 s" if settled else "(whole run)"
     for i, row in enumerate(tau):
-        print(f"  max |τ| robot {i + 1} after 1 s [N m]      " + "  ".join(f"{v:8.3g}" for v in row))
+        print(f"  {f'max |τ| robot {i + 1} {when} [N m]':<34} " + "  ".join(f"{v:8.3g}" for v in row))
+    if data["record_every"] > 1:
+        print(f"  kept every {data['record_every']}th of {data['steps']} steps ({data['records']} records)")
     print(f"  results in {out}")
 
 
+def _exit_status(summaries: list[dict]) -> int:
+    if any(d["interrupted"] for d in summaries):
+        return EXIT_INTERRUPTED
+    return EXIT_STOPPED if any(not d["completed"] for d in summaries) else 0
+
+
 def _run(args: argparse.Namespace) -> int:
-    from coopctl.scenario import load_scenario
+    from coopctl.rollout import sigint_stops
 
     started = time.perf_counter()
-    scenario = load_scenario(args.scenario, _overrides(args))
-    out = Path(args.out) if args.out else _default_out(scenario, "" if scenario.adaptive else "-noadapt")
-    data, _ = _run_one(scenario, out, started)
-    _print_summary(data, out)
+    scenario = _load(args)
+    out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}{'' if scenario.adaptive else '-noadapt'}"
+    folder = _folder(out, "run", bool(args.out))
+    with sigint_stops() as stop:
+        data, _ = _run_one(scenario, folder, started, args, stop)
+    _print_summary(data, folder.path)
     if not data["completed"]:
-        print(f"error: {data['message']}; partial results in {out}", file=sys.stderr)
-        return EXIT_STOPPED
-    return 0
+        print(f"error: {data['message']}; partial results in {folder.path}", file=sys.stderr)
+    return _exit_status([data])
 
 
 def _compare(args: argparse.Namespace) -> int:
     from coopctl.plots import comparison_figures
-    from coopctl.results import read_results, write_directory
-    from coopctl.scenario import load_scenario
+    from coopctl.results import read_results
+    from coopctl.rollout import sigint_stops
 
     started = time.perf_counter()
+    root = Path(args.out) if args.out else RESULTS_DIR
+    scenarios = {adaptive: _load(args, adaptive) for adaptive in (True, False)}
+    name = scenarios[True].name
+    folders = {adaptive: _folder(root / f"{name}{'' if adaptive else '-noadapt'}", "run", bool(args.out))
+               for adaptive in (True, False)}
+    compare_folder = _folder(root / f"{name}-compare", "compare", bool(args.out))
     runs = {}
-    for adaptive in (True, False):
-        scenario = load_scenario(args.scenario, _overrides(args, adaptive))
-        root = Path(args.out) if args.out else RESULTS_DIR
-        out = root / f"{scenario.name}{'' if adaptive else '-noadapt'}"
-        data, _ = _run_one(scenario, out, started)
-        _print_summary(data, out)
-        runs[adaptive] = (data, out)
-    (a, a_dir), (b, b_dir) = runs[True], runs[False]
+    with sigint_stops() as stop:
+        for adaptive in (True, False):
+            if stop.is_set():
+                break
+            data, _ = _run_one(scenarios[adaptive], folders[adaptive], started, args, stop)
+            _print_summary(data, folders[adaptive].path)
+            runs[adaptive] = data
+    if len(runs) < 2:
+        return _exit_status(list(runs.values()))
+    a, b = runs[True], runs[False]
     ratio = {key: (a[key] / b[key] if a[key] is not None and b[key] else None)
              for key in ("max_e_o_last_half", "rms_e_o_last_half", "max_e_o_window", "rms_e_o_window",
                          "max_e_I_after_1s")}
-    comparison = {"scenario": a["scenario"], "adaptive": str(a_dir), "non_adaptive": str(b_dir),
+    comparison = {"scenario": name,
+                  "adaptive": os.path.relpath(folders[True].path, compare_folder.path),
+                  "non_adaptive": os.path.relpath(folders[False].path, compare_folder.path),
                   "ratio_adaptive_to_non_adaptive": ratio,
                   "adaptive_summary": a, "non_adaptive_summary": b}
-    compare_dir = (Path(args.out) if args.out else RESULTS_DIR) / f"{a['scenario']}-compare"
 
     def write(folder: Path) -> None:
         (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
-        comparison_figures(read_results(a_dir)[0], read_results(b_dir)[0], a["scenario"], folder)
+        comparison_figures(read_results(folders[True].path)[0], read_results(folders[False].path)[0],
+                           name, folder)
 
-    write_directory(compare_dir, write)
+    compare_folder.write(write)
     w0, w1 = a["window_s"]
-    print(f"{a['scenario']}: adaptive / non-adaptive over [{w0:g}, {w1:g}] s: "
-          f"RMS ‖e_o‖ {a['rms_e_o_window']:.4g} / {b['rms_e_o_window']:.4g} = "
-          f"{ratio['rms_e_o_window']:.3f}, max ‖e_o‖ {a['max_e_o_window']:.4g} / "
-          f"{b['max_e_o_window']:.4g} = {ratio['max_e_o_window']:.3f}; figures in {compare_dir}")
-    stopped = [d for d, _ in runs.values() if not d["completed"]]
-    return EXIT_STOPPED if stopped else 0
+
+    def fmt(v):
+        return "—" if v is None else f"{v:.4g}"
+    print(f"{name}: adaptive / non-adaptive over [{w0:g}, {w1:g}] s: "
+          f"RMS ‖e_o‖ {fmt(a['rms_e_o_window'])} / {fmt(b['rms_e_o_window'])} = "
+          f"{fmt(ratio['rms_e_o_window'])}, max ‖e_o‖ {fmt(a['max_e_o_window'])} / "
+          f"{fmt(b['max_e_o_window'])} = {fmt(ratio['max_e_o_window'])}; figures in {compare_folder.path}")
+    return _exit_status([a, b])
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from coopctl.errors import InputError
     from coopctl.plots import sweep_histograms
-    from coopctl.results import write_directory
-    from coopctl.scenario import load_scenario
+    from coopctl.rollout import sigint_stops
     from coopctl.sweep import METRICS, perturbed_scenarios, run_batch, sweep_summary, sweep_table
 
-    if args.n < 1:
-        raise InputError(None, "--n", f"needs at least one run, got {args.n}")
-    if not 0 <= args.spread < 1:
-        raise InputError(None, "--spread", f"expected 0 ≤ spread < 1, got {args.spread}")
-    scenario = load_scenario(args.scenario, _overrides(args))
-    plants = perturbed_scenarios(scenario, args.n, args.spread, args.seed)
-    result = run_batch(plants, args.threads)
-    summary = sweep_summary(result, scenario, args.seed, args.spread)
+    scenario = _load(args)
     out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}-sweep"
+    folder = _folder(out, "sweep", bool(args.out))
+    plants = perturbed_scenarios(scenario, args.n, args.spread, args.seed)
+    with sigint_stops() as stop:
+        result = run_batch(plants, args.threads, stop)
+    summary = sweep_summary(result, scenario, args.seed, args.spread)
+    summary["interrupted"] = stop.is_set()
 
-    def write(folder: Path) -> None:
-        (folder / "sweep.csv").write_text(sweep_table(result))
-        (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        sweep_histograms(result.metrics, summary, folder)
+    def write(tmp: Path) -> None:
+        (tmp / "sweep.csv").write_text(sweep_table(result))
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        sweep_histograms(result.metrics, summary, tmp)
 
-    write_directory(out, write)
+    folder.write(write)
     print(f"{scenario.name}: {summary['completed']}/{summary['runs']} runs completed, true parameters "
           f"±{100 * args.spread:.0f} %, {result.runs_per_second:.1f} runs/s on {args.threads} threads")
     print(f"  {'metric':<24} {'min':>9} {'median':>9} {'p95':>9} {'max':>9}")
@@ -184,27 +226,38 @@ def _sweep(args: argparse.Namespace) -> int:
         st = summary["metrics"][key]
         if st:
             print(f"  {key:<24} {st['min']:9.4g} {st['median']:9.4g} {st['p95']:9.4g} {st['max']:9.4g}")
-    print(f"  results in {out}")
+    print(f"  results in {folder.path}")
+    if stop.is_set():
+        return EXIT_INTERRUPTED
     return 0 if summary["completed"] == summary["runs"] else EXIT_STOPPED
 
 
 def _plot(args: argparse.Namespace) -> int:
     from coopctl.errors import InputError
+    from coopctl.output_folder import OutputFolder, is_results_folder
     from coopctl.plots import comparison_figures, run_figures
-    from coopctl.results import SUMMARY, TRAJECTORY, read_results
+    from coopctl.results import read_results
 
     folder = Path(args.results)
-    if (folder / "comparison.json").exists():
-        comparison = json.loads((folder / "comparison.json").read_text())
-        written = comparison_figures(read_results(Path(comparison["adaptive"]))[0],
-                                     read_results(Path(comparison["non_adaptive"]))[0],
-                                     comparison["scenario"], folder)
+    if not folder.is_dir():
+        raise InputError(folder, None, "not a results folder: no such folder")
+    if not is_results_folder(folder, ("run", "compare")):
+        raise InputError(folder, None, "not a results folder written by `coopctl run` or "
+                                       "`coopctl compare`")
+    if is_results_folder(folder, ("compare",)):
+        path = folder / "comparison.json"
+        try:
+            comparison = json.loads(path.read_text())
+            runs = [folder / comparison[key] for key in ("adaptive", "non_adaptive")]
+            name = str(comparison["scenario"])
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            raise InputError(path, None, f"unreadable comparison ({error})") from None
+        arrays = [read_results(run)[0] for run in runs]
+        written = OutputFolder(folder, "compare", None).update(
+            lambda tmp: comparison_figures(arrays[0], arrays[1], name, tmp))
     else:
-        for name in (TRAJECTORY, SUMMARY):
-            if not (folder / name).exists():
-                raise InputError(folder, None, f"not a results directory: no {name}")
         arrays, data = read_results(folder)
-        written = run_figures(arrays, data, folder)
+        written = OutputFolder(folder, "run", None).update(lambda tmp: run_figures(arrays, data, tmp))
     for path in written:
         print(path)
     return 0
@@ -240,39 +293,71 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _number(kind: type, minimum: float | None = None, strict: bool = False, below: float | None = None):
+    """An argparse type: a finite number of ``kind`` above ``minimum`` (and below ``below``)."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, "
+                                             f"got {text!r}") from None
+        if not np.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+        if minimum is not None and (value <= minimum if strict else value < minimum):
+            raise argparse.ArgumentTypeError(f"must be {'>' if strict else '≥'} {minimum:g}, got {text}")
+        if below is not None and value >= below:
+            raise argparse.ArgumentTypeError(f"must be < {below:g}, got {text}")
+        return value
+    return parse
+
+
 def _scenario_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="a name under coopctl/scenarios/ or a path to a TOML file")
-    parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
-    parser.add_argument("--dt", type=float, help="RK4 step [s] (default: the scenario's)")
-    parser.add_argument("--gamma", type=float, help="adaptation gain Γ (× I on the coupled base set)")
+    parser.add_argument("--duration", type=_number(float, 0.0, strict=True),
+                        help="simulated seconds (default: the scenario's)")
+    parser.add_argument("--dt", type=_number(float, 0.0, strict=True),
+                        help="RK4 step [s] (default: the scenario's)")
+    parser.add_argument("--window", type=_number(float, 0.0), nargs=2, metavar=("START", "END"),
+                        help="window of the max/RMS ‖e_o‖ metrics [s] (default: the scenario's)")
+    parser.add_argument("--gamma", type=_number(float, 0.0),
+                        help="adaptation gain Γ (× I on the coupled base set)")
     parser.add_argument("--kappa", choices=("paper", "off", "model"), help="internal-force feed-forward")
-    parser.add_argument("--out", help="output directory")
+    parser.add_argument("--out", help="output folder (new, empty, or written by coopctl before)")
+
+
+def _record_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--record-every", type=_number(int, 1), default=1, metavar="N",
+                        help="keep every N-th step in trajectory.npz (default 1; metrics count every step)")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="coopctl", description=__doc__)
+    parser = argparse.ArgumentParser(prog="coopctl", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="simulate a scenario, write results and figures")
     _scenario_options(run)
+    _record_option(run)
     run.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
     run.set_defaults(run=_run)
     compare = commands.add_parser("compare", help="adaptive vs non-adaptive on the same plant")
     _scenario_options(compare)
+    _record_option(compare)
     compare.set_defaults(run=_compare)
     sweep = commands.add_parser("sweep", help="many runs with randomly perturbed true parameters")
     _scenario_options(sweep)
-    sweep.add_argument("--n", type=int, default=256, help="number of runs (default 256)")
-    sweep.add_argument("--spread", type=float, default=0.3, help="relative perturbation (default 0.3)")
-    sweep.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    sweep.add_argument("--threads", type=int, default=2, help="threads (default 2)")
+    sweep.add_argument("--n", type=_number(int, 1), default=256, help="number of runs (default 256)")
+    sweep.add_argument("--spread", type=_number(float, 0.0, below=1.0), default=0.3,
+                       help="relative perturbation, 0 ≤ S < 1 (default 0.3)")
+    sweep.add_argument("--seed", type=_number(int, 0), default=0, help="random seed ≥ 0 (default 0)")
+    sweep.add_argument("--threads", type=_number(int, 1), default=2, help="threads (default 2)")
     sweep.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
     sweep.set_defaults(run=_sweep)
-    plot = commands.add_parser("plot", help="redraw the figures of a results directory")
-    plot.add_argument("results", help="a results directory (of run or of compare)")
+    plot = commands.add_parser("plot", help="redraw the figures of a results folder")
+    plot.add_argument("results", help="a results folder (of run or of compare)")
     plot.set_defaults(run=_plot)
     info = commands.add_parser("info", help="describe a generated robot model")
     info.add_argument("robot", nargs="?", default="paper",
-                      help="a model name under generated/ or a model directory (default paper)")
+                      help="a model name under generated/ or a model folder (default paper)")
     info.set_defaults(run=_info)
     args = parser.parse_args(argv)
     try:
@@ -280,6 +365,9 @@ def main(argv: list[str] | None = None) -> int:
     except CoopctlError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("error: interrupted; nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

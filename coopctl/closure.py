@@ -6,6 +6,7 @@ closure residual of a set of robot configurations.
 """
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 
 import casadi as ca
@@ -34,16 +35,18 @@ def closure_residual(rob: RobotKernels, qs: Sequence[np.ndarray], x_o: np.ndarra
 
 
 _FK_JACOBIANS: dict[int, Kernel] = {}
+_FK_LOCK = threading.Lock()
 
 
 def _fk_jacobian(rob: RobotKernels) -> Kernel:
-    """∂fk/∂q (4×5) from the symbolic fk."""
-    if id(rob) not in _FK_JACOBIANS:
-        q = ca.SX.sym("q", 5)
-        _FK_JACOBIANS[id(rob)] = Kernel(ca.Function(
-            f"{rob.name}_fk_jacobian", [q], [ca.densify(ca.jacobian(rob.symbolic["fk"](q), q))],
-            ["q"], ["J"]))
-    return _FK_JACOBIANS[id(rob)]
+    """∂fk/∂q (4×5) from the symbolic fk (built once per robot model)."""
+    with _FK_LOCK:
+        if id(rob) not in _FK_JACOBIANS:
+            q = ca.SX.sym("q", 5)
+            _FK_JACOBIANS[id(rob)] = Kernel(ca.Function(
+                f"{rob.name}_fk_jacobian", [q], [ca.densify(ca.jacobian(rob.symbolic["fk"](q), q))],
+                ["q"], ["J"]))
+        return _FK_JACOBIANS[id(rob)]
 
 
 def grasp_configuration(rob: RobotKernels, target: np.ndarray, heading: float,

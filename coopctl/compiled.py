@@ -15,7 +15,8 @@ from pathlib import Path
 
 import casadi as ca
 
-from coopctl.build import compile_library, generate_c, write_atomically
+from coopctl.build import generate_c, load_functions, write_atomically
+from coopctl.errors import notice
 from coopctl.manifest import PROJECT_DIR
 
 CACHE_DIR = Path(os.environ.get("COOPCTL_CACHE", PROJECT_DIR / "build"))
@@ -39,8 +40,9 @@ def compile_functions(stem: str, functions: Sequence[ca.Function],
     folder = CACHE_DIR / f"{stem}-{digest}"
     folder.mkdir(parents=True, exist_ok=True)
     source = folder / f"{stem}.c"
-    if not source.exists():
+    if not source.exists() or source.read_bytes() != source_text:
+        if source.exists():
+            notice(f"{source} differs from the code it is named by; rewriting it")
         write_atomically(source, source_text)
-    library = compile_library(source, flags)
-    return CompiledFunctions({f.name(): ca.external(f.name(), str(library)) for f in functions},
-                             library)
+    compiled, library = load_functions(source, [f.name() for f in functions], flags)
+    return CompiledFunctions(compiled, library)

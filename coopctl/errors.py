@@ -5,6 +5,7 @@ so that the command-line tools can print it as it is and exit non-zero.
 """
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 
@@ -34,3 +35,9 @@ class SimulationError(CoopctlError):
         self.time = time
         self.cause = cause
         super().__init__(f"run stopped at t = {time:.4f} s: {cause}")
+
+
+def notice(message: str) -> None:
+    """A one-line message to the user on stderr that does not stop anything (a cache
+    artifact rebuilt, a value changed on export)."""
+    print(f"coopctl: {message}", file=sys.stderr)

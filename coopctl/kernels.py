@@ -11,6 +11,7 @@ copy-out (about a microsecond) instead of the ≈ 15 µs + 9 µs per argument of
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
@@ -18,7 +19,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from coopctl.build import compile_library
+from coopctl.build import load_functions
 from coopctl.errors import InputError
 from coopctl.inertial import body_parameters, parse_inertial
 from coopctl.manifest import PROJECT_DIR, load_manifest, resolve_robot_file
@@ -35,35 +36,49 @@ def model_folders() -> list[Path]:
 
 class Kernel:
     """A compiled function with numpy inputs and outputs, called without casadi's
-    per-call overhead. ``kernel.function`` is the ``casadi.Function`` itself."""
+    per-call overhead. ``kernel.function`` is the ``casadi.Function`` itself.
+
+    Each thread calling a kernel gets its own input and output buffers (created on its
+    first call), so one kernel may be shared by threads: the function is the immutable
+    model, the buffers the per-thread data."""
 
     def __init__(self, function: ca.Function):
         self.function = function
         self.name = function.name()
-        self._buffer, self._evaluate = function.buffer()
-        self._inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
-        self._outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._sizes_in = [function.nnz_in(i) for i in range(function.n_in())]
         self._shapes = [function.size_out(i) for i in range(function.n_out())]
         sparse = [function.name_out(i) for i, (r, c) in enumerate(self._shapes)
                   if function.nnz_out(i) != r * c]
         if sparse:
             raise ValueError(f"{self.name}: outputs {sparse} are sparse; densify them")
-        for i, array in enumerate(self._inputs):
-            self._buffer.set_arg(i, memoryview(array))
-        for i, array in enumerate(self._outputs):
-            self._buffer.set_res(i, memoryview(array))
+        self._local = threading.local()
+
+    def _buffers(self) -> tuple[list[np.ndarray], list[np.ndarray], object]:
+        """This thread's (inputs, outputs, evaluate), bound once."""
+        bound = getattr(self._local, "bound", None)
+        if bound is None:
+            buffer, evaluate = self.function.buffer()
+            inputs = [np.zeros(n) for n in self._sizes_in]
+            outputs = [np.zeros(r * c) for r, c in self._shapes]
+            for i, array in enumerate(inputs):
+                buffer.set_arg(i, memoryview(array))
+            for i, array in enumerate(outputs):
+                buffer.set_res(i, memoryview(array))
+            bound = self._local.bound = (inputs, outputs, evaluate, buffer)
+        return bound[:3]
 
     def __call__(self, *args: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
         results = tuple(out.copy() for out in self.views(*args))
         return results[0] if len(results) == 1 else results
 
     def views(self, *args: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The outputs as views of the kernel's own buffers, without a copy: valid until the
-        next call (for large outputs consumed at once)."""
-        if len(args) != len(self._inputs):
-            raise TypeError(f"{self.name} takes {len(self._inputs)} arguments "
+        """The outputs as views of this thread's buffers, without a copy: valid until this
+        thread's next call (for large outputs consumed at once)."""
+        inputs, outputs, evaluate = self._buffers()
+        if len(args) != len(inputs):
+            raise TypeError(f"{self.name} takes {len(inputs)} arguments "
                             f"({', '.join(self.function.name_in())}), got {len(args)}")
-        for i, (target, value) in enumerate(zip(self._inputs, args)):
+        for i, (target, value) in enumerate(zip(inputs, args)):
             if isinstance(value, np.ndarray) and value.ndim > 1:
                 value = value.ravel(order="F")     # CasADi matrices are column-major
             try:
@@ -71,9 +86,9 @@ class Kernel:
             except ValueError:
                 raise ValueError(f"{self.name}: argument {self.function.name_in(i)} must have "
                                  f"{target.size} entries, got shape {np.shape(value)}") from None
-        self._evaluate()
+        evaluate()
         return tuple(out.reshape(shape, order="F") if shape[1] > 1 else out
-                     for out, shape in zip(self._outputs, self._shapes))
+                     for out, shape in zip(outputs, self._shapes))
 
     def __repr__(self) -> str:
         signature = ", ".join(self.function.name_in())
@@ -112,11 +127,9 @@ class RobotKernels:
         self.base_definitions: dict[str, str] = dict(self.manifest["base_parameters"]["definitions"])
         self.base_map = np.array(self.manifest["base_parameters"]["map"])
         self._base_kept = list(self.manifest["base_parameters"]["kept"])
-        library = compile_library(directory / self.manifest["library"]["source"],
-                                  tuple(self.manifest["library"]["flags"]))
-        self.library = library
-        self.functions = {name: ca.external(name, str(library))
-                          for name in self.manifest["functions"]}
+        self.functions, self.library = load_functions(
+            directory / self.manifest["library"]["source"], list(self.manifest["functions"]),
+            tuple(self.manifest["library"]["flags"]))
         kernels = {name[len(self.name) + 1:]: Kernel(f) for name, f in self.functions.items()}
         for name in self.NAMES:
             setattr(self, name, kernels[name])
@@ -192,11 +205,14 @@ def find_model(robot: str | Path) -> Path:
 
 
 _CACHE: dict[Path, RobotKernels] = {}
+_CACHE_LOCK = threading.Lock()
 
 
 def load_robot(robot: str | Path) -> RobotKernels:
-    """The compiled kernels of a generated robot (built on first use, checked for staleness)."""
+    """The compiled kernels of a generated robot (built on first use, checked for staleness),
+    loaded once per process even when threads ask together."""
     directory = find_model(robot).resolve()
-    if directory not in _CACHE:
-        _CACHE[directory] = RobotKernels(directory)
-    return _CACHE[directory]
+    with _CACHE_LOCK:
+        if directory not in _CACHE:
+            _CACHE[directory] = RobotKernels(directory)
+        return _CACHE[directory]

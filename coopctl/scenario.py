@@ -9,6 +9,7 @@ files" for every key.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -28,18 +29,27 @@ _REQUIRED = object()
 
 
 class Section:
-    """One TOML table: typed access by key, and a refusal of keys nobody asked for."""
+    """One TOML table: typed access by key, and a refusal of keys nobody asked for.
+    ``origins`` maps keys set by command-line options (``"controller.Gamma"``) to the option
+    (``"--gamma"``), so that an error in such a value names the option, not the file."""
 
-    def __init__(self, data: object, source: Path, path: str):
+    def __init__(self, data: object, source: Path, path: str,
+                 origins: Mapping[str, str] | None = None):
+        self.origins = dict(origins or {})
         if not isinstance(data, Mapping):
-            raise InputError(source, path or None, f"expected a table, got {data!r}")
+            raise self._error(source, path, f"expected a table, got {data!r}")
         self.data, self.source, self.path, self.used = data, source, path, set()
+
+    def _error(self, source: Path, key: str, reason: str) -> InputError:
+        if key in self.origins:
+            return InputError(f"option {self.origins[key]}", None, reason)
+        return InputError(source, key or None, reason)
 
     def key(self, name: str) -> str:
         return f"{self.path}.{name}" if self.path else name
 
     def error(self, name: str, reason: str) -> InputError:
-        return InputError(self.source, self.key(name), reason)
+        return self._error(self.source, self.key(name), reason)
 
     def has(self, name: str) -> bool:
         return name in self.data
@@ -94,7 +104,11 @@ class Section:
         return value
 
     def section(self, name: str, default=_REQUIRED) -> Section:
-        return Section(self.raw(name, default), self.source, self.key(name))
+        return Section(self.raw(name, default), self.source, self.key(name), self.origins)
+
+    def entry(self, data: object, path: str) -> Section:
+        """A table of a list (``[[robot]]``) at ``path``."""
+        return Section(data, self.source, path, self.origins)
 
     def finish(self) -> None:
         unknown = sorted(set(self.data) - self.used)
@@ -216,9 +230,20 @@ class Scenario:
         return replace(self, **changes)
 
 
+NAME_PATTERN = re.compile(r"[a-z][a-z0-9_]{0,63}")
+"""Scenario names, like robot names, are safe identifiers: they name results folders."""
+MIN_DT = 1e-6
+MAX_FORCE_GAIN = 1e8
+"""The force loop e_I = (I + K_f)⁻¹(λ_I⁰ + F) is solved in the compiled code; beyond this
+gain (or this condition number of I + K_f) it no longer holds the digits λ_I needs."""
+MIN_GRASP_DISTANCE = 1e-3
+
+
 def find_scenario(name_or_path: str | Path) -> Path:
     """A scenario name under coopctl/scenarios/ or a path."""
     path = Path(name_or_path)
+    if path.is_dir():
+        raise InputError(path, None, "is a folder, not a scenario file")
     if path.suffix == ".toml" or path.exists():
         if not path.exists():
             raise InputError(path, None, "scenario file does not exist")
@@ -235,10 +260,16 @@ def _robot_model(section: Section, source: Path) -> RobotKernels:
     robot_file = (source.parent / recorded).resolve()
     if not robot_file.exists():
         raise section.error("robot_file", f"robot file {robot_file} does not exist")
+    if not robot_file.is_file():
+        raise section.error("robot_file", f"{robot_file} is a folder, not a robot file")
     try:
         name = tomllib.loads(robot_file.read_text()).get("name", robot_file.stem)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise section.error("robot_file", f"robot file {robot_file} is not valid TOML: {error}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as error:
+        raise section.error("robot_file", f"robot file {robot_file} is not readable TOML: {error}") from None
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        raise section.error("robot_file", f"robot file {robot_file} has no valid name "
+                                          f"(got {str(name)[:80]!r}); check it with "
+                                          f"`python -m modelgen generate {robot_file}`")
     try:
         directory = find_model(str(name))
     except InputError:
@@ -273,7 +304,7 @@ def _disturbance(section: Section) -> Disturbance:
 
 
 def _initial_configuration(entry: Section, rob: RobotKernels, x_o0: np.ndarray,
-                           grasp: np.ndarray) -> np.ndarray:
+                           grasp: np.ndarray, min_abs_sin_heading: float) -> np.ndarray:
     target = rob.object.grasp_pose(x_o0, grasp)
     if entry.has("q0"):
         q0 = entry.vector("q0", 5)
@@ -284,6 +315,10 @@ def _initial_configuration(entry: Section, rob: RobotKernels, x_o0: np.ndarray,
         return q0
     heading = entry.number("heading")
     pitch = entry.number("pitch", 1.5 * np.pi)
+    if rob.quasi_velocities == "paper" and abs(np.sin(heading)) < min_abs_sin_heading:
+        raise entry.error("heading", f"heading {heading:g} puts the platform along the X axis "
+                                     f"(|sin θ| = {abs(np.sin(heading)):.3g} < {min_abs_sin_heading:g}), "
+                                     f"where the paper's quasi-velocities of {rob.name} are singular")
     q0 = grasp_configuration(rob, target, heading, pitch)
     if q0 is None or abs(wrap_angle(q0[4] - pitch)) > 1e-6:
         raise entry.error("pitch" if entry.has("pitch") else "heading",
@@ -304,9 +339,11 @@ def _merge(data: dict, overrides: Mapping) -> dict:
     return merged
 
 
-def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None) -> Scenario:
+def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
+                  origins: Mapping[str, str] | None = None) -> Scenario:
     """Read a scenario; ``overrides`` (nested like the file, e.g. ``{"dt": 0.002,
-    "controller": {"adaptive": False}}``) replace its values before validation."""
+    "controller": {"adaptive": False}}``) replace its values before validation, and
+    ``origins`` names the command-line option each override came from (by dotted key)."""
     source = find_scenario(name_or_path)
     try:
         data = tomllib.loads(source.read_text())
@@ -314,14 +351,27 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None) ->
         raise InputError(source, None, f"TOML syntax error: {error}") from None
     except UnicodeDecodeError as error:
         raise InputError(source, None, f"not UTF-8 text: {error}") from None
-    top = Section(_merge(data, overrides or {}), source, "")
+    except OSError as error:
+        raise InputError(source, None, f"cannot read the scenario file: {error.strerror}") from None
+    top = Section(_merge(data, overrides or {}), source, "", origins)
     name = top.text("name", source.stem)
+    if not NAME_PATTERN.fullmatch(name):
+        raise top.error("name", f"expected a lower-case identifier of at most 64 characters "
+                                f"([a-z][a-z0-9_]*: it names the results folder), got {name[:80]!r}"
+                        + ("" if top.has("name") else " (the file name; give a name key)"))
     description = top.text("description", "")
     rob = _robot_model(top, source)
     duration = top.number("duration", positive=True)
     dt = top.number("dt", 1e-3, positive=True)
+    if dt < MIN_DT:
+        raise top.error("dt", f"step {dt:g} s is below {MIN_DT:g} s: nothing in this model "
+                              "needs a finer step, and the run would never end")
     if dt > duration:
         raise top.error("dt", f"step {dt} is longer than the run ({duration} s)")
+    steps = duration / dt
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        raise top.error("duration", f"{duration} s is not a whole number of steps of dt = {dt} s "
+                                    f"({steps:.6g} steps); the run would end at another time")
 
     desired_section = top.section("desired")
     family = desired_section.choice("type", sorted(families()))
@@ -367,14 +417,26 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None) ->
     true_shared = _inertials(top, "true_inertials", rob, rob.physical_defaults())
     nominal = _inertials(top, "nominal_inertials", rob, rob.physical_defaults())
 
+    mon = top.section("monitor", {})
+    monitor = Monitor(max_cond_J_e=mon.number("max_cond_J_e", 1e6, positive=True),
+                      max_closure_residual=mon.number("max_closure_residual", 1e-4, positive=True),
+                      min_abs_sin_heading=mon.number("min_abs_sin_heading", 0.05, minimum=0.0),
+                      max_state=mon.number("max_state", 1e6, positive=True))
+    mon.finish()
+
     entries = top.raw("robot")
     if not isinstance(entries, list) or len(entries) < 2:
         raise top.error("robot", "expected at least two [[robot]] tables (robots carrying the object)")
     robots = []
     for i, entry_data in enumerate(entries):
-        entry = Section(entry_data, source, f"robot[{i}]")
+        entry = top.entry(entry_data, f"robot[{i}]")
         grasp = entry.vector("grasp", 4)
-        q0 = _initial_configuration(entry, rob, x_o0, grasp)
+        for j, other in enumerate(robots):
+            distance = float(np.linalg.norm(grasp[:3] - other.grasp[:3]))
+            if distance < MIN_GRASP_DISTANCE:
+                raise entry.error("grasp", f"robots {j + 1} and {i + 1} grasp the object at the "
+                                           f"same point (distance {distance:.3g} m)")
+        q0 = _initial_configuration(entry, rob, x_o0, grasp, monitor.min_abs_sin_heading)
         robots.append(RobotSetup(grasp=grasp, q0=q0, disturbance=_disturbance(entry),
                                  true_parameters=_inertials(entry, "true_inertials", rob, true_shared)))
         entry.finish()
@@ -395,21 +457,25 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None) ->
             raise ctrl.error("Gamma", "adaptation gains must be non-negative")
     else:
         gamma = ctrl.number("Gamma", 0.5, minimum=0.0)
+    K_f = gain_matrix(ctrl, "K_f", n_lambda)
+    loop = np.eye(n_lambda) + K_f
+    if np.abs(K_f).max() > MAX_FORCE_GAIN or np.linalg.cond(loop) > MAX_FORCE_GAIN:
+        raise ctrl.error("K_f", f"the force loop (I + K_f)⁻¹ cannot be solved accurately: largest "
+                                f"gain {np.abs(K_f).max():.3g}, cond(I + K_f) = {np.linalg.cond(loop):.3g} "
+                                f"(both must stay below {MAX_FORCE_GAIN:g})")
     gains = Gains(K_p=gain_matrix(ctrl, "K_p", N_OBJECT), K_o=gain_matrix(ctrl, "K_o", N_OBJECT),
-                  K_f=gain_matrix(ctrl, "K_f", n_lambda), Gamma=gamma,
-                  lambda_Id=ctrl.vector("lambda_Id", n_lambda))
+                  K_f=K_f, Gamma=gamma, lambda_Id=ctrl.vector("lambda_Id", n_lambda))
     ctrl.finish()
 
-    mon = top.section("monitor", {})
-    monitor = Monitor(max_cond_J_e=mon.number("max_cond_J_e", 1e6, positive=True),
-                      max_closure_residual=mon.number("max_closure_residual", 1e-4, positive=True),
-                      min_abs_sin_heading=mon.number("min_abs_sin_heading", 0.05, minimum=0.0),
-                      max_state=mon.number("max_state", 1e6, positive=True))
-    mon.finish()
     metrics = top.section("metrics", {})
     window = tuple(metrics.vector("window", 2, [duration / 2, duration]).tolist())
     if not 0 <= window[0] < window[1]:
         raise metrics.error("window", f"expected 0 ≤ start < end, got {list(window)}")
+    if window[0] >= duration:
+        where = f" (set by {top.origins['duration']})" if "duration" in top.origins else ""
+        raise metrics.error("window", f"the window [{window[0]:g}, {window[1]:g}] s starts after the "
+                                      f"run ends at {duration:g} s{where}: choose a window inside the run"
+                                      + (" with --window START END" if top.origins else ""))
     metrics.finish()
     top.finish()
     return Scenario(name=name, description=description, source=source, robot=rob,

@@ -22,10 +22,10 @@ bad step with everything before it kept. Batches of runs map the chunk over runs
 """
 from __future__ import annotations
 
-import time
+import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import nullcontext
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -39,7 +39,11 @@ from coopctl.compiled import CompiledFunctions, compile_functions
 from coopctl.identifiability import BaseParameters
 from coopctl.kernels import Kernel
 from coopctl.layout import Layout
+from coopctl.errors import InputError, notice
 from coopctl.linalg import condition_number
+from coopctl.metrics import RunMetrics, Windows
+from coopctl.monitor import Monitor
+from coopctl.rollout import drive, kept_records
 from coopctl.scenario import Scenario
 
 CHUNK_LEVELS = (10, 10, 5)
@@ -116,8 +120,14 @@ class ClosedLoopStructure:
     # ---- numeric values of the inputs ----------------------------------------------
     def parameters(self, scenario: Scenario) -> np.ndarray:
         g = scenario.gains
+        n_theta = len(self.base.kept)
+        if np.ndim(g.Gamma) and len(g.Gamma) != n_theta:
+            raise InputError(scenario.source, "controller.Gamma",
+                             f"expected a number or a list of {n_theta} gains (one per parameter "
+                             f"of the coupled base set: {', '.join(self.base.names)}), "
+                             f"got {len(g.Gamma)}")
         gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float) if scenario.adaptive else 0.0,
-                                (len(self.base.kept),))
+                                (n_theta,))
         return self.params.pack({
             "dt": scenario.dt,
             "robot_true": np.column_stack([r.true_parameters for r in scenario.robots]),
@@ -279,20 +289,114 @@ class ClosedLoopStructure:
 
 
 _STRUCTURES: dict[tuple, ClosedLoopStructure] = {}
+_STRUCTURES_LOCK = threading.Lock()
 
 
 def closed_loop_structure(scenario: Scenario) -> ClosedLoopStructure:
-    """The (cached) structure of a scenario's closed loop."""
+    """The (cached) structure of a scenario's closed loop, compiled. Built once under a
+    lock, so threads that ask for it together share one structure and one compilation."""
     key = (scenario.robot.directory, tuple(tuple(r.grasp) for r in scenario.robots),
            scenario.kappa, scenario.desired.family)
-    if key not in _STRUCTURES:
-        _STRUCTURES[key] = ClosedLoopStructure(scenario)
-    return _STRUCTURES[key]
+    with _STRUCTURES_LOCK:
+        if key not in _STRUCTURES:
+            structure = ClosedLoopStructure(scenario)
+            structure.compiled                         # compile now, inside the lock
+            _STRUCTURES[key] = structure
+        return _STRUCTURES[key]
+
+
+class CompiledClosedLoop:
+    """The chunk source of the model plant (see :mod:`coopctl.rollout`): ``runs`` runs of one
+    structure advance together through the compiled rollout (mapped over the runs), then
+    the outputs of the chunk's records are computed from their states. With ``pipeline``
+    (one run, two threads) most of a chunk's outputs are computed on a second thread while
+    the main thread advances the next chunk (compiled calls release Python's lock)."""
+
+    def __init__(self, structure: ClosedLoopStructure, P: np.ndarray, s0: np.ndarray,
+                 schedule: np.ndarray, steps: int, dt: float, pipeline: bool = False):
+        self.structure = structure
+        self.runs = P.shape[1]
+        self.chunk = CHUNK
+        self.widths = (structure.state.size, structure.outputs.size)
+        self.P, self.steps = P, steps
+        self.t = np.arange(schedule.shape[2]) * dt
+        self.schedule = schedule                       # runs × 2 × times
+        self._rollout = Kernel(structure.rollout_over_runs(self.runs))
+        self.pipeline = pipeline and self.runs == 1
+        split = WORKER_RECORDS if self.pipeline else 0
+        self._split = split
+        self._worker_outputs = structure.outputs_over_steps(split) if split else None
+        self._outputs = structure.outputs_over_steps(CHUNK - split, self.runs)
+        self._pool = ThreadPoolExecutor(max_workers=1) if self.pipeline else None
+        self._states = self._advance(s0.T, 0)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def __enter__(self) -> CompiledClosedLoop:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @staticmethod
+    def time_grid(steps: int, dt: float) -> np.ndarray:
+        """t_k = k·dt for every record the chunks touch (whole chunks, and the step after)."""
+        return np.arange((steps // CHUNK + 2) * CHUNK + 1) * dt
+
+    def _advance(self, start: np.ndarray, begin: int) -> np.ndarray:
+        """States of records begin … begin+CHUNK (runs × CHUNK+1 × entries) from ``start``
+        (runs × entries); past the end of the run, copies of the start (finite padding)."""
+        runs, n = start.shape
+        out = np.empty((runs, CHUNK + 1, n))
+        out[:, 0] = start
+        if begin >= self.steps:
+            out[:, 1:] = start[:, None, :]
+            return out
+        block = slice(begin, begin + CHUNK)
+        u = self.schedule[:, :, block].transpose(1, 0, 2).reshape(2, runs * CHUNK)
+        X, = self._rollout.views(start.T, np.tile(self.t[block], runs), u, self.P)
+        out[:, 1:] = X.reshape((n, CHUNK, runs), order="F").transpose(2, 1, 0)
+        return out
+
+    def _outputs_of(self, kernel: Kernel, states: np.ndarray, begin: int) -> np.ndarray:
+        """Outputs (runs × records × entries) of the records ``states`` starting at ``begin``."""
+        runs, count, n = states.shape
+        block = slice(begin, begin + count)
+        u = self.schedule[:, :, block].transpose(1, 0, 2).reshape(2, runs * count)
+        Y, = kernel.views(np.tile(self.t[block], runs),
+                          states.transpose(2, 0, 1).reshape(n, runs * count), u, self.P)
+        return Y.reshape(Y.shape[0], runs, count).transpose(1, 2, 0).copy()
+
+    def records(self, begin: int) -> tuple[np.ndarray, np.ndarray]:
+        states = self._states
+        if self._pool is not None:
+            head = self._pool.submit(self._outputs_of, self._worker_outputs,
+                                     states[:, :self._split], begin)
+            self._states = self._advance(states[:, -1], begin + CHUNK)
+            tail = self._outputs_of(self._outputs, states[:, self._split:CHUNK], begin + self._split)
+            outputs = np.concatenate([head.result(), tail], axis=1)
+        else:
+            outputs = self._outputs_of(self._outputs, states[:, :CHUNK], begin)
+            self._states = self._advance(states[:, -1], begin + CHUNK)
+        return states[:, :CHUNK], outputs
+
+
+def closed_loop_monitor(scenario: Scenario, structure: ClosedLoopStructure) -> Monitor:
+    return Monitor(scenario.monitor, structure.state, structure.outputs,
+                   scenario.robot.quasi_velocities == "paper")
+
+
+def closed_loop_metrics(scenario: Scenario, structure: ClosedLoopStructure, runs: int) -> RunMetrics:
+    return RunMetrics(runs, Windows(scenario.duration, scenario.window), structure.state,
+                      structure.outputs, scenario.m, scenario.robot.quasi_velocities == "paper")
 
 
 @dataclass
 class RunResult:
-    """Records of a run, one per step from t = 0 to the last good step."""
+    """A run's kept records (every ``record_every``-th step from t = 0, and the last good
+    one) and its metrics over every step."""
 
     scenario: Scenario
     structure: ClosedLoopStructure
@@ -300,133 +404,70 @@ class RunResult:
     states: dict[str, np.ndarray]
     outputs: dict[str, np.ndarray]
     schedule: np.ndarray
+    metrics: dict[str, object]
     completed: bool
+    interrupted: bool
     message: str
     wall_time_s: float
+    record_every: int = 1
 
 
-class Monitor:
-    """The checks that stop a run, on blocks of records (SPEC §1, §3, §6a)."""
+def available_memory() -> int:
+    """Bytes of memory available to a new allocation (Linux: MemAvailable)."""
+    try:
+        for line in open("/proc/meminfo"):
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, AttributeError):
+        return 8 << 30
 
-    def __init__(self, scenario: Scenario, structure: ClosedLoopStructure):
-        self.limits = scenario.monitor
-        self.paper_quasi = scenario.robot.quasi_velocities == "paper"
-        self.cond = structure.outputs.slice("cond_J_e")
-        self.closure = structure.outputs.slice("closure_residual").start
-        q = structure.state.slice("q")
-        self.heading = np.arange(q.start + 2, q.stop, 5)       # θ_i in the column-major q block
-        self.pitch = np.arange(q.start + 4, q.stop, 5)         # θ_i2
 
-    def _checks(self, states: np.ndarray, outputs: np.ndarray) -> list[tuple[np.ndarray, str]]:
-        """(mask over records, cause) per check; records along the second-to-last axis."""
-        mon = self.limits
-        with np.errstate(invalid="ignore"):
-            checks = [
-                (~(np.isfinite(states).all(axis=-1) & np.isfinite(outputs).all(axis=-1)),
-                 "non-finite values (the simulation diverged)"),
-                (np.abs(states).max(axis=-1) > mon.max_state, f"state beyond {mon.max_state:g} (diverging)"),
-                (outputs[..., self.cond].max(axis=-1) > mon.max_cond_J_e,
-                 f"cond(J_e) above {mon.max_cond_J_e:g}: a robot reached a singular configuration "
-                 "(arm stretched or folded vertically, sin θ_2 ≈ 0)"),
-                (outputs[..., self.closure] > mon.max_closure_residual,
-                 f"closure residual above {mon.max_closure_residual:g}: the grippers left their "
-                 "grasp points"),
-            ]
-            if self.paper_quasi:
-                checks.append((np.abs(np.sin(states[..., self.heading])).min(axis=-1) < mon.min_abs_sin_heading,
-                               f"|sin θ_i| below {mon.min_abs_sin_heading:g}: the paper's quasi-velocities "
-                               "[ẏ, θ̇] are singular where a platform heads along X"))
-        return checks
-
-    def first_problem(self, states: np.ndarray, outputs: np.ndarray) -> tuple[int, str] | None:
-        """Index and cause of the first record (row) that must stop the run, or None."""
-        first = None
-        for mask, cause in self._checks(states, outputs):
-            hits = np.flatnonzero(mask)
-            if hits.size and (first is None or hits[0] < first[0]):
-                first = (int(hits[0]), cause)
-        return first
-
-    def first_problems(self, states: np.ndarray, outputs: np.ndarray) -> list[tuple[int, str] | None]:
-        """:meth:`first_problem` of many runs at once (runs × records × entries)."""
-        found: list[tuple[int, str] | None] = [None] * states.shape[0]
-        for mask, cause in self._checks(states, outputs):
-            for run in np.flatnonzero(mask.any(axis=1)):
-                index = int(np.argmax(mask[run]))
-                if found[run] is None or index < found[run][0]:
-                    found[run] = (index, cause)
-        return found
-
-    def diagnosis(self, state: np.ndarray, output: np.ndarray) -> str:
-        """The singularity indicators at a record: what a stopped run's message adds."""
-        return (f"at the last good step cond(J_e) = {np.nanmax(output[self.cond]):.3g} and "
-                f"min |sin θ_2| = {np.abs(np.sin(state[self.pitch])).min():.3g} "
-                "(J_e is singular at sin θ_2 = 0)")
+def check_record_memory(scenario: Scenario, structure: ClosedLoopStructure, record_every: int,
+                        option: str | None = None) -> None:
+    """Refuse a run whose kept records would not fit in half the available memory, and
+    say when they take more than a gigabyte."""
+    records = kept_records(scenario.steps, record_every)
+    size = records * 8 * (structure.state.size + structure.outputs.size + 3)
+    budget = available_memory() // 2
+    suggestion = max(2, int(np.ceil(size / max(budget // 4, 1))) * record_every)
+    if size > budget:
+        raise InputError(scenario.source, "duration",
+                         f"the records of this run ({records:,} records of "
+                         f"{structure.state.size + structure.outputs.size} numbers) would take "
+                         f"{size / 2**30:.3g} GiB, more than half the memory available "
+                         f"({2 * budget / 2**30:.3g} GiB); keep fewer with --record-every N "
+                         f"(e.g. --record-every {suggestion}) or shorten the run")
+    if size > 1 << 30:
+        notice(f"the records of this run take {size / 2**30:.3g} GiB of memory; "
+               f"--record-every {max(2, 10 * record_every)} keeps a tenth of them")
 
 
 def simulate(scenario: Scenario, progress: Callable[[float, float], None] | None = None,
-             threads: int = 2) -> RunResult:
-    """Run the scenario's closed loop with the compiled rollout, chunk by chunk.
-
-    Record k holds the state at t_k = k dt and the outputs evaluated there. A chunk is the
-    compiled rollout of CHUNK steps (states only), and the recorded outputs of its records;
-    these do not feed back, so with two threads most of a chunk's outputs are computed on
-    the second thread while the main thread advances the next chunk (the compiled calls
-    release Python's lock) and then takes the rest (see WORKER_RECORDS)."""
+             threads: int = 2, record_every: int = 1,
+             stop: threading.Event | None = None) -> RunResult:
+    """Run the scenario's closed loop with the compiled rollout, chunk by chunk (see
+    :mod:`coopctl.rollout`): record k holds the state at t_k = k·dt and the outputs there;
+    every ``record_every``-th record is kept (and the last good one), the metrics count
+    every step. With two threads the outputs of a chunk overlap the next chunk's rollout."""
     structure = closed_loop_structure(scenario)
-    rollout = Kernel(structure.compiled["rollout"])
-    split = WORKER_RECORDS if threads > 1 else 0
-    worker_outputs = structure.outputs_over_steps(split) if split else None
-    main_outputs = structure.outputs_over_steps(CHUNK - split)
-    monitor = Monitor(scenario, structure)
+    check_record_memory(scenario, structure, record_every)
     n, dt = scenario.steps, scenario.dt
-    P = structure.parameters(scenario)
-    padded = (n // CHUNK + 1) * CHUNK            # records 0..n, in whole chunks
-    t_all = np.arange(padded + CHUNK + 1) * dt
-    u_all = scenario.object_true.at(t_all)
-    states = np.empty((padded + CHUNK + 1, structure.state.size))
-    outputs = np.empty((padded, structure.outputs.size))
-    states[0] = structure.initial_state(scenario)
-
-    def advance(first: int) -> None:
-        """States of records first+1 … first+CHUNK; past the end, valid copies (so that the
-        padding of the last chunk stays finite)."""
-        block = slice(first, first + CHUNK)
-        if first < n:
-            states[first + 1:first + CHUNK + 1] = rollout(states[first], t_all[block], u_all[block].T, P).T
-        else:
-            states[first + 1:first + CHUNK + 1] = states[first]
-
-    def record(kernel: Kernel, block: slice) -> None:
-        outputs[block] = kernel(t_all[block], states[block].T, u_all[block].T, P).T
-
-    stop, checked = None, 0
-    if progress is not None:
-        progress(0.0, scenario.duration)
-    start = time.perf_counter()
-    advance(0)
-    with ThreadPoolExecutor(max_workers=1) if split else nullcontext() as pool:
-        for first in range(0, padded, CHUNK):
-            pending = pool.submit(record, worker_outputs, slice(first, first + split)) if split else None
-            advance(first + CHUNK)
-            record(main_outputs, slice(first + split, first + CHUNK))
-            if pending is not None:
-                pending.result()
-            taken = min(CHUNK, n + 1 - first)
-            problem = monitor.first_problem(states[first:first + taken], outputs[first:first + taken])
-            if problem is not None:
-                index = first + problem[0]
-                last = max(index - 1, 0)
-                stop = (float(t_all[index]), f"{problem[1]}; {monitor.diagnosis(states[last], outputs[last])}")
-                checked = index
-                break
-            checked = first + taken
-            if progress is not None:
-                progress(min(checked, n) * dt, scenario.duration)
-    wall = time.perf_counter() - start
-    message = "completed" if stop is None else f"stopped at t = {stop[0]:.4f} s: {stop[1]}"
-    return RunResult(scenario=scenario, structure=structure, t=t_all[:checked],
-                     states=structure.state.unpack(states[:checked]),
-                     outputs=structure.outputs.unpack(outputs[:checked]),
-                     schedule=u_all[:checked], completed=stop is None, message=message,
-                     wall_time_s=wall)
+    t = CompiledClosedLoop.time_grid(n, dt)
+    schedule = scenario.object_true.at(t).T[None]
+    P = structure.parameters(scenario)[:, None]
+    s0 = structure.initial_state(scenario)[:, None]
+    with CompiledClosedLoop(structure, P, s0, schedule, n, dt, pipeline=threads > 1) as source:
+        rollout = drive(source, n, dt, closed_loop_monitor(scenario, structure),
+                        closed_loop_metrics(scenario, structure, 1), record_every, progress, stop)
+    index = rollout.index
+    return RunResult(scenario=scenario, structure=structure, t=index * dt,
+                     states=structure.state.unpack(rollout.states),
+                     outputs=structure.outputs.unpack(rollout.outputs),
+                     schedule=schedule[0][:, index].T,
+                     metrics=rollout.metrics.summary(0), completed=bool(rollout.completed[0]),
+                     interrupted=rollout.interrupted, message=rollout.messages[0],
+                     wall_time_s=rollout.wall_time_s, record_every=record_every)

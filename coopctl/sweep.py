@@ -13,6 +13,7 @@ threads, and per-run metrics are accumulated from each chunk's records without k
 """
 from __future__ import annotations
 
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -20,9 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopctl.inertial import body_parameters, inertial_from_standard
-from coopctl.kernels import Kernel
+from coopctl.rollout import drive
 from coopctl.scenario import ObjectSchedule, RobotSetup, Scenario
-from coopctl.simulate import CHUNK, Monitor, closed_loop_structure
+from coopctl.simulate import (CompiledClosedLoop, closed_loop_metrics, closed_loop_monitor,
+                              closed_loop_structure)
 
 METRICS = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_abs_tau_after_1s")
 
@@ -71,73 +73,25 @@ class BatchResult:
         return len(self.completed) / self.wall_time_s
 
 
-def _run_group(scenarios: list[Scenario]) -> tuple[dict[str, np.ndarray], np.ndarray, list[str]]:
+def _run_group(scenarios: list[Scenario],
+               stop: threading.Event | None = None) -> tuple[dict[str, np.ndarray], np.ndarray, list[str]]:
     """One thread's share of a batch: its runs advance together, chunk by chunk, through
-    the compiled rollout and outputs mapped over them; per-run metrics accumulate. The
-    outputs of a chunk are those of the records the chunk's steps reach (after each step),
-    so the rollout's result feeds them as it is."""
+    the compiled rollout and outputs mapped over them (the one rollout driver, keeping no
+    records); per-run metrics over every step."""
     first = scenarios[0]
     structure = closed_loop_structure(first)
-    n_runs, n, dt = len(scenarios), first.steps, first.dt
-    rollout = Kernel(structure.rollout_over_runs(n_runs))
-    outputs_of = structure.outputs_over_steps(runs=n_runs)
-    single_output = Kernel(structure.compiled["outputs"])
-    monitor = Monitor(first, structure)
+    n, dt = first.steps, first.dt
+    t = CompiledClosedLoop.time_grid(n, dt)
+    schedule = np.stack([sc.object_true.at(t).T for sc in scenarios])
     P = np.column_stack([structure.parameters(sc) for sc in scenarios])
-    s = np.column_stack([structure.initial_state(sc) for sc in scenarios])
-    padded = -(-n // CHUNK) * CHUNK
-    t_all = np.arange(padded + 1) * dt
-    u_all = np.stack([sc.object_true.at(t_all).T for sc in scenarios])        # runs × 2 × steps
-    y = structure.outputs
-    e_o, lam, lam_d, tau = (y.slice(b) for b in ("e_o", "lambda_I", "lambda_Id", "tau"))
-    start_w, end_w = first.window
-    sums = {"peak_e": np.zeros(n_runs), "sum_sq": np.zeros(n_runs), "count": 0,
-            "peak_I": np.zeros(n_runs), "peak_tau": np.zeros(n_runs)}
-    completed = np.ones(n_runs, dtype=bool)
-    messages = ["completed"] * n_runs
-
-    def accumulate(t: np.ndarray, states: np.ndarray, records: np.ndarray) -> None:
-        """Monitor and metrics of records (runs × records × entries) at times t."""
-        for run, problem in enumerate(monitor.first_problems(states, records)):
-            if problem is not None and completed[run]:
-                completed[run] = False
-                messages[run] = f"stopped at t = {t[problem[0]]:.4f} s: {problem[1]}"
-        in_window = (t >= start_w) & (t <= end_w + 1e-12)
-        if in_window.any():
-            norm_e = np.linalg.norm(records[:, in_window, e_o], axis=2)
-            sums["peak_e"] = np.maximum(sums["peak_e"], norm_e.max(axis=1))
-            sums["sum_sq"] += (norm_e ** 2).sum(axis=1)
-            sums["count"] += int(in_window.sum())
-        after_1s = t >= 1.0
-        if after_1s.any():
-            rec = records[:, after_1s]
-            e_I = np.linalg.norm(rec[:, :, lam] - rec[:, :, lam_d], axis=2)
-            sums["peak_I"] = np.maximum(sums["peak_I"], e_I.max(axis=1))
-            sums["peak_tau"] = np.maximum(sums["peak_tau"], np.abs(rec[:, :, tau]).max(axis=(1, 2)))
-
-    initial = np.stack([single_output(0.0, s[:, r], u_all[r, :, 0], P[:, r]) for r in range(n_runs)])
-    accumulate(t_all[:1], s.T[:, None, :], initial[:, None, :])
-    for begin in range(0, padded, CHUNK):
-        block = slice(begin, begin + CHUNK)
-        after = slice(begin + 1, begin + CHUNK + 1)
-        u = u_all[:, :, block].transpose(1, 0, 2).reshape(2, -1)
-        X, = rollout.views(s, np.tile(t_all[block], n_runs), u, P)           # states × (runs·steps)
-        Y, = outputs_of.views(np.tile(t_all[after], n_runs), X,
-                              u_all[:, :, after].transpose(1, 0, 2).reshape(2, -1), P)
-        taken = min(CHUNK, n - begin)
-        # column r·CHUNK + k of X, Y is step k of run r: F-order views as runs × steps × entries
-        states = X.reshape((X.shape[0], CHUNK, n_runs), order="F").transpose(2, 1, 0)[:, :taken]
-        records = Y.reshape((Y.shape[0], CHUNK, n_runs), order="F").transpose(2, 1, 0)[:, :taken]
-        accumulate(t_all[after][:taken], states, records)
-        s = X.reshape((X.shape[0], CHUNK, n_runs), order="F")[:, -1, :].copy()
-    count = max(sums["count"], 1)
-    metrics = {"max_e_o_window": sums["peak_e"], "rms_e_o_window": np.sqrt(sums["sum_sq"] / count),
-               "max_e_I_after_1s": sums["peak_I"], "max_abs_tau_after_1s": sums["peak_tau"]}
-    if sums["count"] == 0:                  # the window lies beyond the run
-        metrics["max_e_o_window"][:] = metrics["rms_e_o_window"][:] = np.nan
+    s0 = np.column_stack([structure.initial_state(sc) for sc in scenarios])
+    with CompiledClosedLoop(structure, P, s0, schedule, n, dt) as source:
+        rollout = drive(source, n, dt, closed_loop_monitor(first, structure),
+                        closed_loop_metrics(first, structure, len(scenarios)), None, stop=stop)
+    metrics = rollout.metrics.sweep_metrics()
     for values in metrics.values():
-        values[~completed] = np.nan
-    return metrics, completed, messages
+        values[~rollout.completed] = np.nan
+    return metrics, rollout.completed, rollout.messages
 
 
 GROUP = 16
@@ -146,14 +100,26 @@ outputs (runs × 500 records × ~100 numbers) stay in cache, large enough that t
 work per call is negligible."""
 
 
-def run_batch(scenarios: list[Scenario], threads: int = 2) -> BatchResult:
+def run_batch(scenarios: list[Scenario], threads: int = 2,
+              stop: threading.Event | None = None) -> BatchResult:
     """Run scenarios of one structure and one duration in groups of GROUP runs, the groups
     shared out to ``threads`` threads (the compiled calls release Python's lock); per-run
-    metrics."""
-    groups = [list(range(i, min(i + GROUP, len(scenarios)))) for i in range(0, len(scenarios), GROUP)]
+    metrics. Each group's result depends on its runs only, so the result is the same for
+    any number of threads. Setting ``stop`` ends the runs under way as interrupted and
+    starts no further group."""
+    groups = [scenarios[i:i + GROUP] for i in range(0, len(scenarios), GROUP)]
+    closed_loop_structure(scenarios[0])              # compile once, before the threads
+
+    def run(group: list[Scenario]):
+        if stop is not None and stop.is_set():
+            nan = np.full(len(group), np.nan)
+            return ({k: nan.copy() for k in METRICS}, np.zeros(len(group), dtype=bool),
+                    ["interrupted before it started"] * len(group))
+        return _run_group(group, stop)
+
     start = time.perf_counter()
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        parts = list(pool.map(lambda g: _run_group([scenarios[i] for i in g]), groups))
+        parts = list(pool.map(run, groups))
     wall = time.perf_counter() - start
     metrics = {k: np.concatenate([p[0][k] for p in parts]) for k in METRICS}
     return BatchResult(metrics=metrics, completed=np.concatenate([p[1] for p in parts]),

@@ -24,7 +24,7 @@ def coopctl(*args):
 
 def test_run_writes_trajectory_summary_and_figures(tmp_path):
     out = tmp_path / "paper"
-    result = coopctl("run", "paper", "--duration", "1.2", "--dt", "0.002", "--out", str(out))
+    result = coopctl("run", "paper", "--duration", "1.2", "--dt", "0.002", "--window", "0.6", "1.2", "--out", str(out))
     assert result.returncode == 0, result.stderr
     with np.load(out / "trajectory.npz") as npz:
         steps = int(round(1.2 / 0.002)) + 1
@@ -50,7 +50,7 @@ def test_run_writes_trajectory_summary_and_figures(tmp_path):
 
 def test_no_adapt_freezes_the_estimate(tmp_path):
     out = tmp_path / "noadapt"
-    result = coopctl("run", "paper", "--duration", "0.5", "--no-adapt", "--out", str(out))
+    result = coopctl("run", "paper", "--duration", "0.5", "--window", "0", "0.5", "--no-adapt", "--out", str(out))
     assert result.returncode == 0, result.stderr
     with np.load(out / "trajectory.npz") as npz:
         assert np.abs(npz["theta_hat"] - npz["theta_hat"][0]).max() == 0.0
@@ -73,4 +73,4 @@ def test_compare_writes_both_runs_and_figures_7_8(tmp_path):
 
 def test_plot_refuses_a_folder_without_results(tmp_path):
     result = coopctl("plot", str(tmp_path))
-    assert result.returncode == 2 and "not a results directory" in result.stderr
+    assert result.returncode == 2 and "not a results folder" in result.stderr

@@ -69,7 +69,7 @@ def test_command_line_prints_no_traceback(case, tmp_path):
 def test_a_run_that_goes_singular_stops_and_keeps_its_results(tmp_path):
     """The desired motion lifts the object out of the arms' reach: θ2 → π, J_e singular."""
     text = scenario_text(('type = "paper"', 'type = "line"\nvelocity = [0.0, 0.0, 0.3, 0.0]'),
-                         ("duration = 10.0", "duration = 3.0"))
+                         ("duration = 10.0", "duration = 3.0"), ("window = [5.0, 10.0]", "window = [1.0, 3.0]"))
     path = write_scenario(tmp_path, text)
     out = tmp_path / "out"
     result = subprocess.run([sys.executable, "-m", "coopctl", "run", str(path), "--out", str(out)],

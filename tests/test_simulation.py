@@ -118,7 +118,7 @@ def test_lyapunov_identity(tmp_path):
          "disturbance = { bias = [0.3, -0.2, 0.1, 0.05, -0.1] }"),
         ("disturbance = { amplitude = [0.2, -0.2, 0.0, 0.0, 0.0], frequency = 1.0 }",
          "disturbance = { bias = [-0.1, 0.2, 0.0, 0.1, 0.05] }"),
-        ("duration = 10.0", "duration = 2.0"))
+        ("duration = 10.0", "duration = 2.0"), ("window = [5.0, 10.0]", "window = [1.0, 2.0]"))
     sc = load_scenario(write_scenario(tmp_path, text))
     res = simulate(sc)
     assert res.completed
@@ -146,7 +146,7 @@ def paper_quasi_folder(tmp_path_factory):
 
 def test_quasi_velocities_give_the_same_trajectory(paper_quasi_folder, monkeypatch, tmp_path):
     monkeypatch.setenv("COOPCTL_MODELS", str(paper_quasi_folder / "models"))
-    base = scenario_text(("duration = 10.0", "duration = 3.0"))
+    base = scenario_text(("duration = 10.0", "duration = 3.0"), ("window = [5.0, 10.0]", "window = [1.0, 3.0]"))
     unicycle = load_scenario(write_scenario(tmp_path, base, "unicycle"))
     paper = load_scenario(write_scenario(
         tmp_path, base.replace(str(ROBOTS / "paper.toml"), str(paper_quasi_folder / "paper_quasi.toml")),
@@ -170,7 +170,7 @@ def test_three_robots_carry_the_object_and_hold_their_internal_forces(tmp_path):
     text = scenario_text(
         ("lambda_Id = [5.0, 0.0, 0.0, 0.0]", "lambda_Id = [-4.0, 0.0, 0.0, 0.0, 0.0, -3.0, 0.0, 0.0]"),
         ('kappa = "paper"', 'kappa = "off"'),
-        ("duration = 10.0", "duration = 3.0"),
+        ("duration = 10.0", "duration = 3.0"), ("window = [5.0, 10.0]", "window = [1.0, 3.0]"),
         ("[controller]", THREE_ROBOTS + "\n[controller]"))
     sc = load_scenario(write_scenario(tmp_path, text))
     assert sc.m == 3 and sc.n_lambda == 8

@@ -65,7 +65,7 @@ def test_batch_metrics_equal_single_runs(base, threads):
 
 
 def test_command_line_sweep(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "coopctl", "sweep", "paper", "--n", "4", "--duration", "1.5",
+    result = subprocess.run([sys.executable, "-m", "coopctl", "sweep", "paper", "--n", "4", "--duration", "1.5", "--window", "0.5", "1.5",
                              "--seed", "2", "--out", str(tmp_path)], capture_output=True, text=True, cwd=PROJECT)
     assert result.returncode == 0, result.stderr
     rows = (tmp_path / "sweep.csv").read_text().splitlines()
