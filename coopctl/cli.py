@@ -365,6 +365,9 @@ def main(argv: list[str] | None = None) -> int:
     except CoopctlError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_INPUT
+    except OSError as error:
+        print(f"error: {error.filename or ''}: {error.strerror}", file=sys.stderr)
+        return EXIT_INPUT
     except KeyboardInterrupt:
         print("error: interrupted; nothing was written", file=sys.stderr)
         return EXIT_INTERRUPTED

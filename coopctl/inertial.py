@@ -25,6 +25,11 @@ AXISYMMETRIC_Y_PARAMETERS = ("m", "Iyy", "Izz")
 _URDF_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _INERTIAL_KEYS = ("mass", "com", "inertia")
 _RELATIVE_TOLERANCE = 1e-9
+MAX_MASS = 1e6
+"""kg; with MAX_MOMENT (kg m²) and MAX_OFFSET (m) the bounds of a body a simulation can run
+with (beyond them the generated code's products overflow or lose their digits)."""
+MAX_MOMENT = 1e6
+MAX_OFFSET = 1e2
 
 
 @dataclass(frozen=True)
@@ -86,7 +91,16 @@ def check_physical(inertial: Inertial, source: str | Path | None, key: str) -> N
     triangle inequality (no rigid body has them)."""
     if inertial.mass < 0.0:
         raise InputError(source, f"{key}.mass", f"mass must be non-negative, got {inertial.mass}")
+    if inertial.mass > MAX_MASS:
+        raise InputError(source, f"{key}.mass", f"{inertial.mass:g} kg is beyond the {MAX_MASS:g} kg "
+                                                "a simulation of this robot can run with")
+    if max(abs(c) for c in inertial.com) > MAX_OFFSET:
+        raise InputError(source, f"{key}.com", f"a centre of mass {max(abs(c) for c in inertial.com):g} m "
+                                               f"from the body frame is beyond {MAX_OFFSET:g} m")
     tensor = inertial.tensor()
+    if np.abs(tensor).max() > MAX_MOMENT:
+        raise InputError(source, f"{key}.inertia", f"entries up to {np.abs(tensor).max():g} kg m² are "
+                                                   f"beyond the {MAX_MOMENT:g} kg m² a simulation can run with")
     moments = np.linalg.eigvalsh(tensor)
     tolerance = _RELATIVE_TOLERANCE * max(1.0, float(np.abs(moments).max()))
     if moments[0] < -tolerance:

@@ -12,6 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from coopctl.errors import InputError
 from coopctl.inertial import (AXISYMMETRIC_Y_PARAMETERS, STANDARD_PARAMETERS, Inertial,
                               body_parameters, parse_inertial)
@@ -36,6 +38,13 @@ GEOMETRY_KEYS = {
     "d_c": "platform mass centre (d_c, 0, 0); must agree with platform.com",
 }
 _POSITIVE_LENGTHS = ("l", "r", "l_1", "l_2")
+LENGTH_RANGE = (1e-3, 1e2)
+"""Lengths of a mobile manipulator, in metres, that a simulation can run with: outside this
+range the generated code loses its digits (or overflows) long before a run starts."""
+MAX_CONDITION = 1e6
+"""cond(J_e) above which the runtime stops a run as singular: a robot whose J_e is worse
+than this in its best configuration can never run."""
+NAME_PATTERN = re.compile(r"[a-z][a-z0-9_]{0,63}")
 _TOP_KEYS = ("name", "description", "quasi_velocities", "geometry", *BODY_PARAMETERS)
 
 
@@ -82,13 +91,49 @@ def _geometry(table: object, source: Path) -> dict[str, float]:
             raise InputError(source, f"geometry.{key}", f"expected a finite number, got {value}")
         if key in _POSITIVE_LENGTHS and value <= 0:
             raise InputError(source, f"geometry.{key}", f"must be a positive length, got {value}")
+        low, high = LENGTH_RANGE
+        if abs(value) > high or (key in _POSITIVE_LENGTHS and value < low):
+            raise InputError(source, f"geometry.{key}",
+                             f"{value:g} m is outside the lengths a simulation can run with "
+                             f"({low:g} to {high:g} m)")
         geometry[key] = float(value)
     if geometry["d"] == 0.0:
         raise InputError(source, "geometry.d",
                          "arm mount on the wheel axle, d = 0: platform yaw and arm yaw then move "
                          "the gripper identically, so J_e is singular everywhere "
-                         "(det J_e = -2 d l_2 sin θ_2, SPEC §1); mount the arm off the axle")
+                         "(det J_e = -2 d l_2 sin θ_2); mount the arm off the axle")
+    if abs(geometry["d"]) < LENGTH_RANGE[0]:
+        raise InputError(source, "geometry.d",
+                         f"arm mount {geometry['d']:g} m from the wheel axle: below "
+                         f"{LENGTH_RANGE[0]:g} m platform yaw and arm yaw move the gripper almost "
+                         "identically (det J_e = -2 d l_2 sin θ_2); mount the arm further off the axle")
     return geometry
+
+
+def best_gripper_condition(geometry: Mapping[str, float], quasi_velocities: str) -> float:
+    """The smallest cond(J_e) over the configurations where J_e is best conditioned (arm
+    horizontal, sin θ_2 = −1; platform across X for the paper's quasi-velocities), checked
+    before any derivation: J_e = ∂p_e/∂q H̄ with the gripper pose
+    x_e = x + d cos θ − 2 l_2 sin θ_2 cos(θ + θ_1), y_e = y + d sin θ − 2 l_2 sin θ_2 sin(θ + θ_1),
+    z_e = 2 l_1 − 2 l_2 cos θ_2, β_e = θ + θ_1 differentiated by hand."""
+    d, l2 = geometry["d"], geometry["l_2"]
+    best = np.inf
+    for theta1 in np.linspace(-np.pi, np.pi, 9):
+        theta, theta2 = np.pi / 2, 1.5 * np.pi
+        s2, c2 = np.sin(theta2), np.cos(theta2)
+        a = theta + theta1
+        dp = np.array([   # rows x_e, y_e, z_e, β_e; columns x, y, θ, θ1, θ2
+            [1, 0, -d * np.sin(theta) + 2 * l2 * s2 * np.sin(a), 2 * l2 * s2 * np.sin(a), -2 * l2 * c2 * np.cos(a)],
+            [0, 1, d * np.cos(theta) - 2 * l2 * s2 * np.cos(a), -2 * l2 * s2 * np.cos(a), -2 * l2 * c2 * np.sin(a)],
+            [0, 0, 0, 0, 2 * l2 * s2],
+            [0, 0, 1, 1, 0]])
+        platform = ([[np.cos(theta), 0], [np.sin(theta), 0], [0, 1]] if quasi_velocities == "unicycle"
+                    else [[np.cos(theta) / np.sin(theta), 0], [1, 0], [0, 1]])
+        H_bar = np.zeros((5, 4))
+        H_bar[:3, :2] = platform
+        H_bar[3:, 2:] = np.eye(2)
+        best = min(best, float(np.linalg.cond(dp @ H_bar)))
+    return best
 
 
 def load_robot_file(path: str | Path) -> RobotDescription:
@@ -109,9 +154,9 @@ def load_robot_file(path: str | Path) -> RobotDescription:
         raise InputError(source, unknown[0], f"unknown key; a robot file has {', '.join(_TOP_KEYS)}")
 
     name = data.get("name", source.stem)
-    if not isinstance(name, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", name):
-        raise InputError(source, "name", "expected a lower-case identifier ([a-z][a-z0-9_]*), "
-                                         f"got {name!r}")
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        raise InputError(source, "name", "expected a lower-case identifier of at most 64 "
+                                         f"characters ([a-z][a-z0-9_]*), got {str(name)[:80]!r}")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise InputError(source, "description", f"expected a string, got {description!r}")
@@ -120,6 +165,13 @@ def load_robot_file(path: str | Path) -> RobotDescription:
         raise InputError(source, "quasi_velocities",
                          f"expected one of {', '.join(QUASI_VELOCITIES)}, got {quasi!r}")
     geometry = _geometry(data.get("geometry"), source)
+    condition = best_gripper_condition(geometry, quasi)
+    if condition > MAX_CONDITION:
+        raise InputError(source, "geometry",
+                         f"J_e is numerically singular at every state: even with the arm "
+                         f"horizontal cond(J_e) = {condition:.3g} > {MAX_CONDITION:g} (d = "
+                         f"{geometry['d']:g}, l_2 = {geometry['l_2']:g} are too small beside the "
+                         "other lengths)")
 
     inertials: dict[str, Inertial] = {}
     for body, params in BODY_PARAMETERS.items():

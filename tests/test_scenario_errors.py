@@ -36,6 +36,21 @@ CASES = {
     "bad inertial": ((("link2 = { mass = 2.0", "link2 = { mass = -2.0"),), "nominal_inertials.link2.mass", "non-negative"),
     "unknown body": ((("link2 = { mass = 2.0", "arm = { mass = 2.0"),), "nominal_inertials.arm", "unknown body"),
     "wrong kappa": ((('kappa = "paper"', 'kappa = "big"'),), "controller.kappa", "expected one of"),
+    "empty name": ((('name = "paper"', 'name = ""'),), "name", "identifier"),
+    "name that leaves results/": ((('name = "paper"', 'name = "../x"'),), "name", "identifier"),
+    "name two levels up": ((('name = "paper"', 'name = "../../y"'),), "name", "identifier"),
+    "long name": ((('name = "paper"', f'name = "{"a" * 300}"'),), "name", "at most 64"),
+    "tiny dt": ((("dt = 0.001", "dt = 1e-300"),), "dt", "below"),
+    "duration off the step grid": ((("duration = 10.0", "duration = 10.0005"),), "duration",
+                                   "whole number of steps"),
+    "robot file is a folder": (((str(PROJECT / "modelgen" / "robots" / "paper.toml"), str(PROJECT / "modelgen" / "robots")),),
+                               "robot_file", "is a folder"),
+    "force gain too large": ((("K_f = 5000.0", "K_f = 1e300"),), "controller.K_f", "cannot be solved accurately"),
+    "force loop ill-conditioned": ((("K_f = 5000.0", "K_f = [1e-9, 1e-9, 1e-9, 1e9]"),), "controller.K_f",
+                                   "cannot be solved accurately"),
+    "coinciding grasps": ((("grasp = [0.5, 0.0, 0.0, 3.141592653589793]", "grasp = [-0.5, 0.0, 0.0, 3.141592653589793]"),),
+                          "robot[1].grasp", "same point"),
+    "window after the run": ((("duration = 10.0", "duration = 4.0"),), "metrics.window", "starts after the run ends"),
 }
 
 

@@ -1,5 +1,6 @@
 """Batches of perturbed plants (issue 4): the batch computes what single runs compute."""
 import json
+import os
 import subprocess
 import sys
 
@@ -74,3 +75,21 @@ def test_command_line_sweep(tmp_path):
     assert summary["runs"] == summary["completed"] == 4 and summary["seed"] == 2
     assert (tmp_path / "sweep_histograms.png").stat().st_size > 1000
     assert "runs/s" in result.stdout
+
+
+def test_sweep_is_byte_identical_for_any_number_of_threads_cold_or_warm(base, tmp_path):
+    """Three groups of runs shared out to 1, 2 and 4 threads — and to 2 threads in a fresh
+    process compiling into an empty cache — give the same sweep.csv byte for byte."""
+    from coopctl.sweep import GROUP, sweep_table
+    n = 2 * GROUP + 5
+    plants = perturbed_scenarios(base, n, 0.3, seed=11)
+    tables = {threads: sweep_table(run_batch(plants, threads)) for threads in (1, 2, 4)}
+    assert tables[1] == tables[2] == tables[4]
+    assert len(tables[1].splitlines()) == n + 1 and tables[1].count(",1,") >= n - 2
+    out = tmp_path / "cold"
+    result = subprocess.run([sys.executable, "-m", "coopctl", "sweep", "paper", "--n", str(n),
+                             "--seed", "11", "--duration", "2.5", "--window", "1.0", "2.5",
+                             "--threads", "2", "--out", str(out)], capture_output=True, text=True,
+                            cwd=PROJECT, env={**os.environ, "COOPCTL_CACHE": str(tmp_path / "cache")})
+    assert result.returncode == 0, result.stderr
+    assert (out / "sweep.csv").read_text() == tables[1]
