@@ -1,10 +1,13 @@
 # Every target sets itself up: the virtualenv is created and filled only when missing or
 # older than pyproject.toml, the model regenerated only when its manifest is stale.
+# In a checkout, compiled libraries are cached in .cache/ (elsewhere: the user cache).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-ROBOT := modelgen/robots/paper.toml
+MODELS := paper tall
+# the committed models, generated from modelgen/robots/<name>.toml into generated/<name>/
+export COOPCTL_CACHE := $(CURDIR)/.cache
 
 .PHONY: run test generate bench clean
 
@@ -14,7 +17,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 generate: $(STAMP)
-	$(PY) -m modelgen generate $(ROBOT)
+	for name in $(MODELS); do $(PY) -m modelgen generate modelgen/robots/$$name.toml || exit 1; done
 
 test: generate
 	$(PY) -m pytest -q
@@ -27,6 +30,5 @@ bench: generate
 	$(PY) tests/bench.py
 
 clean:
-	rm -rf results build .pytest_cache
-	find . -path ./$(VENV) -prune -o -name '*.so' -print -delete
+	rm -rf results .cache build .pytest_cache
 	find . -path ./$(VENV) -prune -o -name __pycache__ -print -exec rm -rf {} +

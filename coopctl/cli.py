@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from coopctl.errors import CoopctlError
-from coopctl.manifest import PROJECT_DIR
+from coopctl.model_format.errors import CoopctlError
 
-RESULTS_DIR = PROJECT_DIR / "results"
+RESULTS_DIR = Path("results")
+"""Results go to ./results/ of the working folder unless --out says otherwise."""
 EXIT_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 2, 3, 130
 
 
@@ -75,6 +75,25 @@ def _overrides(args: argparse.Namespace, adaptive: bool | None = None) -> tuple[
     return out, origins
 
 
+PLOTS_HINT = "matplotlib is not installed: `pip install 'coopctl[plots]'` (or matplotlib)"
+
+
+def _figures(name: str, required: bool = False):
+    """The figure function ``name`` of :mod:`coopctl.plots`, or None (with a notice) when
+    matplotlib is missing: runs then write everything but the figures."""
+    try:
+        from coopctl import plots
+    except ModuleNotFoundError as error:
+        if not (error.name or "").startswith("matplotlib"):
+            raise
+        if required:
+            raise CoopctlError(f"cannot draw figures: {PLOTS_HINT}") from None
+        from coopctl.model_format.errors import notice
+        notice(f"figures not drawn: {PLOTS_HINT}; then `coopctl plot RESULTS_DIR` draws them")
+        return None
+    return getattr(plots, name)
+
+
 def _load(args: argparse.Namespace, adaptive: bool | None = None):
     from coopctl.scenario import load_scenario
 
@@ -89,16 +108,17 @@ def _folder(path: Path, kind: str, from_option: bool):
 
 
 def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop) -> tuple[dict, object]:
-    from coopctl.plots import run_figures
     from coopctl.results import write_results
+    from coopctl.setup import setup
     from coopctl.simulate import simulate
 
+    prepared = setup(scenario)
     bar = Progress(f"{scenario.name}{'' if scenario.adaptive else ' (non-adaptive)'}")
     try:
-        result = simulate(scenario, progress=bar, record_every=args.record_every, stop=stop)
+        result = simulate(prepared, progress=bar, record_every=args.record_every, stop=stop)
     finally:
         bar.close()
-    return write_results(result, folder, started, figures=run_figures), result
+    return write_results(result, folder, started, figures=_figures("run_figures")), result
 
 
 def _print_summary(data: dict, out: Path) -> None:
@@ -151,7 +171,6 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from coopctl.plots import comparison_figures
     from coopctl.results import read_results
     from coopctl.rollout import sigint_stops
 
@@ -182,10 +201,13 @@ def _compare(args: argparse.Namespace) -> int:
                   "ratio_adaptive_to_non_adaptive": ratio,
                   "adaptive_summary": a, "non_adaptive_summary": b}
 
+    comparison_figures = _figures("comparison_figures")
+
     def write(folder: Path) -> None:
         (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
-        comparison_figures(read_results(folders[True].path)[0], read_results(folders[False].path)[0],
-                           name, folder)
+        if comparison_figures is not None:
+            comparison_figures(read_results(folders[True].path)[0],
+                               read_results(folders[False].path)[0], name, folder)
 
     compare_folder.write(write)
     w0, w1 = a["window_s"]
@@ -200,23 +222,28 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from coopctl.plots import sweep_histograms
     from coopctl.rollout import sigint_stops
     from coopctl.sweep import METRICS, perturbed_scenarios, run_batch, sweep_summary, sweep_table
+
+    from coopctl.setup import setup
 
     scenario = _load(args)
     out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}-sweep"
     folder = _folder(out, "sweep", bool(args.out))
-    plants = perturbed_scenarios(scenario, args.n, args.spread, args.seed)
+    prepared = setup(scenario)
+    plants = perturbed_scenarios(prepared, args.n, args.spread, args.seed)
     with sigint_stops() as stop:
-        result = run_batch(plants, args.threads, stop)
+        result = run_batch(prepared, plants, args.threads, stop)
     summary = sweep_summary(result, scenario, args.seed, args.spread)
     summary["interrupted"] = stop.is_set()
+
+    sweep_histograms = _figures("sweep_histograms")
 
     def write(tmp: Path) -> None:
         (tmp / "sweep.csv").write_text(sweep_table(result))
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        sweep_histograms(result.metrics, summary, tmp)
+        if sweep_histograms is not None:
+            sweep_histograms(result.metrics, summary, tmp)
 
     folder.write(write)
     print(f"{scenario.name}: {summary['completed']}/{summary['runs']} runs completed, true parameters "
@@ -233,9 +260,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from coopctl.errors import InputError
+    from coopctl.model_format.errors import InputError
     from coopctl.output_folder import OutputFolder, is_results_folder
-    from coopctl.plots import comparison_figures, run_figures
     from coopctl.results import read_results
 
     folder = Path(args.results)
@@ -253,10 +279,12 @@ def _plot(args: argparse.Namespace) -> int:
         except (OSError, ValueError, KeyError, TypeError) as error:
             raise InputError(path, None, f"unreadable comparison ({error})") from None
         arrays = [read_results(run)[0] for run in runs]
+        comparison_figures = _figures("comparison_figures", required=True)
         written = OutputFolder(folder, "compare", None).update(
             lambda tmp: comparison_figures(arrays[0], arrays[1], name, tmp))
     else:
         arrays, data = read_results(folder)
+        run_figures = _figures("run_figures", required=True)
         written = OutputFolder(folder, "run", None).update(lambda tmp: run_figures(arrays, data, tmp))
     for path in written:
         print(path)
@@ -268,17 +296,17 @@ def _info(args: argparse.Namespace) -> int:
 
     rob = load_robot(args.robot)
     print(f"{rob.name}: {rob.manifest['description']}")
-    print(f"  model {rob.directory}, library {rob.library.name}")
-    print(f"  quasi-velocities {rob.quasi_velocities}: zeta_dot = "
-          f"[{', '.join(rob.manifest['quasi_velocities']['zeta_dot'])}]")
+    print(f"  model {rob.directory}, library {rob.library}")
+    print(f"  quasi-velocities {rob.quasi_velocities}: zeta_dot = [{', '.join(rob.zeta_dot_names)}]")
     print("  geometry: " + ", ".join(f"{k} = {v:g}" for k, v in rob.geometry.items()))
-    print(f"  {len(rob.physical_names)} standard parameters -> {len(rob.base_names)} base parameters "
+    print(f"  {rob.dims.standard} standard parameters -> {rob.dims.base} base parameters "
           "(value for the robot file's inertials):")
-    base = rob.to_base(rob.physical_defaults())
+    base = rob.to_base(rob.standard_defaults())
     for (name, definition), value in zip(rob.base_definitions.items(), base):
         print(f"    {name:<20} = {value:10.4g}   {definition}")
     rng = np.random.default_rng(0)
-    q, zd, p = rng.normal(size=5), rng.normal(size=4), rob.physical_defaults()
+    q, zd = rng.normal(size=rob.dims.coordinates), rng.normal(size=rob.dims.quasi_velocities)
+    p = rob.standard_defaults()
     print("  per-call time from Python (median of 5 x 2000 calls):")
     for name, call in (("M1", lambda: rob.M1(q, p)), ("C1", lambda: rob.C1(q, zd, p)),
                        ("Y", lambda: rob.Y(q, zd, zd, zd)), ("J_e", lambda: rob.J_e(q))):

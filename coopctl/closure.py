@@ -1,4 +1,4 @@
-"""The closed kinematic chain: each gripper at its grasp point on the object (SPEC §3).
+"""The closed kinematic chain: each gripper at its grasp point on the object (MODEL §3).
 
 Inverse kinematics of one robot for a grasp pose (given its heading, which the closure
 leaves free: the platform can sit anywhere along a circle around the grasp), and the
@@ -6,13 +6,11 @@ closure residual of a set of robot configurations.
 """
 from __future__ import annotations
 
-import threading
 from collections.abc import Sequence
 
-import casadi as ca
 import numpy as np
 
-from coopctl.kernels import Kernel, RobotKernels
+from coopctl.kernels import RobotModel
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
@@ -20,36 +18,21 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
     return np.pi - np.mod(np.pi - np.asarray(angle), 2 * np.pi)
 
 
-def pose_error(rob: RobotKernels, q: np.ndarray, target: np.ndarray) -> np.ndarray:
+def pose_error(rob: RobotModel, q: np.ndarray, target: np.ndarray) -> np.ndarray:
     """fk(q) − target, yaw wrapped."""
     error = rob.fk(q) - target
     error[3] = wrap_angle(error[3])
     return error
 
 
-def closure_residual(rob: RobotKernels, qs: Sequence[np.ndarray], x_o: np.ndarray,
+def closure_residual(robots: Sequence[RobotModel], qs: Sequence[np.ndarray], x_o: np.ndarray,
                      grasps: Sequence[np.ndarray]) -> float:
     """max over robots of |fk(q_i) − grasp pose i| (metres and radians)."""
     return max(float(np.abs(pose_error(rob, q, rob.object.grasp_pose(x_o, g))).max())
-               for q, g in zip(qs, grasps))
+               for rob, q, g in zip(robots, qs, grasps))
 
 
-_FK_JACOBIANS: dict[int, Kernel] = {}
-_FK_LOCK = threading.Lock()
-
-
-def _fk_jacobian(rob: RobotKernels) -> Kernel:
-    """∂fk/∂q (4×5) from the symbolic fk (built once per robot model)."""
-    with _FK_LOCK:
-        if id(rob) not in _FK_JACOBIANS:
-            q = ca.SX.sym("q", 5)
-            _FK_JACOBIANS[id(rob)] = Kernel(ca.Function(
-                f"{rob.name}_fk_jacobian", [q], [ca.densify(ca.jacobian(rob.symbolic["fk"](q), q))],
-                ["q"], ["J"]))
-        return _FK_JACOBIANS[id(rob)]
-
-
-def grasp_configuration(rob: RobotKernels, target: np.ndarray, heading: float,
+def grasp_configuration(rob: RobotModel, target: np.ndarray, heading: float,
                         pitch: float = 1.5 * np.pi, tolerance: float = 1e-13,
                         iterations: int = 50) -> np.ndarray | None:
     """q = [x, y, θ, θ1, θ2] with the given heading θ putting the gripper at ``target``
@@ -57,13 +40,12 @@ def grasp_configuration(rob: RobotKernels, target: np.ndarray, heading: float,
     converge (the grasp height is out of the arm's reach)."""
     q = np.array([0.0, 0.0, heading, target[3] - heading, pitch])
     q[:2] = target[:2] - rob.fk(q)[:2]
-    jacobian = _fk_jacobian(rob)
     free = [0, 1, 3, 4]
     for _ in range(iterations):
         error = pose_error(rob, q, target)
         if np.abs(error).max() < tolerance:
             return q
-        J = jacobian(q)[:, free]
+        J = rob.fk_jacobian(q)[:, free]
         try:
             step = np.linalg.solve(J, error)
         except np.linalg.LinAlgError:

@@ -2,24 +2,21 @@
 
 The closed loop and the controller depend on a scenario's structure (number of robots,
 grasps, coupled base set, κ setting), so they are generated when a scenario is set up.
-The C lands in a cache folder under a hash of its own text; the library beside it is
-built only when missing, so a second run of the same structure costs no compilation.
-``COOPCTL_CACHE`` moves the cache (default ``build/`` in the project).
+The C lands in the user cache (:func:`~coopctl.model_format.build.cache_dir`, folder
+``closed_loops``) under a hash of its own text; the library beside it is built only when
+missing, so a second run of the same structure costs no compilation.
 """
 from __future__ import annotations
 
 import hashlib
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import casadi as ca
 
-from coopctl.build import generate_c, load_functions, write_atomically
-from coopctl.errors import notice
-from coopctl.manifest import PROJECT_DIR
+from coopctl.model_format.build import cache_dir, generate_c, load_functions, write_atomically
+from coopctl.model_format.errors import notice
 
-CACHE_DIR = Path(os.environ.get("COOPCTL_CACHE", PROJECT_DIR / "build"))
 # Large generated functions: -O1 compiles 25–40 % faster than -O2 and runs within 5 %.
 LOOP_FLAGS = ("-O1", "-fPIC", "-shared", "-fno-semantic-interposition")
 
@@ -37,12 +34,12 @@ def compile_functions(stem: str, functions: Sequence[ca.Function],
     """Compiled (``casadi.external``) versions of ``functions``, by name."""
     source_text = generate_c(stem, functions)
     digest = hashlib.sha256(source_text).hexdigest()[:16]
-    folder = CACHE_DIR / f"{stem}-{digest}"
+    folder = cache_dir() / "closed_loops" / f"{stem}-{digest}"
     folder.mkdir(parents=True, exist_ok=True)
     source = folder / f"{stem}.c"
     if not source.exists() or source.read_bytes() != source_text:
         if source.exists():
             notice(f"{source} differs from the code it is named by; rewriting it")
         write_atomically(source, source_text)
-    compiled, library = load_functions(source, [f.name() for f in functions], flags)
+    compiled, library = load_functions(source, [f.name() for f in functions], flags, folder)
     return CompiledFunctions(compiled, library)

@@ -1,19 +1,11 @@
-"""The cooperative adaptive controller (13), (16)–(18), SPEC §5, as CasADi expressions.
+"""The control law on its own, as a compiled step function (MODEL §5), for users who close
+the loop on another simulator or on real robots.
 
-    e_o = x_o − x_od,  ẋ_or = ẋ_od − K_o e_o,  ẍ_or = ẍ_od − K_o ė_o,  r = ė_o + K_o e_o
-    Lᵀ U_a = −K_p r + 𝒴 ϑ̂,   U_a = (Lᵀ)⁺ (−K_p r + 𝒴 ϑ̂),  (Lᵀ)⁺ = J_eᵀ (J_oᵀ)⁺      (16)
-    U_b = λ_Id − K_f e_I + F                                                      (17)
-    ϑ̂̇ = −Γ 𝒴ᵀ r                                                                  (18)
-    U = U_a + J_eᵀ W U_b,   τ_i = (B¹_i)⁻¹ u_i                                     (13)
-
-with 𝒴 the coupled regressor over the coupled base set and the internal-force
-feed-forward F of the κ setting: ``paper`` F = −κ ẍ_od, κ = λ_max(ℳ̂) ‖Ẑ (Lᵀ)⁺‖₂ (m = 2
-only); ``off`` F = 0; ``model`` F = −Ẑ (U_a − Ĉ* ẋ_o − Ĝ* − D̂). Hatted quantities are the
-nominal model's (SPEC §5). The non-adaptive baseline is Γ = 0.
-
-:class:`ControlLaw` builds the expressions; the simulation closes the force loop exactly
-around them, and :class:`Controller` compiles them into a step function that takes a
-measured λ_I, for users who drive another simulator or a real robot.
+``Controller(setup)`` takes gains, grasps, the nominal model and the desired motion from a
+set-up scenario; :meth:`Controller.step` maps the measured object pose and velocity, the
+robots' configurations, the estimate ϑ̂ and the measured internal force λ_I to the torques
+and the estimate's rate, which the caller integrates. A controller keeps its own buffers
+and the desired motion's integration state: use one per thread.
 """
 from __future__ import annotations
 
@@ -23,88 +15,38 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from coopctl.coupled import CoupledDynamics, CoupledKinematics, coupled_regressor_products
-from coopctl.identifiability import BaseParameters
-from coopctl.linalg import largest_eigenvalue, spectral_norm
+from coopctl.closed_loop import ClosedLoopStructure
+from coopctl.compiled import compile_functions
+from coopctl.control_law import tracking
+from coopctl.coupled import N_OBJECT
+from coopctl.kernels import Kernel
+from coopctl.setup import Setup
 
 
-@dataclass(frozen=True)
-class Tracking:
-    e_o: ca.SX
-    e_o_dot: ca.SX
-    xdot_or: ca.SX
-    xddot_or: ca.SX
-    r: ca.SX
-
-
-def tracking(x_o, xdot_o, x_od, xdot_od, xddot_od, K_o) -> Tracking:
-    e_o, e_o_dot = x_o - x_od, xdot_o - xdot_od
-    return Tracking(e_o=e_o, e_o_dot=e_o_dot, xdot_or=xdot_od - ca.mtimes(K_o, e_o),
-                    xddot_or=xddot_od - ca.mtimes(K_o, e_o_dot),
-                    r=e_o_dot + ca.mtimes(K_o, e_o))
-
-
-@dataclass(frozen=True)
-class MotionControl:
-    LT_U_a: ca.SX             # Lᵀ U_a = −K_p r + 𝒴 ϑ̂
-    U_a: ca.SX                # (Lᵀ)⁺ Lᵀ U_a (4m)
-    theta_hat_dot: ca.SX      # −Γ 𝒴ᵀ r
-
-
-class ControlLaw:
-    """SPEC §5 for one grasp geometry and coupled base set."""
-
-    def __init__(self, base: BaseParameters, kappa: str):
-        self.base = base
-        self.kappa_setting = kappa
-
-    def motion(self, kin: CoupledKinematics, trk: Tracking, theta_hat: ca.SX, K_p: ca.SX,
-               gamma: ca.SX) -> MotionControl:
-        """(16) and (18); ``gamma`` is the diagonal of Γ. 𝒴 over the coupled base set is the
-        full 𝒴's kept columns, so 𝒴ϑ̂ is the full 𝒴 times ϑ̂ placed on those columns."""
-        n_full = len(self.base.full_names)
-        theta_full = ca.SX.zeros(n_full)
-        for position, column in enumerate(self.base.kept):
-            theta_full[column] = theta_hat[position]
-        Y_theta, YT_r = coupled_regressor_products(kin, trk.xdot_or, trk.xddot_or, theta_full, trk.r)
-        LT_U_a = -ca.mtimes(K_p, trk.r) + Y_theta
-        return MotionControl(LT_U_a=LT_U_a, U_a=ca.mtimes(kin.LT_pinv, LT_U_a),
-                             theta_hat_dot=-gamma * YT_r[list(self.base.kept)])
-
-    def kappa(self, kin: CoupledKinematics, nominal: CoupledDynamics) -> ca.SX:
-        """κ = λ_max(ℳ̂) ‖Ẑ (Lᵀ)⁺‖₂, exact (Jacobi), from the nominal model."""
-        return largest_eigenvalue(nominal.inertia) * spectral_norm(nominal.internal_force_map())
-
-    def feedforward(self, kin: CoupledKinematics, robot_nominal: ca.SX, object_nominal: ca.SX,
-                    motion: MotionControl, xddot_od: ca.SX) -> tuple[ca.SX, ca.SX]:
-        """(F, κ): the internal-force feed-forward of the κ setting, and κ (0 unless paper),
-        from the nominal model (nominal inertials, no disturbance)."""
-        n_lambda = kin.W.shape[1]
-        if self.kappa_setting == "off":
-            return ca.SX.zeros(n_lambda), ca.SX(0)
-        nominal = CoupledDynamics(kin, [robot_nominal] * kin.m, object_nominal,
-                                  [ca.SX.zeros(5)] * kin.m)
-        if self.kappa_setting == "paper":
-            kappa = self.kappa(kin, nominal)
-            return -kappa * xddot_od, kappa
-        predicted = nominal.object_acceleration(motion.LT_U_a)
-        return -nominal.internal_force_of_motion(predicted), ca.SX(0)
-
-    @staticmethod
-    def internal_force_input(lambda_Id: ca.SX, K_f: ca.SX, e_I: ca.SX, F: ca.SX) -> ca.SX:
-        """U_b = λ_Id − K_f e_I + F (17)."""
-        return lambda_Id - ca.mtimes(K_f, e_I) + F
-
-    @staticmethod
-    def generalized_input(kin: CoupledKinematics, U_a: ca.SX, U_b: ca.SX) -> ca.SX:
-        """U = U_a + J_eᵀ W U_b (13)."""
-        return U_a + ca.mtimes(kin.J_e.T, ca.mtimes(kin.W, U_b))
-
-    @staticmethod
-    def torques(kin: CoupledKinematics, U: ca.SX) -> list[ca.SX]:
-        """τ_i = (B¹_i)⁻¹ u_i: wheel torques τ_l, τ_r and joint torques τ_1, τ_2."""
-        B1 = kin.rob.symbolic["B1"]
-        return [ca.solve(B1(q), U[4 * i:4 * i + 4]) for i, q in enumerate(kin.qs)]
+def controller_function(structure: ClosedLoopStructure) -> ca.Function:
+    """(x_o, ẋ_o, q, ϑ̂, λ_I measured, [x_od; ẋ_od; ẍ_od], P) → τ, ϑ̂̇, U_a, U_b, e_o, r, κ:
+    paper (13), (16)–(18) with the measured λ_I in U_b = λ_Id − K_f e_I + F."""
+    law, n_o = structure.law, N_OBJECT
+    x_o, xdot_o = ca.SX.sym("x_o", n_o), ca.SX.sym("xdot_o", n_o)
+    q = ca.SX.sym("q", structure.team.dims.coordinates, structure.m)
+    theta_hat = ca.SX.sym("theta_hat", len(structure.base.kept))
+    lambda_I = ca.SX.sym("lambda_I", structure.n_lambda)
+    desired = ca.SX.sym("desired", 3 * n_o)
+    x_od, xdot_od, xddot_od = desired[0:n_o], desired[n_o:2 * n_o], desired[2 * n_o:]
+    P_vec, P = structure.params.symbols()
+    kin = structure.kinematics(x_o, xdot_o, q)
+    trk = tracking(x_o, xdot_o, x_od, xdot_od, xddot_od, P["K_o"])
+    motion = law.motion(kin, trk, theta_hat, P["K_p"], P["gamma"])
+    nominal = [P["robot_nominal"][:, i] for i in range(structure.m)]
+    F, kappa = law.feedforward(kin, nominal, P["object_nominal"], motion, xddot_od)
+    U_b = law.internal_force_input(P["lambda_Id"], P["K_f"], lambda_I - P["lambda_Id"], F)
+    U = law.generalized_input(kin, motion.U_a, U_b)
+    return ca.Function(
+        "controller_step", [x_o, xdot_o, ca.vec(q), theta_hat, lambda_I, desired, P_vec],
+        [ca.vertcat(*law.torques(kin, U)), motion.theta_hat_dot, motion.U_a, U_b,
+         trk.e_o, trk.r, kappa],
+        ["x_o", "xdot_o", "q", "theta_hat", "lambda_I", "desired", "P"],
+        ["tau", "theta_hat_dot", "U_a", "U_b", "e_o", "r", "kappa"], {"cse": True})
 
 
 @dataclass
@@ -119,22 +61,18 @@ class ControlOutput:
 
 
 class Controller:
-    """The control law as a compiled step function, for users who close the loop elsewhere.
+    """The control law as a compiled step function (see the module docstring)."""
 
-    ``Controller(scenario)`` takes gains, grasps, the nominal model and the desired motion
-    from a scenario (see the README's example); :meth:`step` maps the measured state and
-    λ_I to the torques and the estimate's rate, which the caller integrates."""
-
-    def __init__(self, scenario):
-        from coopctl.simulate import closed_loop_structure
-
-        self.scenario = scenario
-        self.structure = closed_loop_structure(scenario)
-        self.step_function = self.structure.controller_kernel()
-        self.parameters = self.structure.parameters(scenario)
-        self.theta_hat0 = self.structure.theta_hat0(scenario)
+    def __init__(self, setup: Setup):
+        self.setup = setup
+        self.scenario = setup.scenario
+        structure = setup.structure
+        self.step_function = Kernel(compile_functions(structure.stem("controller"),
+                                                      [controller_function(structure)])["controller_step"])
+        self.parameters = setup.parameters
+        self.theta_hat0 = setup.theta_hat0
         self._t_desired = 0.0
-        self._x_desired = np.array(scenario.desired.x0, dtype=float)
+        self._x_desired = np.array(self.scenario.desired.x0, dtype=float)
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x_od, ẋ_od, ẍ_od at t; x_od integrated on from the previous call."""
@@ -147,9 +85,9 @@ class Controller:
         """Torques for the measured object pose and velocity, robot configurations ``q``
         (m × 5), estimate ϑ̂ and measured internal force λ_I."""
         x_od, xdot_od, xddot_od = self.desired(t)
-        q = np.asarray(q, dtype=float).reshape(self.scenario.m, 5)
+        q = np.asarray(q, dtype=float).reshape(self.scenario.m, -1)
         out = self.step_function(x_o, xdot_o, q.ravel(), theta_hat, lambda_I,
                                  np.concatenate([x_od, xdot_od, xddot_od]), self.parameters)
         tau, theta_hat_dot, U_a, U_b, e_o, r, kappa = out
-        return ControlOutput(tau=tau.reshape(self.scenario.m, 4), theta_hat_dot=theta_hat_dot,
+        return ControlOutput(tau=tau.reshape(self.scenario.m, -1), theta_hat_dot=theta_hat_dot,
                              U_a=U_a, U_b=U_b, e_o=e_o, r=r, kappa=float(kappa[0]))

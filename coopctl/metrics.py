@@ -58,15 +58,14 @@ class _Rms:
 class RunMetrics:
     """Accumulates the metrics of ``runs`` runs from chunks of records."""
 
-    def __init__(self, runs: int, windows: Windows, state: Layout, outputs: Layout, m: int,
-                 paper_quasi_velocities: bool):
+    def __init__(self, runs: int, windows: Windows, state: Layout, outputs: Layout, m: int):
         self.windows = windows
         self.m = m
         self._e_o, self._lam, self._lam_d = (outputs.slice(b) for b in ("e_o", "lambda_I", "lambda_Id"))
         self._tau, self._closure = outputs.slice("tau"), outputs.slice("closure_residual")
         self._cond = outputs.slice("cond_J_e")
         q = state.slice("q")
-        self._heading = np.arange(q.start + 2, q.stop, 5)
+        self._heading = np.arange(q.start + 2, q.stop, state.blocks["q"][1][0])     # θ_i
         self._theta = state.slice("theta_hat")
         self.e_o_half, self.e_o_window = _Peak(runs), _Peak(runs)
         self.rms_half, self.rms_window = _Rms(runs), _Rms(runs)

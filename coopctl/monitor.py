@@ -18,14 +18,16 @@ from coopctl.layout import Layout
 class Monitor:
     """Stop checks on blocks of records (runs × records × entries, or records × entries)."""
 
-    def __init__(self, limits, state: Layout, outputs: Layout, paper_quasi_velocities: bool):
+    def __init__(self, limits, state: Layout, outputs: Layout, paper_robots: list[int]):
+        """``paper_robots``: the robots whose model has the paper's quasi-velocities."""
         self.limits = limits
-        self.paper_quasi = paper_quasi_velocities
+        self.paper_quasi = bool(paper_robots)
         self.cond = outputs.slice("cond_J_e")
         self.closure = outputs.slice("closure_residual").start
         q = state.slice("q")
-        self.heading = np.arange(q.start + 2, q.stop, 5)       # θ_i in the column-major q block
-        self.pitch = np.arange(q.start + 4, q.stop, 5)         # θ_i2
+        n_q = state.blocks["q"][1][0]
+        self.heading = np.array([q.start + n_q * i + 2 for i in paper_robots], dtype=int)   # θ_i
+        self.pitch = np.arange(q.start + 4, q.stop, n_q)                                   # θ_i2
 
     def _checks(self, states: np.ndarray, outputs: np.ndarray) -> list[tuple[np.ndarray, str]]:
         """(mask over records, cause) per check; records along the second-to-last axis."""

@@ -17,7 +17,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from coopctl.errors import InputError
+from coopctl.model_format.errors import InputError
 
 MARKER = ".coopctl-results"
 

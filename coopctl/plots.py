@@ -114,7 +114,8 @@ def comparison_figures(adaptive: dict[str, np.ndarray], baseline: dict[str, np.n
                        name: str, folder: Path) -> list[Path]:
     """Figs. 7–8 (joint velocities of robot 1, with and without adaptation) and ‖e_o‖."""
     folder = Path(folder)
-    labels = [str(n) for n in adaptive["zeta_dot_names"]]
+    names = adaptive["zeta_dot_names"]
+    labels = [str(n) for n in (names[0] if names.ndim == 2 else names)]     # robot 1's
     written = []
     for number, arrays, kind in ((7, adaptive, "adaptive"), (8, baseline, "non-adaptive")):
         written.append(folder / f"fig{number}_joint_velocities_robot1_{kind.replace('-', '')}.png")

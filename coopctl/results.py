@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coopctl.errors import InputError
+from coopctl.model_format.errors import InputError
 from coopctl.output_folder import OutputFolder
 from coopctl.simulate import RunResult
 
@@ -42,7 +42,7 @@ def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
         "kappa": y["kappa"][:, 0], "rMr": y["rMr"][:, 0], "dissipation": s["dissipation"][:, 0],
         "object_true": result.schedule,
         "theta_names": np.array(result.structure.theta_names),
-        "zeta_dot_names": np.array(result.scenario.robot.manifest["quasi_velocities"]["zeta_dot"]),
+        "zeta_dot_names": np.array([rob.zeta_dot_names for rob in result.setup.team.robots]),
     }
 
 
@@ -53,7 +53,8 @@ def summary(result: RunResult) -> dict:
     sc = result.scenario
     simulated = float(result.t[-1]) if result.t.size else 0.0
     return {
-        "scenario": sc.name, "source": str(sc.source), "robot": sc.robot.name,
+        "scenario": sc.name, "source": str(sc.source),
+        "robots": [rob.name for rob in result.setup.team.robots],
         "completed": result.completed, "interrupted": result.interrupted,
         "message": result.message, "steps": sc.steps, "record_every": result.record_every,
         "records": int(result.t.size), "duration_s": sc.duration, "dt_s": sc.dt,

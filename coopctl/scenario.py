@@ -1,10 +1,11 @@
-"""Read and validate a scenario TOML file (SPEC §5, §6).
+"""Read and validate a scenario TOML file (MODEL §5, §6).
 
-A scenario names its robot file, lists each robot's grasp and initial heading, states the
-plant's true inertials and disturbances and the controller's nominal model and gains, the
-desired motion, the duration and the step. Everything is checked here, before any model
-is built; an error names the file, the key and the reason. See the README's "Scenario
-files" for every key.
+A scenario names its robot file (or one per robot), lists each robot's grasp and initial
+heading, states the plant's true inertials and disturbances and the controller's nominal
+model and gains, the desired motion, the duration and the step. Everything is checked here,
+before any model is compiled; an error names the file, the key and the reason. The result is
+plain data (:class:`Scenario`); :func:`coopctl.setup.setup` compiles it. See the README's
+"Scenario files" for every key.
 """
 from __future__ import annotations
 
@@ -17,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from coopctl.closure import closure_residual, grasp_configuration, wrap_angle
-from coopctl.errors import InputError
-from coopctl.kernels import RobotKernels, find_model, load_robot
+from coopctl.kernels import find_model, standard_from_inertials
+from coopctl.model_format.errors import InputError, StaleModelError
+from coopctl.model_format.manifest import load_manifest
 from coopctl.trajectory import DesiredMotion, families, parameter_size
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -145,7 +146,7 @@ def gain_matrix(section: Section, name: str, n: int, default=_REQUIRED) -> np.nd
 
 @dataclass(frozen=True)
 class Disturbance:
-    """d_i(t) = bias + amplitude ∘ sin(ω t + ϕ), in q coordinates (SPEC §6)."""
+    """d_i(t) = bias + amplitude ∘ sin(ω t + ϕ), in q coordinates (MODEL §6)."""
 
     bias: np.ndarray
     amplitude: np.ndarray
@@ -157,11 +158,21 @@ class Disturbance:
 
 
 @dataclass(frozen=True)
-class RobotSetup:
+class RobotSpec:
+    """One robot of a scenario, as data: which generated model, where it grasps, how it
+    starts, what disturbs it, and its true and nominal standard parameters."""
+
+    key: str                       # "robot[i]", for error messages
+    model: Path                    # the generated model's folder
+    robot_file: Path
+    quasi_velocities: str
     grasp: np.ndarray              # [a_x, a_y, a_z, β_0]
-    q0: np.ndarray                 # initial configuration (closes the chain)
+    heading: float | None          # θ(0); None when q0 is given
+    pitch: float | None            # θ2(0) required; None: the closure's, found from 3π/2
+    q0: np.ndarray | None          # the full initial configuration, when given
     disturbance: Disturbance
     true_parameters: np.ndarray    # the plant's standard parameters π_i
+    nominal_parameters: np.ndarray # the controller's
 
 
 @dataclass(frozen=True)
@@ -195,16 +206,17 @@ class Monitor:
 
 @dataclass(frozen=True)
 class Scenario:
+    """A scenario file, validated, as plain data (no compiled code, no inverse kinematics:
+    :func:`coopctl.setup.setup` turns it into the compiled closed loop and initial state)."""
+
     name: str
     description: str
     source: Path
-    robot: RobotKernels
     duration: float
     dt: float
-    robots: tuple[RobotSetup, ...]
+    robots: tuple[RobotSpec, ...]
     object_true: ObjectSchedule
     object_nominal: np.ndarray
-    nominal_parameters: np.ndarray
     adaptive: bool
     gains: Gains
     kappa: str
@@ -220,7 +232,8 @@ class Scenario:
 
     @property
     def n_lambda(self) -> int:
-        return 4 * (self.m - 1)
+        """Internal-force components: 4 per robot beyond the first (MODEL §2)."""
+        return N_OBJECT * (self.m - 1)
 
     @property
     def steps(self) -> int:
@@ -255,42 +268,60 @@ def find_scenario(name_or_path: str | Path) -> Path:
     raise InputError(None, None, f"no scenario {name_or_path!r}: not a file, and not one of {known}")
 
 
-def _robot_model(section: Section, source: Path) -> RobotKernels:
-    recorded = section.text("robot_file")
-    robot_file = (source.parent / recorded).resolve()
+@dataclass(frozen=True)
+class _Model:
+    """A robot file and the generated model found for it (read from its manifest only)."""
+
+    robot_file: Path
+    folder: Path
+    quasi_velocities: str
+    standard_names: list[str]
+    defaults: np.ndarray
+
+
+def _model(section: Section, key: str, folders: list[Path], cache: dict) -> _Model:
+    """The robot file named by ``section[key]`` (relative to the scenario) and its current
+    generated model, found by name in ``folders`` and the model folders."""
+    recorded = section.text(key)
+    robot_file = (section.source.parent / recorded).resolve()
+    if robot_file in cache:
+        return cache[robot_file]
     if not robot_file.exists():
-        raise section.error("robot_file", f"robot file {robot_file} does not exist")
+        raise section.error(key, f"robot file {robot_file} does not exist")
     if not robot_file.is_file():
-        raise section.error("robot_file", f"{robot_file} is a folder, not a robot file")
+        raise section.error(key, f"{robot_file} is a folder, not a robot file")
     try:
         name = tomllib.loads(robot_file.read_text()).get("name", robot_file.stem)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as error:
-        raise section.error("robot_file", f"robot file {robot_file} is not readable TOML: {error}") from None
+        raise section.error(key, f"robot file {robot_file} is not readable TOML: {error}") from None
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
-        raise section.error("robot_file", f"robot file {robot_file} has no valid name "
-                                          f"(got {str(name)[:80]!r}); check it with "
-                                          f"`python -m modelgen generate {robot_file}`")
+        raise section.error(key, f"robot file {robot_file} has no valid name (got {str(name)[:80]!r}); "
+                                 f"check it with `python -m modelgen generate {robot_file}`")
     try:
-        directory = find_model(str(name))
+        folder = find_model(name, folders)
+        manifest = load_manifest(folder, robot_file)
     except InputError:
-        raise section.error("robot_file", f"no generated model for {robot_file}; run "
-                                          f"`python -m modelgen generate {robot_file}`") from None
-    rob = load_robot(directory)
-    if rob.robot_file.resolve() != robot_file:
-        raise section.error("robot_file", f"{directory} was generated from {rob.robot_file}, "
-                                          f"not {robot_file}")
-    return rob
+        raise section.error(key, f"no generated model for {robot_file}; run `python -m modelgen "
+                                 f"generate {robot_file}` (it writes ./generated/{name})") from None
+    except StaleModelError as error:
+        raise section.error(key, str(error)) from None
+    cache[robot_file] = _Model(robot_file=robot_file, folder=folder.resolve(),
+                               quasi_velocities=manifest["quasi_velocities"]["choice"],
+                               standard_names=list(manifest["parameters"]["names"]),
+                               defaults=np.array(manifest["parameters"]["defaults"], dtype=float))
+    return cache[robot_file]
 
 
-def _inertials(section: Section, name: str, rob: RobotKernels, base: np.ndarray) -> np.ndarray:
+def _inertials(section: Section, name: str, model: _Model, base: np.ndarray) -> np.ndarray:
+    """``base`` with the bodies of the table ``section[name]`` (URDF-style inertials)."""
     if not section.has(name):
         return base
     table = section.raw(name)
     if not isinstance(table, Mapping):
         raise section.error(name, "expected a table of bodies")
-    return rob.physical_from_inertials(
-        {f"{section.key(name)}.{body}": inertial for body, inertial in table.items()},
-        section.source, base)
+    return standard_from_inertials(
+        model.standard_names, base,
+        {f"{section.key(name)}.{body}": inertial for body, inertial in table.items()}, section.source)
 
 
 def _disturbance(section: Section) -> Disturbance:
@@ -301,31 +332,6 @@ def _disturbance(section: Section) -> Disturbance:
                       frequency=d.number("frequency", 1.0), phase=d.number("phase", 0.0))
     d.finish()
     return out
-
-
-def _initial_configuration(entry: Section, rob: RobotKernels, x_o0: np.ndarray,
-                           grasp: np.ndarray, min_abs_sin_heading: float) -> np.ndarray:
-    target = rob.object.grasp_pose(x_o0, grasp)
-    if entry.has("q0"):
-        q0 = entry.vector("q0", 5)
-        residual = closure_residual(rob, [q0], x_o0, [grasp])
-        if residual > 1e-9:
-            raise entry.error("q0", f"initial pose does not close the chain: the gripper is "
-                                    f"{residual:.3g} (m or rad) from its grasp point")
-        return q0
-    heading = entry.number("heading")
-    pitch = entry.number("pitch", 1.5 * np.pi)
-    if rob.quasi_velocities == "paper" and abs(np.sin(heading)) < min_abs_sin_heading:
-        raise entry.error("heading", f"heading {heading:g} puts the platform along the X axis "
-                                     f"(|sin θ| = {abs(np.sin(heading)):.3g} < {min_abs_sin_heading:g}), "
-                                     f"where the paper's quasi-velocities of {rob.name} are singular")
-    q0 = grasp_configuration(rob, target, heading, pitch)
-    if q0 is None or abs(wrap_angle(q0[4] - pitch)) > 1e-6:
-        raise entry.error("pitch" if entry.has("pitch") else "heading",
-                          f"initial pose does not close the chain: with heading {heading:g} and arm "
-                          f"pitch {pitch:g} the gripper cannot reach the grasp point "
-                          f"{np.round(target, 6).tolist()}")
-    return q0
 
 
 def _merge(data: dict, overrides: Mapping) -> dict:
@@ -339,11 +345,51 @@ def _merge(data: dict, overrides: Mapping) -> dict:
     return merged
 
 
+def _robot(entry: Section, top: Section, folders: list[Path], cache: dict,
+           monitor: Monitor, robots: list[RobotSpec]) -> RobotSpec:
+    """One ``[[robot]]`` table: its model (``robot_file``, default the scenario's), grasp,
+    initial pose, disturbance and true and nominal inertials (shared tables first)."""
+    model = _model(entry if entry.has("robot_file") else top, "robot_file", folders, cache)
+    grasp = entry.vector("grasp", N_OBJECT)
+    for j, other in enumerate(robots):
+        distance = float(np.linalg.norm(grasp[:3] - other.grasp[:3]))
+        if distance < MIN_GRASP_DISTANCE:
+            raise entry.error("grasp", f"robots {j + 1} and {len(robots) + 1} grasp the object at the "
+                                       f"same point (distance {distance:.3g} m)")
+    q0 = heading = pitch = None
+    if entry.has("q0"):
+        q0 = entry.vector("q0", 5)
+    else:
+        heading = entry.number("heading")
+        pitch = entry.number("pitch") if entry.has("pitch") else None
+    angle = q0[2] if q0 is not None else heading
+    if model.quasi_velocities == "paper" and abs(np.sin(angle)) < monitor.min_abs_sin_heading:
+        raise entry.error("q0" if q0 is not None else "heading",
+                          f"heading {angle:g} puts the platform along the X axis (|sin θ| = "
+                          f"{abs(np.sin(angle)):.3g} < {monitor.min_abs_sin_heading:g}), where the "
+                          f"paper's quasi-velocities of {model.folder.name} are singular")
+    true = _inertials(entry, "true_inertials", model, _inertials(top, "true_inertials", model, model.defaults))
+    nominal = _inertials(entry, "nominal_inertials", model,
+                         _inertials(top, "nominal_inertials", model, model.defaults))
+    for j, other in enumerate(robots):
+        if other.model == model.folder and not np.array_equal(other.nominal_parameters, nominal):
+            raise entry.error("nominal_inertials", f"robots {j + 1} and {len(robots) + 1} are the same "
+                                                   "model and share one parameter estimate: their "
+                                                   "nominal inertials must agree")
+    spec = RobotSpec(key=entry.path, model=model.folder, robot_file=model.robot_file,
+                     quasi_velocities=model.quasi_velocities, grasp=grasp, heading=heading,
+                     pitch=pitch, q0=q0, disturbance=_disturbance(entry), true_parameters=true,
+                     nominal_parameters=nominal)
+    entry.finish()
+    return spec
+
+
 def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
                   origins: Mapping[str, str] | None = None) -> Scenario:
-    """Read a scenario; ``overrides`` (nested like the file, e.g. ``{"dt": 0.002,
-    "controller": {"adaptive": False}}``) replace its values before validation, and
-    ``origins`` names the command-line option each override came from (by dotted key)."""
+    """Read and validate a scenario into plain data; ``overrides`` (nested like the file,
+    e.g. ``{"dt": 0.002, "controller": {"adaptive": False}}``) replace its values before
+    validation, and ``origins`` names the command-line option each override came from (by
+    dotted key). Reads the robot files and their models' manifests; compiles nothing."""
     source = find_scenario(name_or_path)
     try:
         data = tomllib.loads(source.read_text())
@@ -360,7 +406,12 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
                                 f"([a-z][a-z0-9_]*: it names the results folder), got {name[:80]!r}"
                         + ("" if top.has("name") else " (the file name; give a name key)"))
     description = top.text("description", "")
-    rob = _robot_model(top, source)
+    models = top.raw("models", [])
+    if isinstance(models, str):
+        models = [models]
+    if not isinstance(models, list) or not all(isinstance(m, str) for m in models):
+        raise top.error("models", f"expected a folder or a list of folders, got {models!r}")
+    folders = [(source.parent / m).resolve() for m in models]
     duration = top.number("duration", positive=True)
     dt = top.number("dt", 1e-3, positive=True)
     if dt < MIN_DT:
@@ -403,8 +454,8 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
             raise sched.error("inertia", "mass and inertia must list the same number of values")
         if np.any(masses < 0) or np.any(inertias < 0):
             raise sched.error("mass", "masses and inertias must be non-negative")
-        steps = period / dt
-        if abs(steps - round(steps)) > 1e-9 * steps:
+        period_steps = period / dt
+        if abs(period_steps - round(period_steps)) > 1e-9 * period_steps:
             raise sched.error("period", f"switch times must fall on step boundaries: period "
                                         f"{period} is not a multiple of dt = {dt}")
         sched.finish()
@@ -413,9 +464,6 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
         schedule = ObjectSchedule(duration + dt, ((obj.number("mass", minimum=0.0),
                                                    obj.number("inertia", minimum=0.0)),))
     obj.finish()
-
-    true_shared = _inertials(top, "true_inertials", rob, rob.physical_defaults())
-    nominal = _inertials(top, "nominal_inertials", rob, rob.physical_defaults())
 
     mon = top.section("monitor", {})
     monitor = Monitor(max_cond_J_e=mon.number("max_cond_J_e", 1e6, positive=True),
@@ -427,22 +475,14 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
     entries = top.raw("robot")
     if not isinstance(entries, list) or len(entries) < 2:
         raise top.error("robot", "expected at least two [[robot]] tables (robots carrying the object)")
-    robots = []
+    cache: dict = {}
+    robots: list[RobotSpec] = []
     for i, entry_data in enumerate(entries):
-        entry = top.entry(entry_data, f"robot[{i}]")
-        grasp = entry.vector("grasp", 4)
-        for j, other in enumerate(robots):
-            distance = float(np.linalg.norm(grasp[:3] - other.grasp[:3]))
-            if distance < MIN_GRASP_DISTANCE:
-                raise entry.error("grasp", f"robots {j + 1} and {i + 1} grasp the object at the "
-                                           f"same point (distance {distance:.3g} m)")
-        q0 = _initial_configuration(entry, rob, x_o0, grasp, monitor.min_abs_sin_heading)
-        robots.append(RobotSetup(grasp=grasp, q0=q0, disturbance=_disturbance(entry),
-                                 true_parameters=_inertials(entry, "true_inertials", rob, true_shared)))
-        entry.finish()
+        robots.append(_robot(top.entry(entry_data, f"robot[{i}]"), top, folders, cache, monitor, robots))
+    top.used.add("robot_file")                 # may be given for the robots that name none
 
     m = len(robots)
-    n_lambda = 4 * (m - 1)
+    n_lambda = N_OBJECT * (m - 1)
     ctrl = top.section("controller")
     adaptive = ctrl.boolean("adaptive", True)
     kappa = ctrl.choice("kappa", KAPPA_SETTINGS, "paper")
@@ -478,8 +518,7 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
                                       + (" with --window START END" if top.origins else ""))
     metrics.finish()
     top.finish()
-    return Scenario(name=name, description=description, source=source, robot=rob,
-                    duration=duration, dt=dt, robots=tuple(robots), object_true=schedule,
-                    object_nominal=nominal_object, nominal_parameters=nominal, adaptive=adaptive,
-                    gains=gains, kappa=kappa, desired=desired, x_o0=x_o0, xdot_o0=xdot_o0,
-                    monitor=monitor, window=window)
+    return Scenario(name=name, description=description, source=source, duration=duration, dt=dt,
+                    robots=tuple(robots), object_true=schedule, object_nominal=nominal_object,
+                    adaptive=adaptive, gains=gains, kappa=kappa, desired=desired, x_o0=x_o0,
+                    xdot_o0=xdot_o0, monitor=monitor, window=window)

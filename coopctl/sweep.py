@@ -1,4 +1,4 @@
-"""Batches of runs with perturbed true parameters, on all cores (issue 4).
+"""Batches of runs with perturbed true parameters, on all cores.
 
 ``perturbed_scenarios`` draws N plants around a scenario's: every body of every robot gets
 its mass, its centre of mass and its inertia about the centre of mass scaled by independent
@@ -7,9 +7,10 @@ object's mass and inertia likewise; the robots of one plant are thus no longer i
 which the adaptive law (one shared parameter set) does not model. The controller — gains,
 nominal model, coupled base set — is the scenario's.
 
-``run_batch`` runs them together: the compiled chunk of the closed loop is mapped over the
-runs with CasADi's thread map, so one call advances every run by a chunk, split over the
-threads, and per-run metrics are accumulated from each chunk's records without keeping them.
+``run_batch`` runs them in groups: the compiled chunk of the closed loop is mapped over a
+group's runs, so one call advances every run of the group by a chunk, and the rollout
+driver accumulates per-run metrics from each chunk's records without keeping them; the
+groups are shared out to threads.
 """
 from __future__ import annotations
 
@@ -20,19 +21,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopctl.inertial import body_parameters, inertial_from_standard
+from dataclasses import replace
+
+from coopctl.closed_loop import CompiledClosedLoop
+from coopctl.kernels import RobotModel
+from coopctl.model_format.inertial import body_parameters, inertial_from_standard
 from coopctl.rollout import drive
-from coopctl.scenario import ObjectSchedule, RobotSetup, Scenario
-from coopctl.simulate import (CompiledClosedLoop, closed_loop_metrics, closed_loop_monitor,
-                              closed_loop_structure)
+from coopctl.scenario import ObjectSchedule, Scenario
+from coopctl.setup import Setup
+from coopctl.simulate import run_metrics, run_monitor
 
 METRICS = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_abs_tau_after_1s")
 
 
-def _perturb_robot(scenario: Scenario, parameters: np.ndarray, rng: np.random.Generator,
+def _perturb_robot(rob: RobotModel, parameters: np.ndarray, rng: np.random.Generator,
                    spread: float) -> np.ndarray:
-    rob = scenario.robot
-    values = dict(zip(rob.physical_names, parameters))
+    values = dict(zip(rob.standard_names, parameters))
     out = parameters.copy()
     for body, params in rob.body_parameter_names.items():
         inertial = inertial_from_standard({p: values[f"{body}.{p}"] for p in params})
@@ -41,18 +45,18 @@ def _perturb_robot(scenario: Scenario, parameters: np.ndarray, rng: np.random.Ge
                                 com=tuple(k_com * c for c in inertial.com),
                                 inertia=tuple(tuple(k_inertia * x for x in row) for row in inertial.inertia))
         for p, v in zip(params, body_parameters(scaled, params, None, body)):
-            out[rob.physical_names.index(f"{body}.{p}")] = v
+            out[rob.standard_names.index(f"{body}.{p}")] = v
     return out
 
 
-def perturbed_scenarios(scenario: Scenario, n: int, spread: float, seed: int) -> list[Scenario]:
-    """N plants around the scenario's (see the module docstring); deterministic in seed."""
+def perturbed_scenarios(setup: Setup, n: int, spread: float, seed: int) -> list[Scenario]:
+    """N plants around a set-up scenario's (see the module docstring); deterministic in seed."""
     rng = np.random.default_rng(seed)
+    scenario = setup.scenario
     plants = []
     for _ in range(n):
-        robots = tuple(RobotSetup(grasp=r.grasp, q0=r.q0, disturbance=r.disturbance,
-                                  true_parameters=_perturb_robot(scenario, r.true_parameters, rng, spread))
-                       for r in scenario.robots)
+        robots = tuple(replace(r, true_parameters=_perturb_robot(rob, r.true_parameters, rng, spread))
+                       for r, rob in zip(scenario.robots, setup.team.robots))
         k_mass, k_inertia = 1 + rng.uniform(-spread, spread, 2)
         schedule = ObjectSchedule(scenario.object_true.period,
                                   tuple((m * k_mass, i * k_inertia) for m, i in scenario.object_true.values))
@@ -73,21 +77,20 @@ class BatchResult:
         return len(self.completed) / self.wall_time_s
 
 
-def _run_group(scenarios: list[Scenario],
+def _run_group(setups: list[Setup],
                stop: threading.Event | None = None) -> tuple[dict[str, np.ndarray], np.ndarray, list[str]]:
     """One thread's share of a batch: its runs advance together, chunk by chunk, through
     the compiled rollout and outputs mapped over them (the one rollout driver, keeping no
     records); per-run metrics over every step."""
-    first = scenarios[0]
-    structure = closed_loop_structure(first)
-    n, dt = first.steps, first.dt
+    first = setups[0]
+    n, dt = first.scenario.steps, first.scenario.dt
     t = CompiledClosedLoop.time_grid(n, dt)
-    schedule = np.stack([sc.object_true.at(t).T for sc in scenarios])
-    P = np.column_stack([structure.parameters(sc) for sc in scenarios])
-    s0 = np.column_stack([structure.initial_state(sc) for sc in scenarios])
-    with CompiledClosedLoop(structure, P, s0, schedule, n, dt) as source:
-        rollout = drive(source, n, dt, closed_loop_monitor(first, structure),
-                        closed_loop_metrics(first, structure, len(scenarios)), None, stop=stop)
+    schedule = np.stack([su.scenario.object_true.at(t).T for su in setups])
+    P = np.column_stack([su.parameters for su in setups])
+    s0 = np.column_stack([su.initial_state for su in setups])
+    with CompiledClosedLoop(first.structure, P, s0, schedule, n, dt) as source:
+        rollout = drive(source, n, dt, run_monitor(first), run_metrics(first, len(setups)), None,
+                        stop=stop)
     metrics = rollout.metrics.sweep_metrics()
     for values in metrics.values():
         values[~rollout.completed] = np.nan
@@ -100,17 +103,17 @@ outputs (runs × 500 records × ~100 numbers) stay in cache, large enough that t
 work per call is negligible."""
 
 
-def run_batch(scenarios: list[Scenario], threads: int = 2,
+def run_batch(setup: Setup, plants: list[Scenario], threads: int = 2,
               stop: threading.Event | None = None) -> BatchResult:
-    """Run scenarios of one structure and one duration in groups of GROUP runs, the groups
-    shared out to ``threads`` threads (the compiled calls release Python's lock); per-run
-    metrics. Each group's result depends on its runs only, so the result is the same for
-    any number of threads. Setting ``stop`` ends the runs under way as interrupted and
-    starts no further group."""
-    groups = [scenarios[i:i + GROUP] for i in range(0, len(scenarios), GROUP)]
-    closed_loop_structure(scenarios[0])              # compile once, before the threads
+    """Run plants of one set-up scenario (:func:`perturbed_scenarios`: values changed only)
+    in groups of GROUP runs, the groups shared out to ``threads`` threads (the compiled
+    calls release Python's lock); per-run metrics. Each group's result depends on its runs
+    only, so the result is the same for any number of threads. Setting ``stop`` ends the
+    runs under way as interrupted and starts no further group."""
+    setups = [setup.for_plant(plant) for plant in plants]
+    groups = [setups[i:i + GROUP] for i in range(0, len(setups), GROUP)]
 
-    def run(group: list[Scenario]):
+    def run(group: list[Setup]):
         if stop is not None and stop.is_set():
             nan = np.full(len(group), np.nan)
             return ({k: nan.copy() for k in METRICS}, np.zeros(len(group), dtype=bool),

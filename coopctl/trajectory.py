@@ -1,4 +1,4 @@
-"""Desired object motion x_od(t) and its derivatives (SPEC §6, Assumption 4.1).
+"""Desired object motion x_od(t) and its derivatives (MODEL §6, Assumption 4.1).
 
 A family gives the desired velocity ẋ_od(t) in closed form as a CasADi expression; the
 acceleration (and the jerk) are its exact derivatives by AD. The position is the integral,

@@ -9,7 +9,7 @@ Files in ``generated/<robot>/``:
 - ``<robot>_kernels.casadi``: the same functions serialized (SX), for the runtime to inline
   into larger expressions (the closed loop) without sympy;
 - ``manifest.json``: hashes, parameter definitions, every function's signature.
-The shared library built from the C is not written here but by :mod:`coopctl.build`.
+The shared library built from the C is not written here but by :mod:`coopctl.model_format.build`.
 """
 from __future__ import annotations
 
@@ -24,9 +24,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from coopctl.build import COMPILER, KERNEL_FLAGS, generate_c, write_atomically
-from coopctl.identifiability import BaseParameters, find_base_parameters
-from coopctl.manifest import PROJECT_DIR, generator_sha256
+from coopctl.model_format.build import COMPILER, KERNEL_FLAGS, generate_c, write_atomically
+from coopctl.model_format.identifiability import BaseParameters, find_base_parameters
+from coopctl.model_format.manifest import MANIFEST, MANIFEST_VERSION
 from modelgen.kinematics import COORDINATES, VELOCITIES
 from modelgen.nonholonomic import QUASI_VELOCITY_MEANING, ZETA_DOT
 from modelgen.object_model import (GRASP, LEVER_ARMS, OBJECT_COORDINATES, OBJECT_PARAMETERS,
@@ -34,20 +34,8 @@ from modelgen.object_model import (GRASP, LEVER_ARMS, OBJECT_COORDINATES, OBJECT
 from modelgen.parameters import PARAMETER_NAMES
 from modelgen.regressor import ZETA_DDOT_R, ZETA_DOT_R
 from modelgen.robot_model import SymbolicRobotModel
+from modelgen.sources import generator_sha256
 from modelgen.to_casadi import CasadiConverter
-
-MANIFEST_VERSION = 1
-
-
-def project_relative(path: Path) -> str:
-    """A path inside the project relative to its root (the same wherever the output goes),
-    an absolute one otherwise."""
-    path = path.resolve()
-    try:
-        return path.relative_to(PROJECT_DIR).as_posix()
-    except ValueError:
-        return path.as_posix()
-
 
 @dataclass
 class Inputs:
@@ -142,17 +130,17 @@ def robot_functions(model: SymbolicRobotModel, timings: dict[str, float]) -> tup
     fs.add("G1", ["q", "p"], {"G1": red.G1}, "reduced gravity G¹ = H̄ᵀ G (4)")
     fs.add("B1", ["q"], {"B1": red.B1}, "reduced input matrix B¹ = H̄ᵀ B, u = B¹ τ (4)")
     fs.add("fk", ["q"], {"p_e": model.kinematics.gripper_pose},
-           "gripper pose [x_e, y_e, z_e, β_e] (SPEC §1)")
-    fs.add("J_e", ["q"], {"J_e": model.J_e}, "gripper Jacobian J_e = ∂p_e/∂q H̄ (SPEC §1)")
+           "gripper pose [x_e, y_e, z_e, β_e] (MODEL §1)")
+    fs.add("J_e", ["q"], {"J_e": model.J_e}, "gripper Jacobian J_e = ∂p_e/∂q H̄ (MODEL §1)")
     fs.add("J_e_dot", ["q", "zeta_dot"], {"J_e_dot": model.J_e_dot}, "dJ_e/dt along q̇ = H̄ζ̇")
     fs.add("J_e_inv", ["q"], {"J_e_inv": model.J_e_inv}, "J_e⁻¹ = adj(J_e)/det J_e, closed form")
-    fs.add("J_e_det", ["q"], {"det": np.array([model.J_e_det])}, "det J_e (SPEC §1)")
+    fs.add("J_e_det", ["q"], {"det": np.array([model.J_e_det])}, "det J_e (MODEL §1)")
     fs.add("Y", ["q", "zeta_dot", "zeta_dot_r", "zeta_ddot_r"],
            {"Y": Y_std[:, list(base.kept)]},
-           "Slotine–Li regressor over the base parameters: Y b = M¹ζ̈_r + C¹ζ̇_r + G¹ (SPEC §4)")
+           "Slotine–Li regressor over the base parameters: Y b = M¹ζ̈_r + C¹ζ̇_r + G¹ (MODEL §4)")
     fs.add("Y_standard", ["q", "zeta_dot", "zeta_dot_r", "zeta_ddot_r"], {"Y": Y_std},
            "Slotine–Li regressor over the standard parameters π")
-    fs.add("to_base", ["p"], {"b": ca.mtimes(P, v["p"])}, "base parameters b = P π (SPEC §4)")
+    fs.add("to_base", ["p"], {"b": ca.mtimes(P, v["p"])}, "base parameters b = P π (MODEL §4)")
     timings["function construction"] = time.perf_counter() - t
     return fs, base
 
@@ -172,15 +160,15 @@ def object_functions(prefix: str, model: SymbolicObjectModel) -> FunctionSet:
     fs.add("C_o", ["xdot_o", "p_o"], {"C_o": lag.coriolis_matrix}, "object Coriolis C_o (6)")
     fs.add("G_o", ["p_o"], {"G_o": lag.gravity_vector}, "object gravity G_o (6)")
     fs.add("grasp_pose", ["x_o", "grasp"], {"p_ie": model.grasp_pose},
-           "pose [x, y, z, β] of a grasp at offset a, yaw β_0 on the object (SPEC §2)")
+           "pose [x, y, z, β] of a grasp at offset a, yaw β_0 on the object (MODEL §2)")
     fs.add("J_io", ["x_o", "grasp"], {"J_io": model.grasp_jacobian},
-           "grasp Jacobian J_io = ∂p_ie/∂x_o (SPEC §2)")
+           "grasp Jacobian J_io = ∂p_ie/∂x_o (MODEL §2)")
     fs.add("J_io_dot", ["x_o", "xdot_o", "grasp"], {"J_io_dot": model.grasp_jacobian_dot},
            "dJ_io/dt")
     fs.add("W", ["x_o", "l_c"], {"W": model.internal_force_basis},
-           "internal-force basis W, J_oᵀ W = 0, for grasps at −l_c1 and +l_c2 (SPEC §2)")
+           "internal-force basis W, J_oᵀ W = 0, for grasps at −l_c1 and +l_c2 (MODEL §2)")
     fs.add("Y_o", ["xddot_r"], {"Y_o": model.regressor},
-           "object regressor: Y_o ϑ_o = M_o ẍ_r + G_o, ϑ_o = [m_o, I_o] (SPEC §4)")
+           "object regressor: Y_o ϑ_o = M_o ẍ_r + G_o, ϑ_o = [m_o, I_o] (MODEL §4)")
     return fs
 
 
@@ -218,7 +206,7 @@ def write_model(out: Path, model: SymbolicRobotModel, object_model: SymbolicObje
         "manifest_version": MANIFEST_VERSION,
         "robot": description.name,
         "description": description.description,
-        "robot_file": project_relative(description.source),
+        "robot_file": description.source.name,
         "robot_file_sha256": description.source_sha256,
         "generator_sha256": generator_sha256(),
         "casadi_version": ca.__version__,
@@ -239,5 +227,5 @@ def write_model(out: Path, model: SymbolicRobotModel, object_model: SymbolicObje
                       for f in functions},
     }
     text = json.dumps(manifest, indent=1, ensure_ascii=False) + "\n"
-    write_atomically(out / "manifest.json", text.encode())
+    write_atomically(out / MANIFEST, text.encode())
     return manifest

@@ -1,11 +1,11 @@
-"""Frames of every body of one mobile manipulator and the gripper pose (SPEC §1).
+"""Frames of every body of one mobile manipulator and the gripper pose (MODEL §1).
 
 The robot is a small kinematic tree: a planar base joint (x, y, θ) carries the platform;
 two wheels sit at fixed placements and spin about their y axes at the rate the rolling
 relation gives; link 1 turns about the vertical at the mount point; link 2 pitches about
 link 1's horizontal y axis. Each body's pose and body-frame angular velocity are composed
 joint by joint, the way Pinocchio's forward kinematics does; nothing is typed by hand
-beyond the placements and joint axes of SPEC §1's table.
+beyond the placements and joint axes of MODEL §1's table.
 """
 from __future__ import annotations
 
@@ -17,12 +17,12 @@ import numpy as np
 from modelgen.trig_polynomials import Array, Poly, TrigPolynomialRing, matmul
 
 COORDINATES = ("x", "y", "theta", "theta_1", "theta_2")
-"""q = [x, y, θ, θ1, θ2]: axle midpoint, heading, arm yaw, arm pitch (SPEC §1)."""
+"""q = [x, y, θ, θ1, θ2]: axle midpoint, heading, arm yaw, arm pitch (MODEL §1)."""
 ANGLES = ("theta", "theta_1", "theta_2")
 VELOCITIES = tuple(f"{q}_dot" for q in COORDINATES)
 
 GRAVITY = "9.81"
-"""g along −Z (SPEC §1), exact decimal."""
+"""g along −Z (MODEL §1), exact decimal."""
 
 
 def rotation_z(ring: TrigPolynomialRing, c: Poly, s: Poly) -> Array:
@@ -78,7 +78,7 @@ def coordinate_velocities(ring: TrigPolynomialRing) -> dict[str, Poly]:
 
 @dataclass(frozen=True)
 class RobotKinematics:
-    """Body frames of SPEC §1, the gripper pose and the wheel spin rates."""
+    """Body frames of MODEL §1, the gripper pose and the wheel spin rates."""
 
     bodies: tuple[BodyFrame, ...]
     gripper_position: Array      # tip of link 2 (3,)
@@ -88,7 +88,7 @@ class RobotKinematics:
 
     @property
     def gripper_pose(self) -> Array:
-        """p_e = [x_e, y_e, z_e, β_e] (SPEC §1)."""
+        """p_e = [x_e, y_e, z_e, β_e] (MODEL §1)."""
         return np.array([*self.gripper_position, self.gripper_yaw], dtype=object)
 
 

@@ -1,7 +1,7 @@
 """Kinetic and potential energy of rigid bodies, and M, C, G from the Lagrangian (1), (6).
 
 ``M = ∂²T/∂q̇²``, ``C`` from Christoffel symbols of the first kind (so that ``Ṁ − 2C`` is
-skew-symmetric), ``G = ∂V/∂q`` (SPEC §1). Used for the robot and for the object.
+skew-symmetric), ``G = ∂V/∂q`` (MODEL §1). Used for the robot and for the object.
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""No lateral slip and the reduced dynamics (2)–(4) for a chosen quasi-velocity (SPEC §1).
+"""No lateral slip and the reduced dynamics (2)–(4) for a chosen quasi-velocity (MODEL §1).
 
 ``A q̇ = 0``, ``q̇_v = H η̇``, ``H̄ = blockdiag(H, I₂)``, ``q̇ = H̄ ζ̇`` and
 ``M¹ = H̄ᵀ M H̄``, ``C¹ = H̄ᵀ (M dH̄/dt + C H̄)``, ``G¹ = H̄ᵀ G``, ``B¹ = H̄ᵀ B``.
@@ -43,7 +43,7 @@ def constraint_matrix(ring: TrigPolynomialRing, kin: RobotKinematics) -> Array:
 
 
 def quasi_velocity_basis(ring: TrigPolynomialRing, choice: str) -> Array:
-    """H (3×2) with q̇_v = H η̇: ``unicycle`` η̇ = [v, ω]; ``paper`` η̇ = [ẏ, θ̇] (SPEC §1)."""
+    """H (3×2) with q̇_v = H η̇: ``unicycle`` η̇ = [v, ω]; ``paper`` η̇ = [ẏ, θ̇] (MODEL §1)."""
     z, o = ring.ring.zero, ring.ring.one
     c, s = ring.cos("theta"), ring.sin("theta")
     if choice == "unicycle":
@@ -85,7 +85,7 @@ def reduced_dynamics(ring: TrigPolynomialRing, kin: RobotKinematics, lag: Lagran
 
 def gripper_jacobian_inverse(ring: TrigPolynomialRing, J_e: Array) -> tuple[Array, Poly]:
     """(J_e⁻¹, det J_e) in closed form: adj(J_e)/det J_e. For this robot class det J_e is a
-    single term, −2 d l_2 sin θ2 (times csc θ for the paper's quasi-velocities, SPEC §1),
+    single term, −2 d l_2 sin θ2 (times csc θ for the paper's quasi-velocities, MODEL §1),
     so its reciprocal is a trig polynomial again (with csc θ2): 61 instructions instead of
     a general 4×4 solve."""
     zero = ring.ring.zero

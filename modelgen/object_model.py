@@ -1,5 +1,5 @@
 """The carried object (6), (7), (25): M_o, G_o, grasp Jacobians, internal-force basis W,
-object regressor (SPEC §2).
+object regressor (MODEL §2).
 
 The object is a rigid body held level, with coordinates x_o = [x, y, z, φ] (mass centre and
 yaw); its M_o, C_o, G_o come from its Lagrangian like the robot's. A grasp is a point fixed
@@ -25,7 +25,7 @@ GRASP = ("a_x", "a_y", "a_z", "beta_0")
 """A grasp: its point in the object frame and the gripper's yaw relative to the object."""
 XDDOT_R = tuple(f"x_o_ddot_r_{i}" for i in range(4))
 LEVER_ARMS = ("l_c1", "l_c2")
-"""SPEC §2: robot 1 grasps at −l_c1, robot 2 at +l_c2 on the object's long (x) axis."""
+"""MODEL §2: robot 1 grasps at −l_c1, robot 2 at +l_c2 on the object's long (x) axis."""
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ def object_ring() -> TrigPolynomialRing:
 
 
 def internal_force_basis(ring: TrigPolynomialRing) -> Array:
-    """W (SPEC §2's table): columns compression λ_Ix, shear λ_Iy, bending λ_Iβ, vertical
+    """W (MODEL §2's table): columns compression λ_Ix, shear λ_Iy, bending λ_Iβ, vertical
     shear λ_Iz; rows f_1x f_1y f_1z τ_1β f_2x f_2y f_2z τ_2β."""
     c, s = ring.cos("phi"), ring.sin("phi")
     l1, l2 = ring.gen("l_c1"), ring.gen("l_c2")

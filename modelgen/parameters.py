@@ -1,4 +1,4 @@
-"""Symbolic standard inertial parameters ``<body>.<param>`` (SPEC §1).
+"""Symbolic standard inertial parameters ``<body>.<param>`` (MODEL §1).
 
 M, C, G are linear in these; they stay symbolic in the generated code, while geometry is
 baked in as numbers.

@@ -1,4 +1,4 @@
-"""Slotine–Li regressor: M¹ ζ̈_r + C¹(q, ζ̇) ζ̇_r + G¹ = Y(q, ζ̇, ζ̇_r, ζ̈_r) π (SPEC §4).
+"""Slotine–Li regressor: M¹ ζ̈_r + C¹(q, ζ̇) ζ̇_r + G¹ = Y(q, ζ̇, ζ̇_r, ζ̈_r) π (MODEL §4).
 
 M¹, C¹, G¹ are linear in the standard parameters π, so Y's columns are the partial
 derivatives of the left-hand side with respect to them.

@@ -1,7 +1,7 @@
-"""Read and validate a robot TOML file into a frozen description (SPEC §1, §6).
+"""Read and validate a robot TOML file into a frozen description (MODEL §1, §6).
 
 Every refusal happens here, before any derivation, and names the file, the key and the
-reason (``coopctl.errors.InputError``).
+reason (``coopctl.model_format.errors.InputError``).
 """
 from __future__ import annotations
 
@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from coopctl.errors import InputError
-from coopctl.inertial import (AXISYMMETRIC_Y_PARAMETERS, STANDARD_PARAMETERS, Inertial,
+from coopctl.model_format.errors import InputError
+from coopctl.model_format.inertial import (AXISYMMETRIC_Y_PARAMETERS, STANDARD_PARAMETERS, Inertial,
                               body_parameters, parse_inertial)
 
 QUASI_VELOCITIES = ("unicycle", "paper")
-"""SPEC §1: η̇ = [v, ω] (non-singular) or the paper's η̇ = [ẏ, θ̇] (singular at sin θ = 0)."""
+"""MODEL §1: η̇ = [v, ω] (non-singular) or the paper's η̇ = [ẏ, θ̇] (singular at sin θ = 0)."""
 
 BODY_PARAMETERS: dict[str, tuple[str, ...]] = {
     "platform": STANDARD_PARAMETERS,
@@ -27,7 +27,7 @@ BODY_PARAMETERS: dict[str, tuple[str, ...]] = {
     "link1": STANDARD_PARAMETERS,
     "link2": STANDARD_PARAMETERS,
 }
-"""The bodies of SPEC §1, in the order their parameters are stacked, with their parameters."""
+"""The bodies of MODEL §1, in the order their parameters are stacked, with their parameters."""
 
 GEOMETRY_KEYS = {
     "l": "half the axle length: wheel centres at (0, ±l, r) in the platform frame",
@@ -62,7 +62,7 @@ class RobotDescription:
     source_sha256: str
 
     def parameter_names(self) -> list[str]:
-        """Standard parameter names ``<body>.<param>``, in stacking order (SPEC §1)."""
+        """Standard parameter names ``<body>.<param>``, in stacking order (MODEL §1)."""
         return [f"{body}.{p}" for body, params in BODY_PARAMETERS.items() for p in params]
 
     def parameter_values(self) -> list[float]:

@@ -1,4 +1,4 @@
-"""Robot file → every symbolic quantity of one mobile manipulator (SPEC §1, §4).
+"""Robot file → every symbolic quantity of one mobile manipulator (MODEL §1, §4).
 
 The one place that runs the derivation in order: kinematics, Lagrangian, reduction by the
 nonholonomic constraint, gripper Jacobians, regressor. The result holds polynomials of one

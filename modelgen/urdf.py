@@ -4,7 +4,7 @@ Links: ``platform`` (the root: the planar base joint x, y, θ is left to the loa
 Pinocchio's ``JointModelPlanar``), ``wheel_left``/``wheel_right`` (continuous joints about
 y), ``link1`` (arm yaw ``theta_1`` about z at the mount point), ``link2`` (arm pitch
 ``theta_2`` about y; its joint frame is pre-rotated by π/2 so that θ2 = 0 points the link
-down, SPEC §1) and ``gripper`` (fixed, at the tip). Inertials are the robot file's, as URDF
+down, MODEL §1) and ``gripper`` (fixed, at the tip). Inertials are the robot file's, as URDF
 states them: mass, centre of mass and inertia about it in the link frame. The wheels roll
 without slip; URDF cannot express that, so a loader must couple wheel rates to (v, ω).
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr
 
-from coopctl.inertial import Inertial
+from coopctl.model_format.inertial import Inertial
 from modelgen.robot_file import RobotDescription
 
 HALF_PI = "1.5707963267948966"

@@ -29,10 +29,11 @@ sys.path.insert(0, str(HERE))
 from c_timing import time_in_c  # noqa: E402
 from reference_loop import time_reference  # noqa: E402
 
-from coopctl.build import compiler_version  # noqa: E402
-from coopctl.kernels import Kernel, load_robot  # noqa: E402
+from coopctl.model_format.build import compiler_version  # noqa: E402
+from coopctl.kernels import ROBOT_KERNELS, Kernel, load_robot  # noqa: E402
 from coopctl.scenario import load_scenario  # noqa: E402
-from coopctl.simulate import closed_loop_structure, simulate  # noqa: E402
+from coopctl.setup import setup  # noqa: E402
+from coopctl.simulate import simulate  # noqa: E402
 from coopctl.sweep import perturbed_scenarios, run_batch  # noqa: E402
 
 ROBOT_FILE = PROJECT / "modelgen" / "robots" / "paper.toml"
@@ -81,7 +82,7 @@ def bench_generation(repeats: int = 5) -> dict:
 
 def robot_inputs(rob, rng) -> dict[str, np.ndarray]:
     q = np.array([-1.1, -0.3, np.pi / 2, -np.pi / 2, 1.5 * np.pi]) + rng.normal(scale=0.1, size=5)
-    return {"q": q, "p": rob.physical_defaults(), "qdot": rng.normal(size=5),
+    return {"q": q, "p": rob.standard_defaults(), "qdot": rng.normal(size=5),
             **{name: rng.normal(size=4) for name in ("zeta_dot", "zeta_dot_r", "zeta_ddot_r")}}
 
 
@@ -90,9 +91,11 @@ def bench_kernels() -> dict:
     rng = np.random.default_rng(0)
     values = robot_inputs(rob, rng)
     out = {}
-    for name in rob.NAMES:
+    for name in ROBOT_KERNELS:
+        if name == "fk_jacobian":                      # built at run time, not generated
+            continue
         full = f"{rob.name}_{name}"
-        f = rob.functions[full]
+        f = rob.functions[name]
         args = [values[n] for n in f.name_in()]
         kernel = getattr(rob, name)
         py = python_call_time(lambda: kernel(*args))
@@ -105,11 +108,12 @@ def bench_kernels() -> dict:
 
 
 def bench_closed_loop(scenario) -> dict:
-    structure = closed_loop_structure(scenario)
+    prepared = setup(scenario)
+    structure = prepared.structure
     compiled = structure.compiled
-    run = simulate(scenario.with_changes(duration=5.0))
+    run = simulate(setup(scenario.with_changes(duration=5.0)))
     s = np.concatenate([run.states[b][-1].ravel(order="F") for b in structure.state.blocks])
-    t, u, P = 5.0, scenario.object_true.at(np.array([5.0]))[0], structure.parameters(scenario)
+    t, u, P = 5.0, scenario.object_true.at(np.array([5.0]))[0], prepared.parameters
     args = {"rhs_state": [np.array([t]), s, u, P], "outputs": [np.array([t]), s, u, P],
             "rk4_step": [s, np.array([t]), u, P]}
     counts = {"rhs_state": structure.rhs_state.n_instructions(),
@@ -131,8 +135,9 @@ def bench_closed_loop(scenario) -> dict:
 def bench_scenario(scenario, repeats: int = REPEATS) -> dict:
     out = {}
     for label, sc in (("adaptive", scenario), ("non_adaptive", scenario.with_changes(adaptive=False))):
-        simulate(sc)                                    # compile and warm up
-        walls = [simulate(sc).wall_time_s for _ in range(repeats)]
+        prepared = setup(sc)                            # compile and warm up
+        simulate(prepared)
+        walls = [simulate(prepared).wall_time_s for _ in range(repeats)]
         out[label] = {"wall_s": stats(walls), "sim_seconds_per_wall_second": sc.duration / np.median(walls)}
     return out
 
@@ -146,11 +151,12 @@ def bench_reference(scenario, compiled_wall_s: float, steps: int = 200) -> dict:
 
 
 def bench_batch(scenario, n: int = 256, repeats: int = 3) -> dict:
-    plants = perturbed_scenarios(scenario, n, 0.3, seed=1)
+    prepared = setup(scenario)
+    plants = perturbed_scenarios(prepared, n, 0.3, seed=1)
     out = {}
     for threads in (1, 2):
-        run_batch(plants[:4], threads)                  # build and warm up the map
-        rates = [run_batch(plants, threads).runs_per_second for _ in range(repeats)]
+        run_batch(prepared, plants[:4], threads)        # build and warm up the map
+        rates = [run_batch(prepared, plants, threads).runs_per_second for _ in range(repeats)]
         out[f"threads_{threads}"] = {"runs_per_second": stats(rates)}
     out["speedup_2_vs_1"] = out["threads_2"]["runs_per_second"]["median"] / out["threads_1"]["runs_per_second"]["median"]
     return out

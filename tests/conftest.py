@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coopctl.kernels import RobotKernels, load_robot
+from coopctl.kernels import RobotModel, load_robot
 
 PROJECT = Path(__file__).resolve().parent.parent
 ROBOTS = PROJECT / "modelgen" / "robots"
@@ -31,12 +31,12 @@ def generated_long_arm(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def paper() -> RobotKernels:
+def paper() -> RobotModel:
     return load_robot("paper")
 
 
 @pytest.fixture(scope="session", params=["paper", "long_arm"])
-def robot(request, generated_long_arm) -> RobotKernels:
+def robot(request, generated_long_arm) -> RobotModel:
     """Both robots: the paper's (unicycle quasi-velocities) and one with other geometry and
     the paper's quasi-velocities."""
     return load_robot("paper" if request.param == "paper" else generated_long_arm)
@@ -65,11 +65,11 @@ def random_inertials(rng: np.random.Generator) -> dict[str, dict]:
     return out
 
 
-def random_parameters(rob: RobotKernels, rng: np.random.Generator) -> np.ndarray:
-    return rob.physical_from_inertials(random_inertials(rng))
+def random_parameters(rob: RobotModel, rng: np.random.Generator) -> np.ndarray:
+    return rob.standard_from_inertials(random_inertials(rng))
 
 
-def random_q(rob: RobotKernels, rng: np.random.Generator) -> np.ndarray:
+def random_q(rob: RobotModel, rng: np.random.Generator) -> np.ndarray:
     """A random configuration; for the paper's quasi-velocities |sin θ| ≥ 0.3 (its H is
     singular at sin θ = 0)."""
     q = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi, 3)])
@@ -104,8 +104,9 @@ PAPER_SCENARIO = (SCENARIOS / "paper.toml").read_text()
 def scenario_text(*edits: tuple[str, str], base: str = PAPER_SCENARIO) -> str:
     """The paper scenario with text replacements (each must apply), robot file made absolute
     so that the file can live anywhere."""
-    text = base.replace('robot_file = "../../modelgen/robots/paper.toml"',
-                        f'robot_file = "{ROBOTS / "paper.toml"}"')
+    text = base
+    for robot in ROBOTS.glob("*.toml"):
+        text = text.replace(f'robot_file = "../../modelgen/robots/{robot.name}"', f'robot_file = "{robot}"')
     for old, new in edits:
         assert old in text, old
         text = text.replace(old, new, 1)

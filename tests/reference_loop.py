@@ -1,4 +1,4 @@
-"""Reference closed loop without code generation (SPEC §3–§6): sympy → numpy, plain RK4.
+"""Reference closed loop without code generation (MODEL §3–§6): sympy → numpy, plain RK4.
 
 The project's runtime (``coopctl.simulate``) builds the closed loop as one CasADi graph from
 the *generated* kernels, generates C and compiles it. This module evaluates the same closed
@@ -11,14 +11,14 @@ compiled : reference):
   and turned into Python callables with ``sympy.lambdify`` — no CasADi, no generated C;
 * the coupling (9)–(11), the plant, the controller (13), (16)–(18) and the exact
   resolution of the internal-force loop are written out below in numpy, with the plain
-  formulas of SPEC §3–§5 (explicit M*, Z, pseudo-inverses, ``numpy.linalg`` solves and
+  formulas of MODEL §3–§5 (explicit M*, Z, pseudo-inverses, ``numpy.linalg`` solves and
   eigenvalues) rather than the optimised forms the compiled code uses;
 * time is stepped by a Python RK4 loop with the scenario's dt.
 
 What is taken from ``coopctl`` is data only: the scenario (gains, true and nominal
 parameters, disturbances, object schedule, desired-motion parameters, initial pose), the
 robot's base-parameter indices and map (its manifest) and the coupled base set
-(``closed_loop_structure(scenario).base``: kept columns and map), which the adaptive law
+(``setup(scenario).structure.base``: kept columns and map), which the adaptive law
 needs to run in the same coordinates as the compiled loop. None of coopctl's symbolic
 builders (CoupledKinematics, CoupledDynamics, ControlLaw, the right-hand sides) and no
 compiled kernel is called.
@@ -33,8 +33,8 @@ Conventions, identical to the compiled loop's (README "The closed loop"):
 * record k holds the state at t_k = k dt and the outputs (λ_I, τ, e_o, …) evaluated at
   (t_k, s_k); the last record is the final state with its own outputs.
 
-Only two robots grasping on the object's long axis from either side (SPEC §2's grasps
-[−l_c1, 0, 0, 0] and [+l_c2, 0, 0, π]) are supported: W is then SPEC §2's table.
+Only two robots grasping on the object's long axis from either side (MODEL §2's grasps
+[−l_c1, 0, 0, 0] and [+l_c2, 0, 0, π]) are supported: W is then MODEL §2's table.
 """
 from __future__ import annotations
 
@@ -116,7 +116,7 @@ class SymbolicFunctions:
 def _base_kept(robot_file: Path) -> tuple[int, ...]:
     """The robot's base-parameter indices, from its generated manifest (data, not code)."""
     from coopctl.kernels import find_model
-    from coopctl.manifest import load_manifest
+    from coopctl.model_format.manifest import load_manifest
 
     description = load_robot_file(robot_file)
     manifest = load_manifest(find_model(description.name))
@@ -147,7 +147,7 @@ def _symbolic_functions(robot_file: str) -> SymbolicFunctions:
         robot_dynamics=Lambdified(rr, {"M1": red.M1, "C1": red.C1, "G1": red.G1},
                                   [q, zd, PARAMETER_NAMES]),
         # Y over the base parameters: the kept columns of the standard regressor, since
-        # β = P π with P = [I K] on those columns (coopctl.identifiability).
+        # β = P π with P = [I K] on those columns (coopctl.model_format.identifiability).
         robot_regressor=Lambdified(rr, {"Y": robot.regressor_standard[:, list(kept)]},
                                    [q, zd, zr, zrd]),
         object_kinematics=Lambdified(orng, {"J_io": obj.grasp_jacobian,
@@ -164,7 +164,7 @@ def _symbolic_functions(robot_file: str) -> SymbolicFunctions:
 
 
 # ---------------------------------------------------------------------------------------
-# desired motion (SPEC §6; coopctl.trajectory's families, differentiated by hand)
+# desired motion (MODEL §6; coopctl.trajectory's families, differentiated by hand)
 # ---------------------------------------------------------------------------------------
 def desired_rates(desired):
     """(t ↦ (ẋ_od(t), ẍ_od(t))) for the scenario's desired-motion family, in numpy.
@@ -228,17 +228,17 @@ class ReferenceLoop:
     """The scenario's closed loop, evaluated by lambdified symbolic models and numpy."""
 
     def __init__(self, scenario):
-        from coopctl.simulate import closed_loop_structure
+        from coopctl.setup import setup
 
         if scenario.m != 2:
             raise NotImplementedError("the reference loop supports two robots only")
         (a1, b1, c1, beta1), (a2, b2, c2, beta2) = (np.asarray(r.grasp, float) for r in scenario.robots)
         if not (a1 < 0.0 < a2 and b1 == b2 == c1 == c2 == 0.0 and beta1 == 0.0
                 and abs(beta2 - np.pi) < 1e-15):
-            raise NotImplementedError("the reference loop supports SPEC §2's grasps only: "
+            raise NotImplementedError("the reference loop supports MODEL §2's grasps only: "
                                       "[-l_c1, 0, 0, 0] and [l_c2, 0, 0, π]")
         self.scenario = scenario
-        self.f = symbolic_functions(scenario.robot.robot_file)
+        self.f = symbolic_functions(scenario.robots[0].robot_file)
         self.m = scenario.m
         self.grasps = [np.asarray(r.grasp, dtype=float) for r in scenario.robots]
         self.lever_arms = np.array([-a1, a2])
@@ -252,18 +252,20 @@ class ReferenceLoop:
         # Plant: per-robot true standard parameters π_i and disturbances d_i(t).
         self.robot_true = [np.asarray(r.true_parameters, dtype=float) for r in scenario.robots]
         self.disturbances = [r.disturbance for r in scenario.robots]
-        # Controller's nominal model (SPEC §5): nominal inertials, nominal object, D̂ = 0.
-        self.robot_nominal = np.asarray(scenario.nominal_parameters, dtype=float)
+        # Controller's nominal model (MODEL §5): nominal inertials, nominal object, D̂ = 0.
+        self.robot_nominal = np.asarray(scenario.robots[0].nominal_parameters, dtype=float)
         self.object_nominal = np.asarray(scenario.object_nominal, dtype=float)
 
-        # The coupled base set (SPEC §4): full set [robot base (shared); m_o, I_o; d_1; d_2],
+        # The coupled base set (MODEL §4): full set [robot base (shared); m_o, I_o; d_1; d_2],
         # reduced to the columns `kept`, ϑ = P_c ϑ_full.
-        base = closed_loop_structure(scenario).base
+        prepared = setup(scenario)
+        self.q0 = prepared.q0                              # the grasp inverse kinematics
+        base = prepared.structure.base
         self.coupled_kept = np.array(base.kept)
         self.n_theta = len(base.kept)
         gamma = np.asarray(g.Gamma, dtype=float) if scenario.adaptive else np.asarray(0.0)
         self.gamma = np.broadcast_to(gamma, (self.n_theta,)).astype(float)
-        robot_map = np.asarray(scenario.robot.manifest["base_parameters"]["map"], dtype=float)
+        robot_map = np.asarray(prepared.team.robots[0].manifest["base_parameters"]["map"], dtype=float)
         full_nominal = np.concatenate([robot_map @ self.robot_nominal, self.object_nominal,
                                        np.zeros(N_Q * self.m)])
         self.theta_hat0 = base.matrix() @ full_nominal      # ϑ̂(0): nominal model, biases 0
@@ -283,17 +285,17 @@ class ReferenceLoop:
         s = np.zeros(self.size)
         s[self.sl_x] = sc.x_o0
         s[self.sl_xd] = sc.xdot_o0
-        s[self.sl_q] = np.concatenate([r.q0 for r in sc.robots])
+        s[self.sl_q] = np.concatenate(self.q0)
         s[self.sl_theta] = self.theta_hat0
         s[self.sl_xod] = sc.desired.x0
         return s
 
     def disturbance(self, i: int, t: float) -> np.ndarray:
-        """d_i(t) = bias + amplitude ∘ sin(ω t + ϕ), q coordinates (SPEC §6)."""
+        """d_i(t) = bias + amplitude ∘ sin(ω t + ϕ), q coordinates (MODEL §6)."""
         d = self.disturbances[i]
         return d.bias + d.amplitude * np.sin(d.frequency * t + d.phase)
 
-    # ---- kinematics of the closed chain (SPEC §3) ----------------------------------------
+    # ---- kinematics of the closed chain (MODEL §3) ----------------------------------------
     def kinematics(self, x_o, xdot_o, qs) -> Robots:
         """ζ̇_i = L_i ẋ_o, L_i = J_ie⁻¹ J_io, L̇_i = J_ie⁻¹ (J̇_io − J̇_ie L_i) (9)."""
         f = self.f
@@ -327,7 +329,7 @@ class ReferenceLoop:
         return {"robots": rob, "object": ob, "d1": d1, "M": M, "C": C, "G": G, "D": D}
 
     def robot_space(self, kin: Robots, dyn: dict, W: np.ndarray) -> dict:
-        """The robot-space quantities of (11), straight from SPEC §3:
+        """The robot-space quantities of (11), straight from MODEL §3:
         M* = M + J_eᵀ(J_oᵀ)⁺ M_o J_o⁺ J_e, C* = M L̇ + C L + J_eᵀ(J_oᵀ)⁺ C_o,
         G* = G + J_eᵀ(J_oᵀ)⁺ G_o, Z = (Wᵀ J_e M*⁻¹ J_eᵀ W)⁻¹ Wᵀ J_e M*⁻¹,
         with (J_oᵀ)⁺ = J_o (J_oᵀ J_o)⁻¹, J_o⁺ = (J_oᵀ J_o)⁻¹ J_oᵀ and (Lᵀ)⁺ := J_eᵀ (J_oᵀ)⁺."""
@@ -350,7 +352,7 @@ class ReferenceLoop:
         return {"J_e": J_e, "LT_pinv": LT_pinv, "M_star": M_star, "C_star": C_star,
                 "G_star": G_star, "D": D, "Z": Z}
 
-    # ---- regressor (SPEC §4) -------------------------------------------------------------
+    # ---- regressor (MODEL §4) -------------------------------------------------------------
     def regressor(self, kin: Robots, qs, xdot_or, xddot_or) -> np.ndarray:
         """𝒴 over the coupled base set: the kept columns of
         [Σ L_iᵀ Y_i(q_i, ζ̇_i, L_i ẋ_or, L_i ẍ_or + L̇_i ẋ_or) | Y_o(ẍ_or) | L_1ᵀH̄_1ᵀ | L_2ᵀH̄_2ᵀ]."""
@@ -376,7 +378,7 @@ class ReferenceLoop:
         disturbances = [self.disturbance(i, t) for i in range(self.m)]
         plant = self.coupled(kin, x_o, xdot_o, qs, self.robot_true, p_o, disturbances)
 
-        # Tracking (SPEC §5): e_o, ẋ_or = ẋ_od − K_o e_o, ẍ_or = ẍ_od − K_o ė_o, r = ė_o + K_o e_o.
+        # Tracking (MODEL §5): e_o, ẋ_or = ẋ_od − K_o e_o, ẍ_or = ẍ_od − K_o ė_o, r = ė_o + K_o e_o.
         e_o, e_o_dot = x_o - x_od, xdot_o - xdot_od
         xdot_or = xdot_od - self.K_o @ e_o
         xddot_or = xddot_od - self.K_o @ e_o_dot
@@ -407,7 +409,7 @@ class ReferenceLoop:
         # λ_I⁰ = Z (U_a − C* ẋ_o − G* − D), the true plant's internal force under U_a alone.
         lambda_0 = true["Z"] @ (U_a - true["C_star"] @ xdot_o - true["G_star"] - true["D"])
 
-        # Feed-forward F of the κ setting, from the nominal model (SPEC §5).
+        # Feed-forward F of the κ setting, from the nominal model (MODEL §5).
         kappa = 0.0
         if self.kappa_setting == "off":
             F = np.zeros(len(self.lambda_Id))
@@ -426,7 +428,7 @@ class ReferenceLoop:
             else:
                 raise NotImplementedError(f"kappa setting {self.kappa_setting!r}")
 
-        # The force loop closed exactly (SPEC §5): λ_I = λ_I⁰ + U_b with
+        # The force loop closed exactly (MODEL §5): λ_I = λ_I⁰ + U_b with
         # U_b = λ_Id − K_f e_I + F and e_I = λ_I − λ_Id  ⇒  e_I = (I + K_f)⁻¹ (λ_I⁰ + F).
         n_lambda = len(self.lambda_Id)
         e_I = np.linalg.solve(np.eye(n_lambda) + self.K_f, lambda_0 + F)

@@ -1,5 +1,5 @@
 """The compiled C kernels agree with the symbolic expressions of the generator to 1e-10
-(SPEC §7): each kernel output against sympy's own evaluation of the derived polynomial."""
+(MODEL §7): each kernel output against sympy's own evaluation of the derived polynomial."""
 import numpy as np
 import pytest
 import sympy as sp

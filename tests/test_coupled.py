@@ -1,4 +1,4 @@
-"""The coupled system (SPEC §3, §4, §7): ℳ symmetric positive definite, ℳ̇ − 2𝒞
+"""The coupled system (MODEL §3, §4, §7): ℳ symmetric positive definite, ℳ̇ − 2𝒞
 skew-symmetric, coupled regressor identity over the coupled base set, at random states
 that close the chain, with random inertials."""
 import casadi as ca
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import derivative, random_parameters, relative_error
-from coopctl.coupled import (CoupledDynamics, CoupledKinematics, coupled_base_parameters,
+from coopctl.coupled import (CoupledDynamics, CoupledKinematics, Team, coupled_base_parameters,
                              coupled_regressor, random_coupled_state)
 
 PAPER_GRASPS = (np.array([-0.5, 0, 0, 0.0]), np.array([0.5, 0, 0, np.pi]))
@@ -15,15 +15,16 @@ THREE_GRASPS = (np.array([-0.5, 0, 0, 0.0]), np.array([0.5, 0, 0, np.pi]),
 
 
 class CoupledFunctions:
-    """Numeric ℳ, 𝒞, 𝒢 + 𝒟 and 𝒴 for one grasp set (CasADi VM evaluation)."""
+    """Numeric ℳ, 𝒞, 𝒢 + 𝒟 and 𝒴 for one team and grasp set (CasADi VM evaluation); ``p``
+    stacks the robots' standard parameters."""
 
-    def __init__(self, rob, grasps):
+    def __init__(self, team, grasps):
         m = len(grasps)
         self.m = m
         x_o, xdot_o, xdr, xddr = (ca.SX.sym(n, 4) for n in ("x_o", "xd", "xdr", "xddr"))
-        q, p, p_o, d = ca.SX.sym("q", 5 * m), ca.SX.sym("p", 33), ca.SX.sym("p_o", 2), ca.SX.sym("d", 5 * m)
-        kin = CoupledKinematics(rob, tuple(grasps), x_o, xdot_o, tuple(q[5 * i:5 * i + 5] for i in range(m)))
-        dyn = CoupledDynamics(kin, [p] * m, p_o, [d[5 * i:5 * i + 5] for i in range(m)])
+        q, p, p_o, d = ca.SX.sym("q", 5 * m), ca.SX.sym("p", 33 * m), ca.SX.sym("p_o", 2), ca.SX.sym("d", 5 * m)
+        kin = CoupledKinematics(team, tuple(grasps), x_o, xdot_o, tuple(q[5 * i:5 * i + 5] for i in range(m)))
+        dyn = CoupledDynamics(kin, [p[33 * i:33 * i + 33] for i in range(m)], p_o, [d[5 * i:5 * i + 5] for i in range(m)])
         args = [x_o, xdot_o, q, p, p_o, d]
         self.M = ca.Function("M", args, [dyn.inertia])
         self.C = ca.Function("C", args, [dyn.coriolis_matrix()])
@@ -33,23 +34,41 @@ class CoupledFunctions:
                                 [ca.vertcat(*(ca.mtimes(H, zd) for H, zd in zip(kin.H_bar, kin.zeta_dot)))])
 
 
-@pytest.fixture(scope="module", params=["two robots", "three robots"])
-def coupled(request, paper):
-    grasps = PAPER_GRASPS if request.param == "two robots" else THREE_GRASPS
-    return paper, grasps, CoupledFunctions(paper, grasps)
+@pytest.fixture(scope="module")
+def tall(tmp_path_factory):
+    from coopctl.kernels import load_robot
+    return load_robot("tall")
 
 
-def _sample(rob, grasps, rng):
-    x_o, qs = random_coupled_state(rob, grasps, rng)
+@pytest.fixture(scope="module", params=["two robots", "three robots", "mixed team"])
+def coupled(request, paper, tall):
+    if request.param == "mixed team":
+        team, grasps = Team((paper, tall)), PAPER_GRASPS
+    else:
+        grasps = PAPER_GRASPS if request.param == "two robots" else THREE_GRASPS
+        team = Team((paper,) * len(grasps))
+    return team, grasps, CoupledFunctions(team, grasps)
+
+
+def _sample(team, grasps, rng):
+    x_o, qs = random_coupled_state(team, grasps, rng)
     return x_o, rng.normal(size=4), np.concatenate(qs)
 
 
+def _parameters(team, rng) -> tuple[list, np.ndarray]:
+    """Random standard parameters: one draw per model, shared by that model's robots (the
+    coupled set's assumption); the per-model draws and the stacked per-robot vector."""
+    per_model = [random_parameters(rob, rng) for rob in team.models]
+    return per_model, np.concatenate([per_model[g] for g in team.group])
+
+
 def test_inertia_spd_and_skew_symmetry(coupled):
-    rob, grasps, f = coupled
+    team, grasps, f = coupled
     rng = np.random.default_rng(70)
     for _ in range(100):
-        x_o, xdot_o, q = _sample(rob, grasps, rng)
-        p, p_o, d = random_parameters(rob, rng), rng.uniform(0.1, 5, 2), rng.normal(size=5 * f.m)
+        x_o, xdot_o, q = _sample(team, grasps, rng)
+        p = np.concatenate([random_parameters(rob, rng) for rob in team.robots])   # any, per robot
+        p_o, d = rng.uniform(0.1, 5, 2), rng.normal(size=5 * f.m)
         M = np.array(f.M(x_o, xdot_o, q, p, p_o, d))
         assert np.allclose(M, M.T, atol=1e-10 * np.abs(M).max())
         assert np.linalg.eigvalsh(M).min() > 0
@@ -64,15 +83,18 @@ def test_inertia_spd_and_skew_symmetry(coupled):
 
 
 def test_coupled_regressor_identity_over_the_base_set(coupled):
-    rob, grasps, f = coupled
-    base = coupled_base_parameters(rob, grasps)
+    """𝒴ϑ = ℳẍ_r + 𝒞ẋ_r + 𝒢 + 𝒟 with ϑ = [each model's base parameters; m_o, I_o; biases]
+    reduced to the coupled base set — for a mixed team, each model's own parameters."""
+    team, grasps, f = coupled
+    base = coupled_base_parameters(team, grasps)
     P = base.matrix()
     rng = np.random.default_rng(71)
     for _ in range(100):
-        x_o, xdot_o, q = _sample(rob, grasps, rng)
+        x_o, xdot_o, q = _sample(team, grasps, rng)
         xdr, xddr = rng.normal(size=4), rng.normal(size=4)
-        p, p_o, d = random_parameters(rob, rng), rng.uniform(0.1, 5, 2), rng.normal(size=5 * f.m)
-        theta = P @ np.concatenate([rob.to_base(p), p_o, d])
+        per_model, p = _parameters(team, rng)
+        p_o, d = rng.uniform(0.1, 5, 2), rng.normal(size=5 * f.m)
+        theta = P @ np.concatenate([*(rob.to_base(pk) for rob, pk in zip(team.models, per_model)), p_o, d])
         Y = np.array(f.Y(x_o, xdot_o, q, xdr, xddr))[:, list(base.kept)]
         M = np.array(f.M(x_o, xdot_o, q, p, p_o, d))
         C = np.array(f.C(x_o, xdot_o, q, p, p_o, d))
@@ -82,39 +104,43 @@ def test_coupled_regressor_identity_over_the_base_set(coupled):
 
 
 def test_coupled_base_set_is_minimal(coupled):
-    rob, grasps, f = coupled
-    base = coupled_base_parameters(rob, grasps)
+    team, grasps, f = coupled
+    base = coupled_base_parameters(team, grasps)
     rng = np.random.default_rng(72)
     rows = []
     for _ in range(60):
-        x_o, xdot_o, q = _sample(rob, grasps, rng)
+        x_o, xdot_o, q = _sample(team, grasps, rng)
         rows.append(np.array(f.Y(x_o, xdot_o, q, rng.normal(size=4), rng.normal(size=4)))[:, list(base.kept)])
     stacked = np.vstack(rows)
     s = np.linalg.svd(stacked / np.linalg.norm(stacked, axis=0), compute_uv=False)
     assert s[-1] / s[0] > 1e-6
-    if f.m == 2:
-        # SPEC §4: about 21 for the paper's case; 8 of the 10 bias combinations identifiable
+    if f.m == 2 and len(team.models) == 1:
+        # MODEL §4: about 21 for the paper's case; 8 of the 10 bias combinations identifiable
         assert 19 <= len(base.kept) <= 23
         assert sum(1 for n in base.names if n.startswith("d_")) == 8
+    if len(team.models) > 1:                 # each model keeps parameters of its own
+        for rob in team.models:
+            assert any(n.startswith(f"{rob.name}:") for n in base.names)
 
 
 def test_internal_force_through_the_robots_equations_equals_spec_11(coupled):
     """The runtime's λ_I⁰ = −(WᵀW)⁻¹Wᵀ J_e⁻ᵀ (Mζ̈ + Cζ̇ + G + D) equals SPEC's (11),
     Z(U_a − C*ẋ_o − G* − D), for any U_a = (Lᵀ)⁺ f; and Z(Lᵀ)⁺ equals its cheaper form."""
-    rob, grasps, f = coupled
+    team, grasps, f = coupled
     m = len(grasps)
     x_o, xdot_o, force = (ca.SX.sym(n, 4) for n in ("x_o", "xd", "f"))
-    q, p, p_o, d = ca.SX.sym("q", 5 * m), ca.SX.sym("p", 33), ca.SX.sym("p_o", 2), ca.SX.sym("d", 5 * m)
-    kin = CoupledKinematics(rob, tuple(grasps), x_o, xdot_o, tuple(q[5 * i:5 * i + 5] for i in range(m)))
-    dyn = CoupledDynamics(kin, [p] * m, p_o, [d[5 * i:5 * i + 5] for i in range(m)])
+    q, p, p_o, d = ca.SX.sym("q", 5 * m), ca.SX.sym("p", 33 * m), ca.SX.sym("p_o", 2), ca.SX.sym("d", 5 * m)
+    kin = CoupledKinematics(team, tuple(grasps), x_o, xdot_o, tuple(q[5 * i:5 * i + 5] for i in range(m)))
+    dyn = CoupledDynamics(kin, [p[33 * i:33 * i + 33] for i in range(m)], p_o, [d[5 * i:5 * i + 5] for i in range(m)])
     U_a = ca.mtimes(kin.LT_pinv, force)
     both = ca.Function("both", [x_o, xdot_o, q, p, p_o, d, force],
                        [dyn.internal_force(U_a), dyn.internal_force_of_motion(dyn.object_acceleration(force)),
                         ca.mtimes(dyn.Z, kin.LT_pinv), dyn.internal_force_map()])
     rng = np.random.default_rng(73)
     for _ in range(100):
-        x, xd, qs = _sample(rob, grasps, rng)
-        spec, fast, map_spec, map_fast = both(x, xd, qs, random_parameters(rob, rng), rng.uniform(0.1, 5, 2),
+        x, xd, qs = _sample(team, grasps, rng)
+        p_all = np.concatenate([random_parameters(rob, rng) for rob in team.robots])
+        spec, fast, map_spec, map_fast = both(x, xd, qs, p_all, rng.uniform(0.1, 5, 2),
                                               rng.normal(size=5 * m), rng.normal(size=4))
         assert relative_error(np.array(fast), np.array(spec)) < 1e-9
         assert relative_error(np.array(map_fast), np.array(map_spec)) < 1e-9

@@ -1,4 +1,4 @@
-"""Energy balance of a free robot under random torques: d/dt(T + V) = ζ̇ᵀ(u − d¹) (SPEC §7).
+"""Energy balance of a free robot under random torques: d/dt(T + V) = ζ̇ᵀ(u − d¹) (MODEL §7).
 
 The reduced dynamics M¹ζ̈ + C¹ζ̇ + G¹ + d¹ = B¹τ are integrated with RK4 together with the
 work done; the energy is computed from the kinetic and potential energy kernels, which come

@@ -1,4 +1,4 @@
-"""M and M¹ are symmetric positive definite (SPEC §7), at random states and inertials."""
+"""M and M¹ are symmetric positive definite (MODEL §7), at random states and inertials."""
 import numpy as np
 
 from conftest import N_SAMPLES, random_parameters, random_q

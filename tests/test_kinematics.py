@@ -1,4 +1,4 @@
-"""Forward kinematics, J_e, J̇_e, the constraint and the input matrix (SPEC §1, §7)."""
+"""Forward kinematics, J_e, J̇_e, the constraint and the input matrix (MODEL §1, §7)."""
 import numpy as np
 
 from conftest import N_SAMPLES, derivative, random_q, relative_error

@@ -1,4 +1,4 @@
-"""The unrolled SX linear algebra of the closed loop against numpy (SPEC §5: κ exact)."""
+"""The unrolled SX linear algebra of the closed loop against numpy (MODEL §5: κ exact)."""
 import casadi as ca
 import numpy as np
 import pytest

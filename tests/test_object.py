@@ -1,4 +1,4 @@
-"""The object model (SPEC §2): M_o, G_o, grasp Jacobians, internal-force basis, regressor."""
+"""The object model (MODEL §2): M_o, G_o, grasp Jacobians, internal-force basis, regressor."""
 import numpy as np
 
 from conftest import N_SAMPLES, derivative, relative_error

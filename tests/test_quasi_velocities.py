@@ -1,4 +1,4 @@
-"""The `paper` and `unicycle` quasi-velocities describe the same mechanics (SPEC §1, §6a).
+"""The `paper` and `unicycle` quasi-velocities describe the same mechanics (MODEL §1, §6a).
 
 With q̇ = H̄_u ζ̇_u = H̄_p ζ̇_p, ζ̇_u = S ζ̇_p, S = H̄_u⁺ H̄_p, the reduced models are related by
 M¹_p = Sᵀ M¹_u S, C¹_p = Sᵀ (M¹_u Ṡ + C¹_u S), G¹_p = Sᵀ G¹_u, B¹_p = Sᵀ B¹_u, J_e,p = J_e,u S."""

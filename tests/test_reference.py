@@ -1,7 +1,7 @@
 """The compiled rollout against the reference loop without code generation (tests/reference_loop.py).
 
 The reference derives the models symbolically, lambdifies them, couples them in numpy with
-SPEC §3–§5's plain formulas and steps a Python RK4 loop; the compiled rollout inlines the
+MODEL §3–§5's plain formulas and steps a Python RK4 loop; the compiled rollout inlines the
 generated kernels into one CasADi graph compiled to C, with optimised forms (closed-form J_e⁻¹,
 λ_I⁰ through the robots' equations, Jacobi eigenvalues). They must give the same trajectory
 to 1e-9 at every step.
@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from coopctl.scenario import load_scenario
+from coopctl.setup import setup
 from coopctl.simulate import simulate
 
 from reference_loop import ReferenceLoop, symbolic_functions
@@ -31,7 +32,7 @@ def scaled_difference(reference: np.ndarray, compiled: np.ndarray) -> float:
 def compare(scenario, duration: float) -> dict[str, float]:
     sc = scenario.with_changes(duration=duration)
     ref = ReferenceLoop(sc).run(duration)
-    res = simulate(sc)
+    res = simulate(setup(sc))
     assert res.completed, res.message
     assert len(res.t) == len(ref["t"]) == sc.steps + 1
     np.testing.assert_allclose(ref["t"], res.t, rtol=0, atol=1e-15)
@@ -58,7 +59,7 @@ def compare(scenario, duration: float) -> dict[str, float]:
 @pytest.fixture(scope="module")
 def paper():
     sc = load_scenario("paper")
-    symbolic_functions(sc.robot.robot_file)          # derive and lambdify once
+    symbolic_functions(sc.robots[0].robot_file)      # derive and lambdify once
     return sc
 
 

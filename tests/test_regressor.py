@@ -1,4 +1,4 @@
-"""Regressor identity, minimality and completeness of the base parameters (SPEC §4, §7)."""
+"""Regressor identity, minimality and completeness of the base parameters (MODEL §4, §7)."""
 import numpy as np
 import pytest
 
@@ -44,16 +44,16 @@ def test_base_parameters_are_complete(robot):
 
 
 def test_paper_base_set_groups_what_the_spec_says(paper):
-    """SPEC §4: the platform's yaw inertia, the wheels' (2 I_zw + 2 m_w l² + 2 I_yw l²/r²,
+    """MODEL §4: the platform's yaw inertia, the wheels' (2 I_zw + 2 m_w l² + 2 I_yw l²/r²,
     the spin through the rolling relation) and the arm masses at the mount point (m d²)
     act only through one sum; link 1's and link 2's yaw inertias only through a sum and a
     difference of link 2's moments (the link turns between horizontal and vertical)."""
     g = paper.geometry
-    row = dict(zip(paper.physical_names, paper.base_map[paper.base_names.index("beta.platform.Izz")]))
+    row = dict(zip(paper.standard_names, paper.base_map[paper.base_names.index("beta.platform.Izz")]))
     expected = {"platform.Izz": 1.0, "wheel.Izz": 2.0, "wheel.m": 2 * g["l"] ** 2,
                 "wheel.Iyy": 2 * g["l"] ** 2 / g["r"] ** 2,
                 "link1.m": g["d"] ** 2, "link2.m": g["d"] ** 2}
     assert {k: v for k, v in row.items() if v} == pytest.approx(expected)
-    arm = dict(zip(paper.physical_names, paper.base_map[paper.base_names.index("beta.link1.Izz")]))
+    arm = dict(zip(paper.standard_names, paper.base_map[paper.base_names.index("beta.link1.Izz")]))
     assert {k: v for k, v in arm.items() if v} == {"link1.Izz": 1.0, "link2.Izz": 1.0}
     assert 12 <= len(paper.base_names) <= 16

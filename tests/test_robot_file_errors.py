@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from conftest import PROJECT, ROBOTS
-from coopctl.errors import InputError
+from coopctl.model_format.errors import InputError
 from modelgen.robot_file import load_robot_file
 
 GOOD = (ROBOTS / "paper.toml").read_text()

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT, scenario_text, write_scenario
-from coopctl.errors import InputError
+from coopctl.model_format.errors import InputError
 from coopctl.scenario import load_scenario
+from coopctl.setup import setup
 
 CASES = {
     "unknown key": ((("dt = 0.001", "dt = 0.001\nintegrator = 'euler'"),), "integrator", "unknown key"),
@@ -56,12 +57,30 @@ CASES = {
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_refused_with_file_and_key(case, tmp_path):
+    """Refused on load, or — for what needs the compiled kernels (inverse kinematics, the
+    coupled base set) — by the set-up step, before any run."""
     edits, key, reason = CASES[case]
     path = write_scenario(tmp_path, scenario_text(*edits))
     with pytest.raises(InputError) as error:
-        load_scenario(path)
+        setup(load_scenario(path))
     message = str(error.value)
     assert str(path) in message and f"[{key}]" in message and reason in message, message
+
+
+def test_a_scenario_is_plain_data_loaded_without_compiling(monkeypatch):
+    """Loading validates and reads manifests only: with every compiler call failing it
+    still loads, and the result pickles (it can be shipped to worker processes)."""
+    import pickle
+    import coopctl.model_format.build as build
+
+    def no_compiling(*args, **kwargs):
+        raise AssertionError("load_scenario compiled something")
+    monkeypatch.setattr(build, "compile_library", no_compiling)
+    monkeypatch.setattr(build, "load_functions", no_compiling)
+    scenario = load_scenario("paper")
+    copy = pickle.loads(pickle.dumps(scenario))
+    assert copy.name == scenario.name and np.array_equal(copy.robots[1].grasp, scenario.robots[1].grasp)
+    assert all(spec.q0 is None and spec.heading is not None for spec in scenario.robots)
 
 
 def test_syntax_error_names_the_line(tmp_path):

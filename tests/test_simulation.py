@@ -1,14 +1,20 @@
-"""The closed loop (SPEC §3, §5, §6): the compiled rollout, the force loop, Theorem 1's
+"""The closed loop (MODEL §3, §5, §6): the compiled rollout, the force loop, Theorem 1's
 Lyapunov identity, reparametrisation invariance, m = 3, the controller step API."""
 import numpy as np
 import pytest
 
-from conftest import ROBOTS, generate, scenario_text, write_scenario
+from conftest import PAPER_SCENARIO, ROBOTS, SCENARIOS, generate, scenario_text, write_scenario
 from coopctl.closure import closure_residual
 from coopctl.controller import Controller
 from coopctl.kernels import Kernel
 from coopctl.scenario import load_scenario
-from coopctl.simulate import CHUNK, closed_loop_structure, simulate
+from coopctl.closed_loop import CHUNK
+from coopctl.setup import setup
+from coopctl.simulate import simulate
+
+
+def run(scenario, **options):
+    return simulate(setup(scenario), **options)
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +24,7 @@ def paper_scenario():
 
 @pytest.fixture(scope="module")
 def paper_run(paper_scenario):
-    return simulate(paper_scenario.with_changes(duration=1.5))
+    return run(paper_scenario.with_changes(duration=1.5))
 
 
 @pytest.mark.parametrize("threads", [1, 2])
@@ -27,14 +33,15 @@ def test_compiled_rollout_equals_per_step_evaluation(paper_scenario, threads):
     applied step by step across a chunk boundary, the step is RK4 on the compiled
     state derivative, and each record's outputs are the compiled outputs at its state."""
     sc = paper_scenario.with_changes(duration=(CHUNK + 100) * paper_scenario.dt)
-    result = simulate(sc, threads=threads)
-    structure = closed_loop_structure(sc)
+    prepared = setup(sc)
+    result = simulate(prepared, threads=threads)
+    structure = prepared.structure
     step = Kernel(structure.compiled["rk4_step"])
     rhs = Kernel(structure.compiled["rhs_state"])
     outputs = Kernel(structure.compiled["outputs"])
-    P = structure.parameters(sc)
+    P = prepared.parameters
     dt = sc.dt
-    s = structure.initial_state(sc)
+    s = prepared.initial_state
     states, records = [], []
     for k in range(sc.steps + 1):
         t = k * dt
@@ -61,12 +68,22 @@ def test_compiled_rollout_equals_per_step_evaluation(paper_scenario, threads):
     assert np.abs(outputs_packed - records).max() < 1e-12 * max(1.0, np.abs(records).max())
 
 
-def test_force_loop_matches_the_constrained_dynamics(paper_run, paper_scenario):
+@pytest.fixture(scope="module")
+def mixed_run():
+    """The paper robot and the tall robot (another model) carry the object for 1.5 s."""
+    return run(load_scenario("mixed_team", {"duration": 1.5, "metrics": {"window": [0.5, 1.5]}}))
+
+
+@pytest.mark.parametrize("which", ["paper", "mixed team"])
+def test_force_loop_matches_the_constrained_dynamics(which, paper_run, mixed_run):
     """λ_I recorded = what a force sensor would read (λ_I = −(WᵀW)⁻¹ Wᵀ F_e) when the
-    recorded torques act on the plant: robots M¹ζ̈ + C¹ζ̇ + G¹ + d¹ = B¹τ + J_eᵀ f_e,
-    object M_o ẍ_o + G_o = −J_oᵀ F_e, ζ̈ = L ẍ_o + L̇ ẋ_o, solved together in numpy."""
-    rob = paper_scenario.robot
-    res = paper_run
+    recorded torques act on the plant: robots M¹ζ̈ + C¹ζ̇ + G¹ + d¹ = B¹τ + J_eᵀ f_e (each
+    robot its own model), object M_o ẍ_o + G_o = −J_oᵀ F_e, ζ̈ = L ẍ_o + L̇ ẋ_o, solved
+    together in numpy."""
+    res = paper_run if which == "paper" else mixed_run
+    paper_scenario = res.scenario
+    robots = res.setup.team.robots
+    rob = robots[0]
     grasps = [r.grasp for r in paper_scenario.robots]
     lever = (0.5, 0.5)
     for k in range(0, len(res.t), 97):
@@ -82,7 +99,7 @@ def test_force_loop_matches_the_constrained_dynamics(paper_run, paper_scenario):
         A_obj[:, 4:] = J_o.T
         rows_a.append(A_obj)
         rows_b.append(-rob.object.G_o(p_o))
-        for i in range(2):
+        for i, rob in enumerate(robots):
             Je, Jo = rob.J_e(q[i]), rob.object.J_io(x_o, grasps[i])
             L = np.linalg.solve(Je, Jo)
             zd = L @ xdot_o
@@ -103,27 +120,31 @@ def test_force_loop_matches_the_constrained_dynamics(paper_run, paper_scenario):
         lambda_sensor = -np.linalg.solve(W.T @ W, W.T @ F_e)
         assert np.allclose(lambda_sensor, res.outputs["lambda_I"][k], rtol=0, atol=1e-7)
         assert np.allclose(solution[:4], res.outputs["xddot_o"][k], rtol=0, atol=1e-8)
-        # and the loop is closed as SPEC §5 writes it: λ_I = λ_Id + e_I
+        # and the loop is closed as MODEL §5 writes it: λ_I = λ_Id + e_I
         e_I = res.outputs["lambda_I"][k] - res.outputs["lambda_Id"][k]
         assert np.allclose(res.outputs["lambda_Id"][k], paper_scenario.gains.lambda_Id)
         assert np.linalg.norm(e_I) < 1.0
 
 
-def test_lyapunov_identity(tmp_path):
+@pytest.mark.parametrize("team", ["paper", "mixed team"])
+def test_lyapunov_identity(tmp_path, team):
     """V(t) + ∫₀ᵗ rᵀK_p r ds = V(0) for V = ½ rᵀℳr + ½ ϑ̃ᵀΓ⁻¹ϑ̃ when the plant is exactly
-    parametrised (identical robots, constant bias disturbances), adaptive from the nominal
-    estimate (SPEC §6a)."""
+    parametrised (the robots of each model identical, constant bias disturbances), adaptive
+    from the nominal estimate (MODEL §6a) — for a mixed team this holds only if each model
+    has parameters of its own in the coupled set."""
+    base = PAPER_SCENARIO if team == "paper" else (SCENARIOS / "mixed_team.toml").read_text()
     text = scenario_text(
         ("disturbance = { amplitude = [0.1, -0.2, -0.05, 0.0, 0.0], frequency = 1.0 }",
          "disturbance = { bias = [0.3, -0.2, 0.1, 0.05, -0.1] }"),
         ("disturbance = { amplitude = [0.2, -0.2, 0.0, 0.0, 0.0], frequency = 1.0 }",
          "disturbance = { bias = [-0.1, 0.2, 0.0, 0.1, 0.05] }"),
-        ("duration = 10.0", "duration = 2.0"), ("window = [5.0, 10.0]", "window = [1.0, 2.0]"))
+        ("duration = 10.0", "duration = 2.0"), ("window = [5.0, 10.0]", "window = [1.0, 2.0]"),
+        base=base)
     sc = load_scenario(write_scenario(tmp_path, text))
-    res = simulate(sc)
+    assert sc.robots[1].model.name == ("paper" if team == "paper" else "tall")
+    res = run(sc)
     assert res.completed
-    structure = closed_loop_structure(sc)
-    theta_tilde = res.states["theta_hat"] - structure.theta_true(sc)
+    theta_tilde = res.states["theta_hat"] - res.structure.theta_true(sc)
     gamma = sc.gains.Gamma
     V = 0.5 * res.outputs["rMr"][:, 0] + 0.5 * np.sum(theta_tilde ** 2, axis=1) / gamma
     balance = V + res.states["dissipation"][:, 0]
@@ -151,8 +172,8 @@ def test_quasi_velocities_give_the_same_trajectory(paper_quasi_folder, monkeypat
     paper = load_scenario(write_scenario(
         tmp_path, base.replace(str(ROBOTS / "paper.toml"), str(paper_quasi_folder / "paper_quasi.toml")),
         "paperquasi"))
-    assert paper.robot.quasi_velocities == "paper"
-    a, b = simulate(unicycle), simulate(paper)
+    assert paper.robots[0].quasi_velocities == "paper"
+    a, b = run(unicycle), run(paper)
     assert a.completed and b.completed
     assert np.abs(a.states["q"] - b.states["q"]).max() < 1e-9
     assert np.abs(a.outputs["lambda_I"] - b.outputs["lambda_I"]).max() < 1e-7
@@ -174,7 +195,7 @@ def test_three_robots_carry_the_object_and_hold_their_internal_forces(tmp_path):
         ("[controller]", THREE_ROBOTS + "\n[controller]"))
     sc = load_scenario(write_scenario(tmp_path, text))
     assert sc.m == 3 and sc.n_lambda == 8
-    res = simulate(sc)
+    res = run(sc)
     assert res.completed, res.message
     e_I = res.outputs["lambda_I"] - res.outputs["lambda_Id"]
     after = res.t >= 1.0
@@ -183,16 +204,16 @@ def test_three_robots_carry_the_object_and_hold_their_internal_forces(tmp_path):
     assert np.linalg.norm(res.outputs["e_o"][res.t >= 2.0], axis=1).max() < 0.3
     # the three robots' configurations close the chain at the end
     q_end = res.states["q"][-1].T
-    assert closure_residual(sc.robot, list(q_end), res.states["x_o"][-1],
+    assert closure_residual(res.setup.team.robots, list(q_end), res.states["x_o"][-1],
                             [r.grasp for r in sc.robots]) < 1e-8
 
 
 def test_controller_step_api_reproduces_the_simulated_law(paper_run, paper_scenario):
     """Fed the simulated state and the simulated λ_I, the step API returns the torques and
     the estimate's rate that the simulation applied."""
-    controller = Controller(paper_scenario)
     res = paper_run
-    structure = closed_loop_structure(paper_scenario)
+    controller = Controller(res.setup)
+    structure = res.structure
     for k in (0, 250, 777, 1499):
         out = controller.step(res.t[k], res.states["x_o"][k], res.states["xdot_o"][k],
                               res.states["q"][k].T, res.states["theta_hat"][k], res.outputs["lambda_I"][k])
@@ -204,7 +225,7 @@ def test_controller_step_api_reproduces_the_simulated_law(paper_run, paper_scena
 def test_paper_scenario_meets_the_acceptance_bounds(paper_scenario):
     """Issue 3's acceptance: adaptive max ‖e_o‖ over [5, 10] s ≤ 0.1 and below the
     non-adaptive run's; max ‖e_I‖ over [1, 10] s ≤ 0.15 N; closure ≤ 1e-6; ϑ̂ bounded."""
-    adaptive, baseline = simulate(paper_scenario), simulate(paper_scenario.with_changes(adaptive=False))
+    adaptive, baseline = run(paper_scenario), run(paper_scenario.with_changes(adaptive=False))
     late = adaptive.t >= 5.0
     e_a = np.linalg.norm(adaptive.outputs["e_o"], axis=1)[late].max()
     e_b = np.linalg.norm(baseline.outputs["e_o"], axis=1)[late].max()
@@ -217,7 +238,7 @@ def test_paper_scenario_meets_the_acceptance_bounds(paper_scenario):
 
 def test_mass_switch_acceptance():
     sc = load_scenario("paper_mass_switch")
-    a, b = simulate(sc), simulate(sc.with_changes(adaptive=False))
+    a, b = run(sc), run(sc.with_changes(adaptive=False))
     window = a.t >= 2.0
 
     def rms(res):

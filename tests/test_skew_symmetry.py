@@ -1,4 +1,4 @@
-"""Ṁ − 2C and Ṁ¹ − 2C¹ are skew-symmetric (SPEC §1, §7), with Ṁ from finite differences
+"""Ṁ − 2C and Ṁ¹ − 2C¹ are skew-symmetric (MODEL §1, §7), with Ṁ from finite differences
 of the compiled M along the motion (an independent route to the time derivative)."""
 import numpy as np
 

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT, random_inertia
-from coopctl.inertial import Inertial, inertial_from_standard, standard_parameters
+from coopctl.model_format.inertial import Inertial, inertial_from_standard, standard_parameters
 from coopctl.scenario import load_scenario
+from coopctl.setup import setup
 from coopctl.simulate import simulate
 from coopctl.sweep import METRICS, perturbed_scenarios, run_batch
 
@@ -18,7 +19,7 @@ SHORT = {"duration": 2.5, "metrics": {"window": [1.0, 2.5]}}
 
 @pytest.fixture(scope="module")
 def base():
-    return load_scenario("paper", SHORT)
+    return setup(load_scenario("paper", SHORT))
 
 
 def test_inertial_round_trip():
@@ -37,13 +38,13 @@ def test_perturbation_is_deterministic_bounded_and_physical(base):
     c = perturbed_scenarios(base, 5, 0.3, seed=4)
     assert all(np.array_equal(x.robots[0].true_parameters, y.robots[0].true_parameters) for x, y in zip(a, b))
     assert not np.array_equal(a[0].robots[0].true_parameters, c[0].robots[0].true_parameters)
-    names = base.robot.physical_names
+    names = base.team.robots[0].standard_names
     mass = names.index("platform.m")
     for plant in a:
-        for robot, reference in zip(plant.robots, base.robots):
+        for robot, reference in zip(plant.robots, base.scenario.robots):
             ratio = robot.true_parameters[mass] / reference.true_parameters[mass]
             assert 0.7 <= ratio <= 1.3
-        m_o = plant.object_true.values[0][0] / base.object_true.values[0][0]
+        m_o = plant.object_true.values[0][0] / base.scenario.object_true.values[0][0]
         assert 0.7 <= m_o <= 1.3
     assert a[0].robots[0].true_parameters[mass] != a[0].robots[1].true_parameters[mass]
 
@@ -51,10 +52,10 @@ def test_perturbation_is_deterministic_bounded_and_physical(base):
 @pytest.mark.parametrize("threads", [1, 2])
 def test_batch_metrics_equal_single_runs(base, threads):
     plants = perturbed_scenarios(base, 3, 0.3, seed=5)
-    batch = run_batch(plants, threads)
+    batch = run_batch(base, plants, threads)
     assert batch.completed.all()
     for i, plant in enumerate(plants):
-        res = simulate(plant)
+        res = simulate(setup(plant))
         e = np.linalg.norm(res.outputs["e_o"], axis=1)
         window = (res.t >= 1.0) & (res.t <= 2.5 + 1e-12)
         e_I = np.linalg.norm(res.outputs["lambda_I"] - res.outputs["lambda_Id"], axis=1)[res.t >= 1.0]
@@ -83,7 +84,7 @@ def test_sweep_is_byte_identical_for_any_number_of_threads_cold_or_warm(base, tm
     from coopctl.sweep import GROUP, sweep_table
     n = 2 * GROUP + 5
     plants = perturbed_scenarios(base, n, 0.3, seed=11)
-    tables = {threads: sweep_table(run_batch(plants, threads)) for threads in (1, 2, 4)}
+    tables = {threads: sweep_table(run_batch(base, plants, threads)) for threads in (1, 2, 4)}
     assert tables[1] == tables[2] == tables[4]
     assert len(tables[1].splitlines()) == n + 1 and tables[1].count(",1,") >= n - 2
     out = tmp_path / "cold"

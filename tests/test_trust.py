@@ -249,7 +249,7 @@ def test_cached_code_is_verified_before_use(tmp_path):
         return {k: data[k] for k in ("max_e_o_window", "max_e_I_after_1s", "max_abs_tau", "theta_hat_final")}
     clean = _coopctl(*args, "--out", str(tmp_path / "a"), env=env)
     assert clean.returncode == 0, clean.stderr
-    source = next((tmp_path / "cache").glob("closed_loop_paper_m2-*/closed_loop_paper_m2.c"))
+    source = next((tmp_path / "cache" / "closed_loops").glob("closed_loop_paper_m2-*/closed_loop_paper_m2.c"))
     text = source.read_text()
     source.write_text(text.replace("casadi_real", "casadi_real ", 1))
     edited = _coopctl(*args, "--out", str(tmp_path / "b"), env=env)

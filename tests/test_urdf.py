@@ -87,7 +87,7 @@ def test_urdf_kinetic_energy_matches_model(name, paper, generated_long_arm):
     assert set(tree.links) == {"platform", "wheel_left", "wheel_right", "link1", "link2"}
     assert "gripper" in tree.joints
     rng = np.random.default_rng(60)
-    p = rob.physical_defaults()
+    p = rob.standard_defaults()
     for _ in range(40):
         q, qdot = random_q(rob, rng), rng.normal(size=5)
         expected = _kinetic_energy(tree, q, qdot, rob.geometry["l"], rob.geometry["r"])

@@ -1,4 +1,4 @@
-"""Minimal identifiable (base) parameter sets of a linear-in-parameters model (SPEC §4).
+"""Minimal identifiable (base) parameter sets of a linear-in-parameters model (MODEL §4).
 
 Used by the generator for one robot (standard → base parameters) and by the runtime for
 the coupled system of a scenario (stacked robot, object and bias parameters → coupled base

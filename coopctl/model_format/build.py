@@ -1,9 +1,12 @@
-"""Compile generated C into a shared library with the system C compiler (PERF-NOTES).
+"""Compile generated C into shared libraries in the user's cache, verify them, load them.
 
-The library's file name carries a hash of its source and of the flags, so a library is
+Libraries live in the cache folder (:func:`cache_dir`: ``COOPCTL_CACHE``, else the
+platform's user cache, e.g. ``~/.cache/coopctl``), never beside the package. A library's
+file name carries a hash of its source and of the compiler and flags, so a library is
 never stale: a changed source or flag set is a different file, built on first use. The
 build writes to a temporary file and renames it into place, so concurrent builds and
-interrupted ones leave no half-written library behind.
+interrupted ones leave no half-written library behind, and it records the SHA-256 of the
+library beside it: a cached library is used only when its bytes still hash to that.
 """
 from __future__ import annotations
 
@@ -17,17 +20,27 @@ from pathlib import Path
 
 import casadi as ca
 
-from coopctl.errors import CoopctlError, notice
+from coopctl.model_format.errors import CoopctlError, notice
 
 COMPILER = os.environ.get("CC", "gcc")
 # -fno-semantic-interposition lets gcc inline CasADi's small helpers (casadi_sq, …) inside
-# a shared object: 10–17 % faster, bit-identical (PERF-NOTES). -O1 and -O2 run within 5 %
-# of each other; kernels are small, so -O2; large closed-loop functions pass -O1.
+# a shared object: 10–17 % faster, bit-identical. -O1 and -O2 run within 5 % of each
+# other; kernels are small, so -O2; large closed-loop functions pass -O1.
 KERNEL_FLAGS = ("-O2", "-fPIC", "-shared", "-fno-semantic-interposition")
 
 
 class BuildError(CoopctlError):
     """The C compiler is missing or refused the generated code."""
+
+
+def cache_dir() -> Path:
+    """Where compiled libraries are kept: ``COOPCTL_CACHE``, else the user cache folder."""
+    configured = os.environ.get("COOPCTL_CACHE")
+    if configured:
+        return Path(configured).expanduser()
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("coopctl", appauthor=False))
 
 
 def generate_c(stem: str, functions: Sequence[ca.Function]) -> bytes:
@@ -50,9 +63,11 @@ def write_atomically(path: Path, data: bytes, mode: int = 0o644) -> None:
 
 
 def library_path(source: Path, flags: tuple[str, ...], build_dir: Path | None = None) -> Path:
-    """Where the library of ``source`` built with ``flags`` lives (content-addressed)."""
+    """Where the library of ``source`` built with ``flags`` lives (content-addressed; by
+    default in the cache's ``kernels`` folder)."""
     digest = hashlib.sha256(source.read_bytes() + "\0".join((COMPILER, *flags)).encode())
-    return (build_dir or source.parent) / f"{source.stem}.{digest.hexdigest()[:16]}.so"
+    folder = build_dir if build_dir is not None else cache_dir() / "kernels"
+    return folder / f"{source.stem}.{digest.hexdigest()[:16]}.so"
 
 
 def _sha256(path: Path) -> str:

@@ -2,7 +2,7 @@
 
 An inertial is (mass, centre of mass, inertia tensor about the centre of mass), all in the
 body frame. The dynamics are linear in the body's 10 *standard parameters* about its frame
-origin (SPEC §1): ``m, m·c_x, m·c_y, m·c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz``, the inertia
+origin (MODEL §1): ``m, m·c_x, m·c_y, m·c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz``, the inertia
 moved to the origin by the parallel-axis theorem. Both the generator (robot files) and the
 runtime (scenario files) read inertials, so the validation lives here, in one place.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coopctl.errors import InputError
+from coopctl.model_format.errors import InputError
 
 STANDARD_PARAMETERS = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
 """The 10 standard parameters of a rigid body about its frame origin, in this order."""
@@ -134,7 +134,7 @@ def parse_inertial(table: object, source: str | Path | None, key: str) -> Inerti
 
 
 def standard_parameters(inertial: Inertial) -> dict[str, float]:
-    """The 10 standard parameters about the frame origin (parallel-axis theorem, SPEC §1)."""
+    """The 10 standard parameters about the frame origin (parallel-axis theorem, MODEL §1)."""
     m = inertial.mass
     c = np.array(inertial.com)
     about_origin = inertial.tensor() + m * (c @ c * np.eye(3) - np.outer(c, c))

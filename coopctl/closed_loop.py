@@ -1,0 +1,385 @@
+"""The closed loop of the model plant as compiled CasADi code: right-hand side, RK4 step,
+chunk rollout, recorded outputs, and the chunk source the rollout driver consumes.
+
+The plant is the coupled model, paper (10), with the scenario's true parameters, disturbances
+and object schedule; the controller is :mod:`coopctl.control_law`'s law with the nominal
+model; the internal-force loop is resolved exactly at every evaluation (MODEL §5):
+``e_I = (I + K_f)⁻¹ (λ_I⁰ + F)``, ``λ_I⁰ = Z (U_a − C* ẋ_o − G* − D)`` (computed through the
+robots' equations, equal to that and cheaper: see
+:meth:`coopctl.coupled.CoupledDynamics.internal_force_of_motion`).
+
+State ``s = [x_o, ẋ_o, q_1 … q_m, ϑ̂, x_od, ∫ rᵀK_p r]``. Because U_b cannot move the
+object (Lᵀ J_eᵀ W = J_oᵀ W = 0), the state derivative needs neither the force loop nor κ,
+so the RK4 step evaluates the state derivative alone, four times, and the recorded
+outputs (λ_I, τ, closure residual, cond J_e, κ, …) are a separate function of a record's
+state. A chunk of steps is one generated function, a tower of unrolled loops of the
+compiled step (10 × 10 × 5, like CasADi's ``mapaccum`` but with the parameter vector passed
+once rather than once per step); the outputs of a chunk's records follow, mostly on a
+second thread while the next chunk rolls out. Batches of runs map the chunk over runs.
+"""
+from __future__ import annotations
+
+import threading
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+
+import casadi as ca
+import numpy as np
+
+from coopctl.compiled import CompiledFunctions, compile_functions
+from coopctl.control_law import ControlLaw, MotionControl, Tracking, tracking
+from coopctl.coupled import N_OBJECT, CoupledDynamics, CoupledKinematics, Team, coupled_base_parameters
+from coopctl.kernels import Kernel
+from coopctl.layout import Layout
+from coopctl.linalg import condition_number
+from coopctl.model_format.errors import InputError
+from coopctl.model_format.identifiability import BaseParameters
+from coopctl.scenario import Scenario
+from coopctl.trajectory import DesiredMotion
+
+DISTURBANCE_SIZE = 2
+"""A disturbance d_i = bias + amplitude ∘ sin(ω t + ϕ) is 2 vectors in q coordinates and ω, ϕ."""
+
+CHUNK_LEVELS = (10, 10, 5)
+CHUNK = int(np.prod(CHUNK_LEVELS))
+"""Steps per compiled rollout call: the granularity of monitoring and of progress."""
+WORKER_RECORDS = 440
+"""With two threads, the records of a chunk whose outputs the second thread computes; the
+main thread, which also runs the rollout, takes the rest. Measured on the paper scenario:
+an RK4 step (four state derivatives) costs 2.3 µs, the outputs of a record 2.9 µs, so
+about 88 % of the outputs on the second thread balances the two."""
+
+
+def repeated(step: ca.Function, levels: tuple[int, ...], name: str) -> ca.Function:
+    """``step`` (s, t, u, P) → s_next applied Π levels times in sequence: nested functions
+    of unrolled calls, each level feeding the last state on. Inputs t, u and the output X
+    (the states after each step) are stacked horizontally over the steps; P is the same for
+    every step."""
+    f = step
+    for depth, count in enumerate(levels):
+        width = f.size2_in(1)
+        s0 = ca.MX.sym("s", f.size1_in(0))
+        t = ca.MX.sym("t", 1, count * width)
+        u = ca.MX.sym("u", f.size1_in(2), count * width)
+        P = ca.MX.sym("P", f.size1_in(3))
+        s, states = s0, []
+        for k in range(count):
+            X = f(s, t[:, k * width:(k + 1) * width], u[:, k * width:(k + 1) * width], P)
+            states.append(X)
+            s = X[:, -1]
+        level_name = name if depth == len(levels) - 1 else f"{name}_level{depth}"
+        f = ca.Function(level_name, [s0, t, u, P], [ca.horzcat(*states)], ["s", "t", "u", "P"], ["X"])
+    return f
+
+
+def _angle_difference(a: ca.SX, b: ca.SX) -> ca.SX:
+    d = a - b
+    return ca.atan2(ca.sin(d), ca.cos(d))
+
+
+@dataclass(frozen=True)
+class _Motion:
+    kin: CoupledKinematics
+    plant: CoupledDynamics
+    xdot_od: ca.SX
+    xddot_od: ca.SX
+    tracking: Tracking
+    law: MotionControl
+    xddot_o: ca.SX
+
+
+class ClosedLoopStructure:
+    """Everything about a scenario that is baked into the compiled code: number of robots,
+    grasps, coupled base set, κ setting, desired-motion family, robot model. Values (gains,
+    true and nominal parameters, disturbances, dt) are inputs, so one compiled loop serves
+    every scenario of the same structure (sweeps, Γ studies, --no-adapt)."""
+
+    def __init__(self, team: Team, grasps: Sequence[np.ndarray], kappa: str, desired: DesiredMotion):
+        self.team = team
+        self.m = team.m
+        self.grasps = tuple(np.asarray(g, dtype=float) for g in grasps)
+        self.kappa = kappa
+        self.desired = desired
+        self.base: BaseParameters = coupled_base_parameters(team, self.grasps)
+        self.law = ControlLaw(self.base, kappa)
+        dims = team.dims
+        n_q, n_zeta, n_o, m, n_theta = dims.coordinates, dims.quasi_velocities, N_OBJECT, self.m, len(self.base.kept)
+        self.n_lambda = n_o * (m - 1)
+        self.state = (Layout("s").add("x_o", n_o).add("xdot_o", n_o).add("q", n_q, m)
+                      .add("theta_hat", n_theta).add("x_od", n_o).add("dissipation", 1))
+        self.params = (Layout("P").add("dt", 1).add("robot_true", dims.standard, m)
+                       .add("robot_nominal", dims.standard, m).add("object_nominal", 2)
+                       .add("disturbance", DISTURBANCE_SIZE * n_q + 2, m).add("K_p", n_o, n_o)
+                       .add("K_o", n_o, n_o).add("K_f", self.n_lambda, self.n_lambda)
+                       .add("gamma", n_theta).add("lambda_Id", self.n_lambda)
+                       .add("desired", desired.vector_size()))
+        self.schedule = Layout("u").add("object_true", 2)
+        self.outputs = (Layout("y").add("xdot_od", n_o).add("xddot_od", n_o).add("xddot_o", n_o)
+                        .add("zeta_dot", n_zeta, m).add("lambda_I", self.n_lambda)
+                        .add("lambda_Id", self.n_lambda).add("tau", n_zeta, m).add("e_o", n_o)
+                        .add("r", n_o).add("closure_residual", 1).add("cond_J_e", m)
+                        .add("kappa", 1).add("rMr", 1))
+        self._lock = threading.Lock()
+        self._compiled: CompiledFunctions | None = None
+
+    @property
+    def theta_names(self) -> list[str]:
+        return self.base.names
+
+    # ---- numeric values of the inputs ----------------------------------------------
+    def parameters(self, scenario: Scenario) -> np.ndarray:
+        """P: the values of a scenario of this structure (gains, true and nominal
+        parameters, disturbances, dt, desired motion)."""
+        g = scenario.gains
+        n_theta = len(self.base.kept)
+        if np.ndim(g.Gamma) and len(g.Gamma) != n_theta:
+            raise InputError(scenario.source, "controller.Gamma",
+                             f"expected a number or a list of {n_theta} gains (one per parameter "
+                             f"of the coupled base set: {', '.join(self.base.names)}), "
+                             f"got {len(g.Gamma)}")
+        gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float) if scenario.adaptive else 0.0,
+                                (n_theta,))
+        return self.params.pack({
+            "dt": scenario.dt,
+            "robot_true": np.column_stack([r.true_parameters for r in scenario.robots]),
+            "robot_nominal": np.column_stack([r.nominal_parameters for r in scenario.robots]),
+            "object_nominal": scenario.object_nominal,
+            "disturbance": np.column_stack([r.disturbance.vector() for r in scenario.robots]),
+            "K_p": g.K_p, "K_o": g.K_o, "K_f": g.K_f, "gamma": gamma, "lambda_Id": g.lambda_Id,
+            "desired": scenario.desired.vector()})
+
+    def theta_hat0(self, scenario: Scenario) -> np.ndarray:
+        """ϑ̂(0): the nominal model on the coupled base set, biases 0."""
+        full = self.team.full_parameters([r.nominal_parameters for r in scenario.robots],
+                                         scenario.object_nominal,
+                                         [np.zeros(rob.dims.coordinates) for rob in self.team.robots])
+        return self.base.matrix() @ full
+
+    def theta_true(self, scenario: Scenario, t: float = 0.0) -> np.ndarray:
+        """The plant's ϑ on the coupled base set (exact when the robots of each model are
+        identical and the disturbances constant biases)."""
+        full = self.team.full_parameters([r.true_parameters for r in scenario.robots],
+                                         scenario.object_true.at(t),
+                                         [r.disturbance.bias for r in scenario.robots])
+        return self.base.matrix() @ full
+
+    def initial_state(self, scenario: Scenario, q0: Sequence[np.ndarray]) -> np.ndarray:
+        """s(0) from the scenario and the robots' initial configurations (which close the chain)."""
+        return self.state.pack({
+            "x_o": scenario.x_o0, "xdot_o": scenario.xdot_o0, "q": np.column_stack(q0),
+            "theta_hat": self.theta_hat0(scenario), "x_od": scenario.desired.x0, "dissipation": 0.0})
+
+    # ---- symbolic right-hand side --------------------------------------------------
+    def kinematics(self, x_o: ca.SX, xdot_o: ca.SX, q: ca.SX) -> CoupledKinematics:
+        """The closed chain at (x_o, ẋ_o, q) with q the n_q × m block of the robots' coordinates."""
+        return CoupledKinematics(self.team, self.grasps, x_o, xdot_o,
+                                 tuple(q[:, i] for i in range(self.m)))
+
+    def _motion(self, t: ca.SX, s: dict, u: dict, P: dict) -> _Motion:
+        """What the state derivative and the recorded outputs share: the plant, the tracking
+        errors, the motion law (16), (18) and the object's acceleration (10)."""
+        kin = self.kinematics(s["x_o"], s["xdot_o"], s["q"])
+        d = P["disturbance"]
+        n = self.team.dims.coordinates
+        disturbances = [d[0:n, i] + d[n:2 * n, i] * ca.sin(d[2 * n, i] * t + d[2 * n + 1, i])
+                        for i in range(self.m)]
+        plant = CoupledDynamics(kin, [P["robot_true"][:, i] for i in range(self.m)],
+                                u["object_true"], disturbances)
+        xdot_od, xddot_od = self.desired.symbolic(t, P["desired"])
+        trk = tracking(s["x_o"], s["xdot_o"], s["x_od"], xdot_od, xddot_od, P["K_o"])
+        motion = self.law.motion(kin, trk, s["theta_hat"], P["K_p"], P["gamma"])
+        return _Motion(kin=kin, plant=plant, xdot_od=xdot_od, xddot_od=xddot_od, tracking=trk,
+                       law=motion, xddot_o=plant.object_acceleration(motion.LT_U_a))
+
+    def _symbols(self) -> tuple[list[ca.SX], tuple[dict, dict, dict]]:
+        t = ca.SX.sym("t")
+        s_vec, s = self.state.symbols()
+        P_vec, P = self.params.symbols()
+        u_vec, u = self.schedule.symbols()
+        return [t, s_vec, u_vec, P_vec], (s, u, P)
+
+    @cached_property
+    def rhs_state(self) -> ca.Function:
+        """(t, s, u, P) → ṡ: the object's motion, the robots' coordinates through
+        q̇_i = H̄_i ζ̇_i, the adaptation law (18), x_od and the dissipation ∫rᵀK_p r."""
+        inputs, (s, u, P) = self._symbols()
+        mo = self._motion(inputs[0], s, u, P)
+        s_dot = self.state.join({
+            "x_o": s["xdot_o"], "xdot_o": mo.xddot_o,
+            "q": ca.horzcat(*(ca.mtimes(H, zd) for H, zd in zip(mo.kin.H_bar, mo.kin.zeta_dot))),
+            "theta_hat": mo.law.theta_hat_dot, "x_od": mo.xdot_od,
+            "dissipation": ca.mtimes([mo.tracking.r.T, P["K_p"], mo.tracking.r])})
+        return ca.Function("rhs_state", inputs, [s_dot], ["t", "s", "u", "P"], ["s_dot"], {"cse": True})
+
+    @cached_property
+    def outputs_function(self) -> ca.Function:
+        """(t, s, u, P) → y, the recorded outputs at one state: the internal-force loop
+        closed exactly (MODEL §5), κ, torques and monitors. U_b cannot move the object, so
+        none of this feeds back into the state."""
+        inputs, (s, u, P) = self._symbols()
+        mo = self._motion(inputs[0], s, u, P)
+        kin, trk = mo.kin, mo.tracking
+        nominal = [P["robot_nominal"][:, i] for i in range(self.m)]
+        F, kappa = self.law.feedforward(kin, nominal, P["object_nominal"], mo.law, mo.xddot_od)
+        lambda_0 = mo.plant.internal_force_of_motion(mo.xddot_o)
+        e_I = ca.solve(ca.SX.eye(self.n_lambda) + P["K_f"], lambda_0 + F)
+        U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], e_I, F)
+        U = self.law.generalized_input(kin, mo.law.U_a, U_b)
+        closure = []
+        for rob, q, g in zip(self.team.robots, kin.qs, self.grasps):
+            gripper, grasp = rob.symbolic["fk"](q), rob.symbolic["grasp_pose"](s["x_o"], g)
+            closure.append(ca.vertcat(gripper[:3] - grasp[:3], _angle_difference(gripper[3], grasp[3])))
+        xdot_od, xddot_od, xddot_o = mo.xdot_od, mo.xddot_od, mo.xddot_o
+        y = self.outputs.join({
+            "xdot_od": xdot_od, "xddot_od": xddot_od, "xddot_o": xddot_o,
+            "zeta_dot": ca.horzcat(*kin.zeta_dot), "lambda_I": P["lambda_Id"] + e_I,
+            "lambda_Id": P["lambda_Id"], "tau": ca.horzcat(*self.law.torques(kin, U)),
+            "e_o": trk.e_o, "r": trk.r,
+            "closure_residual": ca.mmax(ca.fabs(ca.vertcat(*closure))),
+            "cond_J_e": ca.vertcat(*(condition_number(J) for J in kin.J_ie)),
+            "kappa": kappa, "rMr": ca.mtimes([trk.r.T, mo.plant.inertia, trk.r])})
+        return ca.Function("outputs", inputs, [y], ["t", "s", "u", "P"], ["y"], {"cse": True})
+
+    def step_function(self) -> ca.Function:
+        """One RK4 step: (s, t, u, P) → s_next."""
+        s = ca.MX.sym("s", self.state.size)
+        t = ca.MX.sym("t")
+        u = ca.MX.sym("u", self.schedule.size)
+        P = ca.MX.sym("P", self.params.size)
+        dt = P[self.params.slice("dt")]
+        k1 = self.rhs_state(t, s, u, P)
+        k2 = self.rhs_state(t + dt / 2, s + dt / 2 * k1, u, P)
+        k3 = self.rhs_state(t + dt / 2, s + dt / 2 * k2, u, P)
+        k4 = self.rhs_state(t + dt, s + dt * k3, u, P)
+        s_next = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function("rk4_step", [s, t, u, P], [s_next], ["s", "t", "u", "P"], ["s_next"])
+
+    @property
+    def compiled(self) -> CompiledFunctions:
+        """rollout (CHUNK steps), rk4_step, rhs_state and outputs, compiled (cached by source
+        hash); built once, under the structure's lock, whichever thread asks first."""
+        with self._lock:
+            if self._compiled is None:
+                step = self.step_function()
+                rollout = repeated(step, CHUNK_LEVELS, "rollout")
+                self._compiled = compile_functions(self.stem("closed_loop"), [
+                    rollout, step, self.rhs_state, self.outputs_function])
+            return self._compiled
+
+    def stem(self, kind: str) -> str:
+        """The file stem of this structure's generated code, ``kind_<models>_m<m>``."""
+        return f"{kind}_{'_'.join(rob.name for rob in self.team.models)}_m{self.m}"
+
+    def outputs_over_steps(self, records: int = CHUNK, runs: int = 1) -> Kernel:
+        """The recorded outputs of consecutive records (t 1×records, s and u stacked over the
+        records, P shared); with ``runs`` > 1, of that many runs at once (every input stacked
+        over the runs, P one column per run)."""
+        return Kernel(self._outputs_map(records, runs))
+
+    @lru_cache(maxsize=None)
+    def _outputs_map(self, records: int, runs: int) -> ca.Function:
+        per_run = self.compiled["outputs"].map("outputs_chunk", "serial", records, [3], [])
+        return per_run if runs == 1 else per_run.map(runs, "serial")
+
+    @lru_cache(maxsize=None)
+    def rollout_over_runs(self, runs: int) -> ca.Function:
+        """The chunk rollout of ``runs`` runs at once (inputs and outputs stacked over runs)."""
+        return self.compiled["rollout"].map(runs, "serial")
+
+
+_STRUCTURES: dict[tuple, ClosedLoopStructure] = {}
+_STRUCTURES_LOCK = threading.Lock()
+
+
+def closed_loop_structure(team: Team, grasps: Sequence[np.ndarray], kappa: str,
+                          desired: DesiredMotion) -> ClosedLoopStructure:
+    """The (cached) structure of a closed loop. Built once under a lock, so threads that
+    ask for it together share one structure (and, through its own lock, one compilation)."""
+    key = (team.robots, tuple(tuple(g) for g in grasps), kappa,
+           desired.family)
+    with _STRUCTURES_LOCK:
+        if key not in _STRUCTURES:
+            _STRUCTURES[key] = ClosedLoopStructure(team, grasps, kappa, desired)
+        return _STRUCTURES[key]
+
+
+class CompiledClosedLoop:
+    """The chunk source of the model plant (see :mod:`coopctl.rollout`): ``runs`` runs of one
+    structure advance together through the compiled rollout (mapped over the runs), then
+    the outputs of the chunk's records are computed from their states. With ``pipeline``
+    (one run, two threads) most of a chunk's outputs are computed on a second thread while
+    the main thread advances the next chunk (compiled calls release Python's lock)."""
+
+    def __init__(self, structure: ClosedLoopStructure, P: np.ndarray, s0: np.ndarray,
+                 schedule: np.ndarray, steps: int, dt: float, pipeline: bool = False):
+        self.structure = structure
+        self.runs = P.shape[1]
+        self.chunk = CHUNK
+        self.widths = (structure.state.size, structure.outputs.size)
+        self.P, self.steps = P, steps
+        self.t = np.arange(schedule.shape[2]) * dt
+        self.schedule = schedule                       # runs × 2 × times
+        self._rollout = Kernel(structure.rollout_over_runs(self.runs))
+        self.pipeline = pipeline and self.runs == 1
+        split = WORKER_RECORDS if self.pipeline else 0
+        self._split = split
+        self._worker_outputs = structure.outputs_over_steps(split) if split else None
+        self._outputs = structure.outputs_over_steps(CHUNK - split, self.runs)
+        self._pool = ThreadPoolExecutor(max_workers=1) if self.pipeline else None
+        self._states = self._advance(s0.T, 0)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def __enter__(self) -> CompiledClosedLoop:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @staticmethod
+    def time_grid(steps: int, dt: float) -> np.ndarray:
+        """t_k = k·dt for every record the chunks touch (whole chunks, and the step after)."""
+        return np.arange((steps // CHUNK + 2) * CHUNK + 1) * dt
+
+    def _advance(self, start: np.ndarray, begin: int) -> np.ndarray:
+        """States of records begin … begin+CHUNK (runs × CHUNK+1 × entries) from ``start``
+        (runs × entries); past the end of the run, copies of the start (finite padding)."""
+        runs, n = start.shape
+        out = np.empty((runs, CHUNK + 1, n))
+        out[:, 0] = start
+        if begin >= self.steps:
+            out[:, 1:] = start[:, None, :]
+            return out
+        block = slice(begin, begin + CHUNK)
+        u = self.schedule[:, :, block].transpose(1, 0, 2).reshape(2, runs * CHUNK)
+        X, = self._rollout.views(start.T, np.tile(self.t[block], runs), u, self.P)
+        out[:, 1:] = X.reshape((n, CHUNK, runs), order="F").transpose(2, 1, 0)
+        return out
+
+    def _outputs_of(self, kernel: Kernel, states: np.ndarray, begin: int) -> np.ndarray:
+        """Outputs (runs × records × entries) of the records ``states`` starting at ``begin``."""
+        runs, count, n = states.shape
+        block = slice(begin, begin + count)
+        u = self.schedule[:, :, block].transpose(1, 0, 2).reshape(2, runs * count)
+        Y, = kernel.views(np.tile(self.t[block], runs),
+                          states.transpose(2, 0, 1).reshape(n, runs * count), u, self.P)
+        return Y.reshape(Y.shape[0], runs, count).transpose(1, 2, 0).copy()
+
+    def records(self, begin: int) -> tuple[np.ndarray, np.ndarray]:
+        states = self._states
+        if self._pool is not None:
+            head = self._pool.submit(self._outputs_of, self._worker_outputs,
+                                     states[:, :self._split], begin)
+            self._states = self._advance(states[:, -1], begin + CHUNK)
+            tail = self._outputs_of(self._outputs, states[:, self._split:CHUNK], begin + self._split)
+            outputs = np.concatenate([head.result(), tail], axis=1)
+        else:
+            outputs = self._outputs_of(self._outputs, states[:, :CHUNK], begin)
+            self._states = self._advance(states[:, -1], begin + CHUNK)
+        return states[:, :CHUNK], outputs
+
+
