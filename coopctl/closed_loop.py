@@ -107,16 +107,16 @@ class ClosedLoopStructure:
         dims = team.dims
         n_q, n_zeta, n_o, m, n_theta = dims.coordinates, dims.quasi_velocities, N_OBJECT, self.m, len(self.base.kept)
         self.n_lambda = n_o * (m - 1)
-        self.state = (Layout("s").add("x_o", n_o).add("xdot_o", n_o).add("q", n_q, m)
+        self.state_layout = (Layout("s").add("x_o", n_o).add("xdot_o", n_o).add("q", n_q, m)
                       .add("theta_hat", n_theta).add("x_od", n_o).add("dissipation", 1))
-        self.params = (Layout("P").add("dt", 1).add("robot_true", dims.standard, m)
+        self.parameter_layout = (Layout("P").add("dt", 1).add("robot_true", dims.standard, m)
                        .add("robot_nominal", dims.standard, m).add("object_nominal", 2)
                        .add("disturbance", DISTURBANCE_SIZE * n_q + 2, m).add("K_p", n_o, n_o)
                        .add("K_o", n_o, n_o).add("K_f", self.n_lambda, self.n_lambda)
                        .add("gamma", n_theta).add("lambda_Id", self.n_lambda)
                        .add("desired", desired.vector_size()))
-        self.schedule = Layout("u").add("object_true", 2)
-        self.outputs = (Layout("y").add("xdot_od", n_o).add("xddot_od", n_o).add("xddot_o", n_o)
+        self.schedule_layout = Layout("u").add("object_true", 2)
+        self.output_layout = (Layout("y").add("xdot_od", n_o).add("xddot_od", n_o).add("xddot_o", n_o)
                         .add("zeta_dot", n_zeta, m).add("lambda_I", self.n_lambda)
                         .add("lambda_Id", self.n_lambda).add("tau", n_zeta, m).add("e_o", n_o)
                         .add("r", n_o).add("closure_residual", 1).add("cond_J_e", m)
@@ -141,7 +141,7 @@ class ClosedLoopStructure:
                              f"got {len(g.Gamma)}")
         gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float) if scenario.adaptive else 0.0,
                                 (n_theta,))
-        return self.params.pack({
+        return self.parameter_layout.pack({
             "dt": scenario.dt,
             "robot_true": np.column_stack([r.true_parameters for r in scenario.robots]),
             "robot_nominal": np.column_stack([r.nominal_parameters for r in scenario.robots]),
@@ -167,7 +167,7 @@ class ClosedLoopStructure:
 
     def initial_state(self, scenario: Scenario, q0: Sequence[np.ndarray]) -> np.ndarray:
         """s(0) from the scenario and the robots' initial configurations (which close the chain)."""
-        return self.state.pack({
+        return self.state_layout.pack({
             "x_o": scenario.x_o0, "xdot_o": scenario.xdot_o0, "q": np.column_stack(q0),
             "theta_hat": self.theta_hat0(scenario), "x_od": scenario.desired.x0, "dissipation": 0.0})
 
@@ -195,9 +195,9 @@ class ClosedLoopStructure:
 
     def _symbols(self) -> tuple[list[ca.SX], tuple[dict, dict, dict]]:
         t = ca.SX.sym("t")
-        s_vec, s = self.state.symbols()
-        P_vec, P = self.params.symbols()
-        u_vec, u = self.schedule.symbols()
+        s_vec, s = self.state_layout.symbols()
+        P_vec, P = self.parameter_layout.symbols()
+        u_vec, u = self.schedule_layout.symbols()
         return [t, s_vec, u_vec, P_vec], (s, u, P)
 
     @cached_property
@@ -206,7 +206,7 @@ class ClosedLoopStructure:
         q̇_i = H̄_i ζ̇_i, the adaptation law (18), x_od and the dissipation ∫rᵀK_p r."""
         inputs, (s, u, P) = self._symbols()
         mo = self._motion(inputs[0], s, u, P)
-        s_dot = self.state.join({
+        s_dot = self.state_layout.join({
             "x_o": s["xdot_o"], "xdot_o": mo.xddot_o,
             "q": ca.horzcat(*(ca.mtimes(H, zd) for H, zd in zip(mo.kin.H_bar, mo.kin.zeta_dot))),
             "theta_hat": mo.law.theta_hat_dot, "x_od": mo.xdot_od,
@@ -232,7 +232,7 @@ class ClosedLoopStructure:
             gripper, grasp = rob.symbolic["fk"](q), rob.symbolic["grasp_pose"](s["x_o"], g)
             closure.append(ca.vertcat(gripper[:3] - grasp[:3], _angle_difference(gripper[3], grasp[3])))
         xdot_od, xddot_od, xddot_o = mo.xdot_od, mo.xddot_od, mo.xddot_o
-        y = self.outputs.join({
+        y = self.output_layout.join({
             "xdot_od": xdot_od, "xddot_od": xddot_od, "xddot_o": xddot_o,
             "zeta_dot": ca.horzcat(*kin.zeta_dot), "lambda_I": P["lambda_Id"] + e_I,
             "lambda_Id": P["lambda_Id"], "tau": ca.horzcat(*self.law.torques(kin, U)),
@@ -244,11 +244,11 @@ class ClosedLoopStructure:
 
     def step_function(self) -> ca.Function:
         """One RK4 step: (s, t, u, P) → s_next."""
-        s = ca.MX.sym("s", self.state.size)
+        s = ca.MX.sym("s", self.state_layout.size)
         t = ca.MX.sym("t")
-        u = ca.MX.sym("u", self.schedule.size)
-        P = ca.MX.sym("P", self.params.size)
-        dt = P[self.params.slice("dt")]
+        u = ca.MX.sym("u", self.schedule_layout.size)
+        P = ca.MX.sym("P", self.parameter_layout.size)
+        dt = P[self.parameter_layout.slice("dt")]
         k1 = self.rhs_state(t, s, u, P)
         k2 = self.rhs_state(t + dt / 2, s + dt / 2 * k1, u, P)
         k3 = self.rhs_state(t + dt / 2, s + dt / 2 * k2, u, P)
@@ -317,7 +317,7 @@ class CompiledClosedLoop:
         self.structure = structure
         self.runs = P.shape[1]
         self.chunk = CHUNK
-        self.widths = (structure.state.size, structure.outputs.size)
+        self.widths = (structure.state_layout.size, structure.output_layout.size)
         self.P, self.steps = P, steps
         self.t = np.arange(schedule.shape[2]) * dt
         self.schedule = schedule                       # runs × 2 × times

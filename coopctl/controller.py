@@ -33,7 +33,7 @@ def controller_function(structure: ClosedLoopStructure) -> ca.Function:
     lambda_I = ca.SX.sym("lambda_I", structure.n_lambda)
     desired = ca.SX.sym("desired", 3 * n_o)
     x_od, xdot_od, xddot_od = desired[0:n_o], desired[n_o:2 * n_o], desired[2 * n_o:]
-    P_vec, P = structure.params.symbols()
+    P_vec, P = structure.parameter_layout.symbols()
     kin = structure.kinematics(x_o, xdot_o, q)
     trk = tracking(x_o, xdot_o, x_od, xdot_od, xddot_od, P["K_o"])
     motion = law.motion(kin, trk, theta_hat, P["K_p"], P["gamma"])

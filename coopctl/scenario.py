@@ -197,7 +197,7 @@ class Gains:
 
 
 @dataclass(frozen=True)
-class Monitor:
+class MonitorLimits:
     max_cond_J_e: float
     max_closure_residual: float
     min_abs_sin_heading: float
@@ -223,7 +223,7 @@ class Scenario:
     desired: DesiredMotion
     x_o0: np.ndarray
     xdot_o0: np.ndarray
-    monitor: Monitor
+    monitor: MonitorLimits
     window: tuple[float, float]
 
     @property
@@ -275,6 +275,7 @@ class _Model:
     robot_file: Path
     folder: Path
     quasi_velocities: str
+    coordinates: int
     standard_names: list[str]
     defaults: np.ndarray
 
@@ -307,6 +308,7 @@ def _model(section: Section, key: str, folders: list[Path], cache: dict) -> _Mod
         raise section.error(key, str(error)) from None
     cache[robot_file] = _Model(robot_file=robot_file, folder=folder.resolve(),
                                quasi_velocities=manifest["quasi_velocities"]["choice"],
+                               coordinates=len(manifest["coordinates"]),
                                standard_names=list(manifest["parameters"]["names"]),
                                defaults=np.array(manifest["parameters"]["defaults"], dtype=float))
     return cache[robot_file]
@@ -324,11 +326,12 @@ def _inertials(section: Section, name: str, model: _Model, base: np.ndarray) -> 
         {f"{section.key(name)}.{body}": inertial for body, inertial in table.items()}, section.source)
 
 
-def _disturbance(section: Section) -> Disturbance:
+def _disturbance(section: Section, n: int) -> Disturbance:
+    """d(t) = bias + amplitude ∘ sin(ω t + ϕ) over the robot's n coordinates."""
     if not section.has("disturbance"):
-        return Disturbance(np.zeros(5), np.zeros(5), 1.0, 0.0)
+        return Disturbance(np.zeros(n), np.zeros(n), 1.0, 0.0)
     d = section.section("disturbance")
-    out = Disturbance(bias=d.vector("bias", 5, [0.0] * 5), amplitude=d.vector("amplitude", 5, [0.0] * 5),
+    out = Disturbance(bias=d.vector("bias", n, [0.0] * n), amplitude=d.vector("amplitude", n, [0.0] * n),
                       frequency=d.number("frequency", 1.0), phase=d.number("phase", 0.0))
     d.finish()
     return out
@@ -346,7 +349,7 @@ def _merge(data: dict, overrides: Mapping) -> dict:
 
 
 def _robot(entry: Section, top: Section, folders: list[Path], cache: dict,
-           monitor: Monitor, robots: list[RobotSpec]) -> RobotSpec:
+           monitor: MonitorLimits, robots: list[RobotSpec]) -> RobotSpec:
     """One ``[[robot]]`` table: its model (``robot_file``, default the scenario's), grasp,
     initial pose, disturbance and true and nominal inertials (shared tables first)."""
     model = _model(entry if entry.has("robot_file") else top, "robot_file", folders, cache)
@@ -358,7 +361,7 @@ def _robot(entry: Section, top: Section, folders: list[Path], cache: dict,
                                        f"same point (distance {distance:.3g} m)")
     q0 = heading = pitch = None
     if entry.has("q0"):
-        q0 = entry.vector("q0", 5)
+        q0 = entry.vector("q0", model.coordinates)
     else:
         heading = entry.number("heading")
         pitch = entry.number("pitch") if entry.has("pitch") else None
@@ -378,7 +381,7 @@ def _robot(entry: Section, top: Section, folders: list[Path], cache: dict,
                                                    "nominal inertials must agree")
     spec = RobotSpec(key=entry.path, model=model.folder, robot_file=model.robot_file,
                      quasi_velocities=model.quasi_velocities, grasp=grasp, heading=heading,
-                     pitch=pitch, q0=q0, disturbance=_disturbance(entry), true_parameters=true,
+                     pitch=pitch, q0=q0, disturbance=_disturbance(entry, model.coordinates), true_parameters=true,
                      nominal_parameters=nominal)
     entry.finish()
     return spec
@@ -466,7 +469,7 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
     obj.finish()
 
     mon = top.section("monitor", {})
-    monitor = Monitor(max_cond_J_e=mon.number("max_cond_J_e", 1e6, positive=True),
+    monitor = MonitorLimits(max_cond_J_e=mon.number("max_cond_J_e", 1e6, positive=True),
                       max_closure_residual=mon.number("max_closure_residual", 1e-4, positive=True),
                       min_abs_sin_heading=mon.number("min_abs_sin_heading", 0.05, minimum=0.0),
                       max_state=mon.number("max_state", 1e6, positive=True))

@@ -22,13 +22,13 @@ from coopctl.setup import Setup
 def run_monitor(setup: Setup) -> Monitor:
     """The stop checks of a set-up scenario (MODEL §1, §3, §6a)."""
     paper = [i for i, rob in enumerate(setup.team.robots) if rob.quasi_velocities == "paper"]
-    return Monitor(setup.scenario.monitor, setup.structure.state, setup.structure.outputs, paper)
+    return Monitor(setup.scenario.monitor, setup.structure.state_layout, setup.structure.output_layout, paper)
 
 
 def run_metrics(setup: Setup, runs: int) -> RunMetrics:
     sc = setup.scenario
-    return RunMetrics(runs, Windows(sc.duration, sc.window), setup.structure.state,
-                      setup.structure.outputs, sc.m)
+    return RunMetrics(runs, Windows(sc.duration, sc.window), setup.structure.state_layout,
+                      setup.structure.output_layout, sc.m)
 
 
 @dataclass
@@ -75,13 +75,13 @@ def check_record_memory(scenario: Scenario, structure: ClosedLoopStructure, reco
     """Refuse a run whose kept records would not fit in half the available memory, and
     say when they take more than a gigabyte."""
     records = kept_records(scenario.steps, record_every)
-    size = records * 8 * (structure.state.size + structure.outputs.size + 3)
+    size = records * 8 * (structure.state_layout.size + structure.output_layout.size + 3)
     budget = available_memory() // 2
     suggestion = max(2, int(np.ceil(size / max(budget // 4, 1))) * record_every)
     if size > budget:
         raise InputError(scenario.source, "duration",
                          f"the records of this run ({records:,} records of "
-                         f"{structure.state.size + structure.outputs.size} numbers) would take "
+                         f"{structure.state_layout.size + structure.output_layout.size} numbers) would take "
                          f"{size / 2**30:.3g} GiB, more than half the memory available "
                          f"({2 * budget / 2**30:.3g} GiB); keep fewer with --record-every N "
                          f"(e.g. --record-every {suggestion}) or shorten the run")
@@ -107,8 +107,8 @@ def simulate(setup: Setup, progress: Callable[[float, float], None] | None = Non
         rollout = drive(source, n, dt, run_monitor(setup), run_metrics(setup, 1), record_every,
                         progress, stop)
     index = rollout.index
-    return RunResult(setup=setup, t=index * dt, states=structure.state.unpack(rollout.states),
-                     outputs=structure.outputs.unpack(rollout.outputs),
+    return RunResult(setup=setup, t=index * dt, states=structure.state_layout.unpack(rollout.states),
+                     outputs=structure.output_layout.unpack(rollout.outputs),
                      schedule=schedule[0][:, index].T, metrics=rollout.metrics.summary(0),
                      completed=bool(rollout.completed[0]), interrupted=rollout.interrupted,
                      message=rollout.messages[0], wall_time_s=rollout.wall_time_s,

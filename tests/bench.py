@@ -112,7 +112,7 @@ def bench_closed_loop(scenario) -> dict:
     structure = prepared.structure
     compiled = structure.compiled
     run = simulate(setup(scenario.with_changes(duration=5.0)))
-    s = np.concatenate([run.states[b][-1].ravel(order="F") for b in structure.state.blocks])
+    s = np.concatenate([run.states[b][-1].ravel(order="F") for b in structure.state_layout.blocks])
     t, u, P = 5.0, scenario.object_true.at(np.array([5.0]))[0], prepared.parameters
     args = {"rhs_state": [np.array([t]), s, u, P], "outputs": [np.array([t]), s, u, P],
             "rk4_step": [s, np.array([t]), u, P]}

@@ -61,9 +61,9 @@ def test_compiled_rollout_equals_per_step_evaluation(paper_scenario, threads):
     states, records = np.array(states), np.array(records)
     assert len(result.t) == sc.steps + 1
     packed = np.column_stack([result.states[b].reshape(len(result.t), -1, order="F")
-                              for b in structure.state.blocks])
+                              for b in structure.state_layout.blocks])
     outputs_packed = np.column_stack([result.outputs[b].reshape(len(result.t), -1, order="F")
-                                      for b in structure.outputs.blocks])
+                                      for b in structure.output_layout.blocks])
     assert np.abs(packed - states).max() < 1e-12 * max(1.0, np.abs(states).max())
     assert np.abs(outputs_packed - records).max() < 1e-12 * max(1.0, np.abs(records).max())
 
