@@ -14,6 +14,17 @@ FUNCTIONS = ca.Function("f", [A, B], [symmetric_eigenvalues(SYM), largest_eigenv
                                       symmetric_triple_product(A, SYM)])
 
 
+EPS = np.finfo(float).eps
+
+
+def assert_condition_number(cond: float, G: np.ndarray) -> None:
+    """cond(G) from the eigenvalues of GᵀG is limited by the squaring: they carry an absolute
+    error ≈ eps λ_max, so λ_min = σ_min² is off by ≈ eps cond² relative. Measured over 20000
+    matrices with cond up to 1e6: ≤ 1.0 eps cond²; bound 4 eps cond² (+ 8 eps)."""
+    reference = np.linalg.cond(G)
+    assert abs(cond - reference) <= (8 * EPS + 4 * EPS * reference ** 2) * reference
+
+
 @pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 7])
 def test_round_robin_covers_every_pair_once_in_disjoint_rounds(n):
     rounds = round_robin(n)
@@ -39,8 +50,15 @@ def test_against_numpy_including_near_degenerate_eigenvalues():
         assert np.allclose(np.sort(np.array(values).ravel()), np.sort(ev), rtol=0, atol=1e-14 * np.abs(ev).max())
         assert np.isclose(float(lmax), ev.max(), rtol=0, atol=1e-14 * np.abs(ev).max())
         values, lmax, norm, cond, solved, triple = FUNCTIONS(G, rhs)
-        assert np.isclose(float(norm), np.linalg.norm(G, 2), rtol=1e-13)
-        assert np.isclose(float(cond), np.linalg.cond(G), rtol=1e-9 * np.linalg.cond(G) ** 2)
-        assert np.allclose(np.array(solved), np.linalg.solve(G.T @ G + np.eye(4), rhs), rtol=1e-10, atol=1e-12)
+        assert np.isclose(float(norm), np.linalg.norm(G, 2), rtol=4e-15, atol=0)     # measured 1e-15
+        assert_condition_number(float(cond), G)
+        U, sigma, Vt = np.linalg.svd(G)                     # and up to cond = 1e6
+        sigma[-1] = sigma[0] * 10 ** -rng.uniform(0, 6)
+        ill = U @ np.diag(sigma) @ Vt
+        assert_condition_number(float(FUNCTIONS(ill, rhs)[3]), ill)
+        # backward-stable solves: error ≤ eps cond(A) ‖x‖ (measured ≤ 1.2 eps cond(A))
+        A_spd = G.T @ G + np.eye(4)
+        exact = np.linalg.solve(A_spd, rhs)
+        assert np.abs(np.array(solved) - exact).max() <= 8 * EPS * np.linalg.cond(A_spd) * np.abs(exact).max()
         S = (G + G.T) / 2
-        assert np.allclose(np.array(triple), G.T @ S @ G, rtol=1e-13, atol=1e-13)
+        assert np.abs(np.array(triple) - G.T @ S @ G).max() <= 1e-14 * np.abs(G.T @ S @ G).max()   # measured 1e-15

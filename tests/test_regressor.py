@@ -1,6 +1,5 @@
 """Regressor identity, minimality and completeness of the base parameters (SPEC §4, §7)."""
 import numpy as np
-import pytest
 
 from conftest import N_SAMPLES, random_parameters, random_q, relative_error
 
@@ -43,17 +42,45 @@ def test_base_parameters_are_complete(robot):
         assert np.allclose(robot.to_base(p), robot.base_map @ p, rtol=1e-13, atol=1e-13)
 
 
-def test_paper_base_set_groups_what_the_spec_says(paper):
-    """SPEC §4: the platform's yaw inertia, the wheels' (2 I_zw + 2 m_w l² + 2 I_yw l²/r²,
-    the spin through the rolling relation) and the arm masses at the mount point (m d²)
-    act only through one sum; link 1's and link 2's yaw inertias only through a sum and a
-    difference of link 2's moments (the link turns between horizontal and vertical)."""
-    g = paper.geometry
-    row = dict(zip(paper.physical_names, paper.base_map[paper.base_names.index("beta.platform.Izz")]))
-    expected = {"platform.Izz": 1.0, "wheel.Izz": 2.0, "wheel.m": 2 * g["l"] ** 2,
-                "wheel.Iyy": 2 * g["l"] ** 2 / g["r"] ** 2,
-                "link1.m": g["d"] ** 2, "link2.m": g["d"] ** 2}
-    assert {k: v for k, v in row.items() if v} == pytest.approx(expected)
-    arm = dict(zip(paper.physical_names, paper.base_map[paper.base_names.index("beta.link1.Izz")]))
-    assert {k: v for k, v in arm.items() if v} == {"link1.Izz": 1.0, "link2.Izz": 1.0}
-    assert 12 <= len(paper.base_names) <= 16
+def expected_base_parameters(geometry: dict[str, float]) -> dict[str, dict[str, float]]:
+    """The base set of this robot class worked out by hand (SPEC §1's tree, SPEC §4's
+    groupings): the platform turns about the vertical only, so of its parameters only m, mx,
+    my, Izz act (mz sits at a constant height, the other moments never turn); a wheel is a
+    mass at (0, ±l, r) with yaw inertia I_zz and spin inertia I_yy at the rates (v ∓ l ω)/r,
+    i.e. 2 I_yy/r² more mass and 2 I_yy l²/r² more yaw inertia; link 1 turns about the
+    vertical through the mount point (d, 0, 0), so its mass moves with the platform
+    (m, d·m, d²·m) and of the rest only mx, my, Izz act; link 2's origin is on that vertical
+    too (its mass joins link 1's), its first moment along the pitch axis (my) and its yaw
+    inertia about the vertical (Izz) join link 1's, and its inertia acts through
+    Ixx − Izz (the link turns between horizontal and vertical), Ixy, Ixz, Iyy, Iyz:
+    4 + 0 + 3 + 7 = 14 base parameters."""
+    l, r, d = geometry["l"], geometry["r"], geometry["d"]
+    alone = ("platform.my", "link1.mx", "link2.mx", "link2.mz", "link2.Ixy", "link2.Ixz",
+             "link2.Iyy", "link2.Iyz")
+    groups = {
+        "platform.m": {"platform.m": 1, "wheel.m": 2, "wheel.Iyy": 2 / r**2, "link1.m": 1, "link2.m": 1},
+        "platform.mx": {"platform.mx": 1, "link1.m": d, "link2.m": d},
+        "platform.Izz": {"platform.Izz": 1, "wheel.m": 2 * l**2, "wheel.Iyy": 2 * l**2 / r**2,
+                         "wheel.Izz": 2, "link1.m": d**2, "link2.m": d**2},
+        "link1.my": {"link1.my": 1, "link2.my": 1},
+        "link1.Izz": {"link1.Izz": 1, "link2.Izz": 1},
+        "link2.Ixx": {"link2.Ixx": 1, "link2.Izz": -1},
+        **{name: {name: 1} for name in alone},
+    }
+    order = ("platform.m", "platform.mx", "platform.my", "platform.Izz", "link1.mx", "link1.my",
+             "link1.Izz", "link2.mx", "link2.mz", "link2.Ixx", "link2.Ixy", "link2.Ixz",
+             "link2.Iyy", "link2.Iyz")
+    return {f"beta.{name}": groups[name] for name in order}
+
+
+def test_base_parameters_are_the_hand_derived_set(robot):
+    """Exactly 14 base parameters (33 standard), led by the parameters and grouped with the
+    coefficients of :func:`expected_base_parameters` (l, r, d of the robot file), for both
+    robot files. Independent: the grouping is worked out by hand from the tree, not by the
+    rank-revealing method under test."""
+    expected = expected_base_parameters(robot.geometry)
+    assert len(robot.physical_names) == 33
+    assert robot.base_names == list(expected)
+    for name, row in zip(robot.base_names, robot.base_map):
+        want = np.array([expected[name].get(p, 0.0) for p in robot.physical_names])
+        assert np.abs(row - want).max() < 1e-12, name
