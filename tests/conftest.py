@@ -97,6 +97,28 @@ def derivative(f, x: np.ndarray, direction: np.ndarray, h: float = 2e-4) -> np.n
     return norm * (4 * central(h / 2) - central(h)) / 3
 
 
+
+def free_robot_rollout(rob: RobotKernels, p: np.ndarray, q0: np.ndarray, zeta0: np.ndarray, tau,
+                       d: np.ndarray, duration: float, dt: float = 1e-3) -> np.ndarray:
+    """RK4 of a free robot's reduced dynamics M¹ζ̈ + C¹ζ̇ + G¹ + d¹ = B¹τ(t) (compiled
+    kernels), with the work ∫ ζ̇ᵀ(u − d¹) dt as an extra state: the end state [q, ζ̇, work]."""
+    def rhs(t, s):
+        q, zeta_dot = s[:5], s[5:9]
+        H = rob.H_bar(q)
+        u, d1 = rob.B1(q) @ tau(t), H.T @ d
+        zeta_ddot = np.linalg.solve(rob.M1(q, p),
+                                    u - rob.C1(q, zeta_dot, p) @ zeta_dot - rob.G1(q, p) - d1)
+        return np.concatenate([H @ zeta_dot, zeta_ddot, [zeta_dot @ (u - d1)]])
+
+    s, t = np.concatenate([q0, zeta0, [0.0]]), 0.0
+    for _ in range(int(round(duration / dt))):
+        k1 = rhs(t, s)
+        k2 = rhs(t + dt / 2, s + dt / 2 * k1)
+        k3 = rhs(t + dt / 2, s + dt / 2 * k2)
+        k4 = rhs(t + dt, s + dt * k3)
+        s, t = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
+    return s
+
 SCENARIOS = PROJECT / "coopctl" / "scenarios"
 PAPER_SCENARIO = (SCENARIOS / "paper.toml").read_text()
 

@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import ROBOTS, random_inertials, random_q, relative_error
+from conftest import ROBOTS, free_robot_rollout, random_inertials, random_q, relative_error
 from coopctl.inertial import parse_inertial
 from modelgen.robot_file import load_robot_file
 from modelgen.urdf import robot_urdf
@@ -292,27 +292,6 @@ def test_gripper_jacobian_against_pinocchios_frame_jacobian(robot, samples):
         assert relative_error(robot.J_e_dot(q, zeta_dot), J_dot @ S_red + J @ S_red_dot) < TOLERANCE
 
 
-def _rk4_free_robot(rob, p, q0, zeta0, tau, d, duration=0.3, dt=1e-3):
-    """The project's reduced dynamics M¹ζ̈ + C¹ζ̇ + G¹ + d¹ = B¹τ under torques τ(t), RK4,
-    with the work ∫ ζ̇ᵀ(u − d¹) dt as an extra state."""
-    def rhs(t, s):
-        q, zeta_dot = s[:5], s[5:9]
-        H = rob.H_bar(q)
-        u, d1 = rob.B1(q) @ tau(t), H.T @ d
-        zeta_ddot = np.linalg.solve(rob.M1(q, p),
-                                    u - rob.C1(q, zeta_dot, p) @ zeta_dot - rob.G1(q, p) - d1)
-        return np.concatenate([H @ zeta_dot, zeta_ddot, [zeta_dot @ (u - d1)]])
-
-    s, t = np.concatenate([q0, zeta0, [0.0]]), 0.0
-    for _ in range(int(round(duration / dt))):
-        k1 = rhs(t, s)
-        k2 = rhs(t + dt / 2, s + dt / 2 * k1)
-        k3 = rhs(t + dt / 2, s + dt / 2 * k2)
-        k4 = rhs(t + dt, s + dt * k3)
-        s, t = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
-    return s
-
-
 def test_energy_balance_with_pinocchios_energies(robot):
     """d/dt(T + V) = ζ̇ᵀ(u − d¹) for a free robot under random torques and disturbances, with
     T and V from Pinocchio (T_pin(S H̄ ζ̇), V_pin) at the start and end of an RK4 run of the
@@ -335,8 +314,8 @@ def test_energy_balance_with_pinocchios_energies(robot):
                        *rng.uniform(-np.pi, np.pi, 2)])
         zeta0 = rng.normal(scale=0.5, size=4)
         a, b, w = rng.normal(size=4), rng.normal(size=4), rng.uniform(1, 5)
-        end = _rk4_free_robot(robot, p, q0, zeta0, lambda t: a + b * np.sin(w * t),
-                              rng.normal(scale=0.3, size=5))
+        end = free_robot_rollout(robot, p, q0, zeta0, lambda t: a + b * np.sin(w * t),
+                                 rng.normal(scale=0.3, size=5), duration=0.3)
         gained, work = energy(end[:5], end[5:9]) - energy(q0, zeta0), end[9]
         assert abs(work) > 1e-3                      # energy did change
         # RK4 at dt = 1e-3 over 0.3 s: observed ≤ 1e-14 of the energy

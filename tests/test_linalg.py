@@ -12,8 +12,6 @@ SYM = (A + A.T) / 2
 FUNCTIONS = ca.Function("f", [A, B], [symmetric_eigenvalues(SYM), largest_eigenvalue(SYM), spectral_norm(A),
                                       condition_number(A), cholesky_solve(ca.mtimes(A.T, A) + ca.SX.eye(4), B),
                                       symmetric_triple_product(A, SYM)])
-
-
 EPS = np.finfo(float).eps
 
 
@@ -35,6 +33,8 @@ def test_round_robin_covers_every_pair_once_in_disjoint_rounds(n):
 
 
 def test_against_numpy_including_near_degenerate_eigenvalues():
+    """Eigenvalues, λ_max, ‖·‖₂, cond, Cholesky solve and Lᵀ M L against numpy (LAPACK: an
+    independent implementation), each to the accuracy its arithmetic allows."""
     rng = np.random.default_rng(80)
     for k in range(600):
         Q, _ = np.linalg.qr(rng.normal(size=(4, 4)))
