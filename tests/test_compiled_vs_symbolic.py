@@ -1,6 +1,7 @@
-"""The compiled C kernels agree with the symbolic expressions of the generator (SPEC §7 asks
-1e-10; measured ≤ 7e-15 relative over 2000 states, bound 1e-12): every kernel of the robot (21) and of the object (8) against sympy's own
-evaluation of the derived polynomial, at 100 random states each.
+"""The compiled C kernels agree with the symbolic expressions of the generator (required:
+1e-10; measured ≤ 7e-15 relative over 2000 states, bound 1e-12): every kernel of the robot
+(21) and of the object (8) against sympy's own evaluation of the derived polynomial, at 100
+random states each.
 
 Not independent of the derivation (both sides are the generator's polynomials): this checks
 the path polynomials → CasADi SX → C → compiled library → Kernel buffers (factoring,

@@ -118,7 +118,7 @@ def test_internal_force_through_the_robots_equations_equals_spec_11(coupled):
 
 def expected_coupled_base_set(rob, l_c: float) -> dict[str, dict[str, float]]:
     """The coupled base set for two identical robots grasping at ∓l_c on the object's long
-    axis, worked out by hand (SPEC §4: 14 + 2 + 10 → 21):
+    axis, worked out by hand (14 + 2 + 10 → 21):
 
     - the object (m_o, I_o) acts like a point mass m_o/2 at each gripper, the tip (2 l_2, 0, 0)
       of link 2 — so m_o/2 joins the mass, first moments and moments of inertia of each robot

@@ -12,12 +12,12 @@ with non-zero products of inertia, wheel mass and wheel spin inertia.
 Pinocchio's velocity is ``v = [v_x, v_y, ω]`` (the planar joint's, in the platform's own axes),
 the two wheel rates and θ̇1, θ̇2. The project's q = [x, y, θ, θ1, θ2] has no wheel angles: they
 are eliminated by the rolling relation (wheel rates (v ∓ l ω)/r, v = ẋ cos θ + ẏ sin θ, left
-wheel at +l), so ``v = S(q) q̇`` with S written out below from SPEC §1, and the project's model
+wheel at +l), so ``v = S(q) q̇`` with S written out below, and the project's model
 is the rolling relation substituted into the bodies' Lagrangian:
 
-    M = Sᵀ M_pin S,  T = T_pin(S q̇),  V = V_pin,  G = Tᵀ g_pin,  B = Sᵀ [e_l e_r e_1 e_2]
+    M = Sᵀ M_pin S,  T = T_pin(S q̇),  V = V_pin,  G = Qᵀ g_pin,  B = Sᵀ [e_l e_r e_1 e_2]
 
-(T: how q moves Pinocchio's configuration, in its tangent space). C is the Christoffel
+(Q: how q moves Pinocchio's configuration, in its tangent space). C is the Christoffel
 matrix of that M, built here from Pinocchio's exact derivatives of M_pin (RNEA derivatives);
 Pinocchio's own Lagrange–d'Alembert form Sᵀ(M_pin Ṡ + C_pin S) is *not* that matrix off the
 constraint manifold (it differs by the rolling constraint's curvature term, tested below),
@@ -44,8 +44,9 @@ JOINTS = ("root_joint", "theta_1", "theta_2", *WHEELS)
 
 
 def oracle_inertials(rng: np.random.Generator) -> dict[str, dict]:
-    """Random physically valid inertials whose products of inertia (about the centre of mass
-    and about the frame origin), wheel mass and wheel spin inertia are all clearly non-zero:
+    """Random physically valid inertials whose products of inertia (about the centre of mass,
+    and so generically about the frame origin), wheel mass and wheel spin inertia are all
+    clearly non-zero:
     a model that drops or flips any of them fails."""
     while True:
         inertials = random_inertials(rng)
@@ -57,7 +58,9 @@ def oracle_inertials(rng: np.random.Generator) -> dict[str, dict]:
 
 
 def quasi_velocity_basis(choice: str, theta: float) -> tuple[np.ndarray, np.ndarray]:
-    """H̄ of SPEC §1 and ∂H̄/∂θ (θ is the only coordinate H̄ depends on)."""
+    """H̄ = blockdiag(H, I₂) and ∂H̄/∂θ (θ is the only coordinate H̄ depends on): unicycle
+    H = [[cos θ, 0], [sin θ, 0], [0, 1]] (η̇ = [v, ω]), paper H = [[cot θ, 0], [1, 0], [0, 1]]
+    (η̇ = [ẏ, θ̇])."""
     c, s = np.cos(theta), np.sin(theta)
     H, dH = np.zeros((5, 4)), np.zeros((5, 4))
     H[2, 1] = H[3, 2] = H[4, 3] = 1.0
@@ -143,16 +146,16 @@ def projected_model(pr: PinocchioRobot, q: np.ndarray, wheel_angles: np.ndarray)
     """M, ∂M/∂q_k, G and B of the project's coordinates from Pinocchio's."""
     qp = pr.configuration(q, wheel_angles)
     S, dS = pr.velocity_map(q[2])
-    T = pr.tangent_map(q[2])
+    Q = pr.tangent_map(q[2])
     M_pin = pr.inertia(qp)
-    dM_pin = np.einsum("tab,tk->kab", pr.inertia_derivatives(qp), T)
+    dM_pin = np.einsum("tab,tk->kab", pr.inertia_derivatives(qp), Q)
     dM = np.einsum("ia,kij,jb->kab", S, dM_pin, S)
     dM[2] += dS.T @ M_pin @ S + S.T @ M_pin @ dS           # S depends on θ only
     inputs = np.zeros((pr.nv, 4))
     for col, name in enumerate((*WHEELS, "theta_1", "theta_2")):
         inputs[pr.iv[name], col] = 1.0
     return {"qp": qp, "S": S, "dS": dS, "M_pin": M_pin, "M": S.T @ M_pin @ S, "dM": dM,
-            "G": T.T @ pin.computeGeneralizedGravity(pr.model, pr.data, qp), "B": S.T @ inputs}
+            "G": Q.T @ pin.computeGeneralizedGravity(pr.model, pr.data, qp), "B": S.T @ inputs}
 
 
 def christoffel(dM: np.ndarray, qdot: np.ndarray) -> np.ndarray:
@@ -179,8 +182,8 @@ def samples(robot):
     return out
 
 
-def test_urdf_loads_as_the_spec_tree(robot, samples):
-    """Pinocchio reads the URDF as SPEC §1's tree: planar root, θ1 about z, θ2 and the wheels
+def test_urdf_loads_as_the_robots_tree(robot, samples):
+    """Pinocchio reads the URDF as the robot's tree: planar root, θ1 about z, θ2 and the wheels
     about y; gravity 9.81 along −Z; its potential energy is g Σ m z of the mass centres it
     places (the project's V and G must then agree in sign and size); its gripper frame is at
     the project's forward kinematics. Independent: Pinocchio's forward kinematics."""
@@ -204,8 +207,8 @@ def test_urdf_loads_as_the_spec_tree(robot, samples):
 
 
 def test_inertia_matrix_energies_gravity_and_inputs(robot, samples):
-    """M = Sᵀ M_pin S, T = T_pin(S q̇), V = V_pin, G = Tᵀ g_pin, B = Sᵀ[e_l e_r e_1 e_2] and
-    M¹ = H̄ᵀ M H̄, G¹ = H̄ᵀ G, B¹ = H̄ᵀ B (H̄ of SPEC §1, written out here) to 1e-10, at 100
+    """M = Sᵀ M_pin S, T = T_pin(S q̇), V = V_pin, G = Qᵀ g_pin, B = Sᵀ[e_l e_r e_1 e_2] and
+    M¹ = H̄ᵀ M H̄, G¹ = H̄ᵀ G, B¹ = H̄ᵀ B (H̄ written out here) to 1e-12, at 100
     states with random inertials. Independent: Pinocchio's CRBA, energies and gravity."""
     for s in samples:
         q, p, qdot, ref, pr = s["q"], s["p"], s["qdot"], s["projected"], s["pr"]
@@ -242,7 +245,7 @@ def test_reduced_dynamics_are_pinocchios_constrained_dynamics(robot, samples):
     C q̇ (the rolling relation substituted into the Lagrangian) is d'Alembert's plus the
     rolling constraint's curvature term K = (p_l + p_r)(a' e_θᵀ − e_θ a'ᵀ) q̇, p_w the wheels'
     spin momenta from Pinocchio, a' = ∂(rolling row)/∂θ; H̄ᵀ K = 0 on the manifold, which is
-    why the reduced dynamics are exact (SPEC §1). Independent."""
+    why the reduced dynamics are exact. Independent."""
     largest_curvature_term = 0.0
     for s in samples:
         q, p, zeta_dot, ref, pr = s["q"], s["p"], s["zeta_dot"], s["projected"], s["pr"]

@@ -1,4 +1,4 @@
-"""The object model (SPEC §2): M_o, C_o, G_o, grasp poses and Jacobians, internal-force basis,
+"""The object model: M_o, C_o, G_o, grasp poses and Jacobians, internal-force basis,
 regressor — every object kernel against formulas written out here in numpy, and the
 runtime's internal-force basis for other grasp sets (coopctl.coupled) against the
 construction its docstring documents."""
@@ -44,7 +44,8 @@ def grasp_jacobian(x_o, grasp):
 
 
 def spec_internal_force_basis(phi, l_c1, l_c2):
-    """SPEC §2's table: rows f_1x f_1y f_1z τ_1β f_2x f_2y f_2z τ_2β; columns compression,
+    """The internal-force basis of two facing grasps at ∓l_c on the object's long axis, as
+    tabled in the model: rows f_1x f_1y f_1z τ_1β f_2x f_2y f_2z τ_2β; columns compression,
     shear, bending moment, vertical shear."""
     c, s = np.cos(phi), np.sin(phi)
     columns = {
@@ -58,9 +59,9 @@ def spec_internal_force_basis(phi, l_c1, l_c2):
 
 def test_every_object_kernel_against_numpy(paper):
     """M_o = diag(m, m, m, I), C_o = 0, G_o = [0, 0, m g, 0] (g = 9.81 along −Z), the grasp pose
-    p_o + R_z(φ) a, φ + β_0, J_io and J̇_io differentiated by hand, W = SPEC §2's table entry by
+    p_o + R_z(φ) a, φ + β_0, J_io and J̇_io differentiated by hand, W = that table entry by
     entry, Y_o = [[ẍ, 0], [ÿ, 0], [z̈ + g, 0], [0, φ̈]] — at 120 random states. Independent:
-    the formulas are written here from SPEC §2."""
+    the formulas are written here from the model's definitions."""
     obj = paper.object
     rng = np.random.default_rng(20)
     for _ in range(N_SAMPLES):
@@ -173,7 +174,7 @@ def documented_internal_force_basis(x_o, grasps):
 
 @pytest.mark.parametrize("m", [2, 3, 4])
 def test_runtime_internal_force_basis_for_other_grasp_sets(paper, m):
-    """For random grasp sets (off-axis for m = 2, where SPEC §2's table does not apply), the
+    """For random grasp sets (off-axis for m = 2, where the two-grasp table does not apply), the
     runtime's W equals the documented construction entry by entry, J_oᵀ W = 0 and W has full
     column rank 4(m − 1). Independent: J_io by hand, numpy."""
     rng = np.random.default_rng(25 + m)
@@ -191,7 +192,7 @@ def test_runtime_internal_force_basis_for_other_grasp_sets(paper, m):
 
 
 def test_runtime_internal_force_basis_for_the_spec_grasps_is_the_table(paper):
-    """Two robots on the object's long axis from either side: the runtime's W is SPEC §2's
+    """Two robots on the object's long axis from either side: the runtime's W is the two-grasp
     table (not the general construction)."""
     rng = np.random.default_rng(29)
     for _ in range(10):

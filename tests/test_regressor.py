@@ -43,17 +43,16 @@ def test_base_parameters_are_complete(robot):
 
 
 def expected_base_parameters(geometry: dict[str, float]) -> dict[str, dict[str, float]]:
-    """The base set of this robot class worked out by hand (SPEC §1's tree, SPEC §4's
-    groupings): the platform turns about the vertical only, so of its parameters only m, mx,
-    my, Izz act (mz sits at a constant height, the other moments never turn); a wheel is a
-    mass at (0, ±l, r) with yaw inertia I_zz and spin inertia I_yy at the rates (v ∓ l ω)/r,
-    i.e. 2 I_yy/r² more mass and 2 I_yy l²/r² more yaw inertia; link 1 turns about the
-    vertical through the mount point (d, 0, 0), so its mass moves with the platform
-    (m, d·m, d²·m) and of the rest only mx, my, Izz act; link 2's origin is on that vertical
-    too (its mass joins link 1's), its first moment along the pitch axis (my) and its yaw
-    inertia about the vertical (Izz) join link 1's, and its inertia acts through
-    Ixx − Izz (the link turns between horizontal and vertical), Ixy, Ixz, Iyy, Iyz:
-    4 + 0 + 3 + 7 = 14 base parameters."""
+    """The base set of this robot class worked out by hand from the robot's tree: the
+    platform turns about the vertical only, so of its parameters only m, mx, my, Izz act
+    (mz sits at a constant height, the other moments never turn); a wheel is a mass at
+    (0, ±l, r) with yaw inertia I_zz and spin inertia I_yy at the rates (v ∓ l ω)/r, i.e.
+    2 I_yy/r² more mass and 2 I_yy l²/r² more yaw inertia; link 1 turns about the vertical
+    through the mount point (d, 0, 0), so its mass moves with the platform (m, d·m, d²·m)
+    and of the rest only mx, my, Izz act; link 2's origin is on that vertical too (its mass
+    joins link 1's), its first moment along the pitch axis (my) and its yaw inertia about
+    the vertical (Izz) join link 1's, and its inertia acts through Ixx − Izz (the link turns
+    between horizontal and vertical), Ixy, Ixz, Iyy, Iyz: 4 + 0 + 3 + 7 = 14 base parameters."""
     l, r, d = geometry["l"], geometry["r"], geometry["d"]
     alone = ("platform.my", "link1.mx", "link2.mx", "link2.mz", "link2.Ixy", "link2.Ixz",
              "link2.Iyy", "link2.Iyz")
