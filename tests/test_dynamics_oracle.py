@@ -279,7 +279,7 @@ def test_reduced_dynamics_are_pinocchios_constrained_dynamics(robot, samples):
 def test_gripper_jacobian_against_pinocchios_frame_jacobian(robot, samples):
     """J_e = [world linear velocity of the gripper frame; its yaw rate] · S H̄ from Pinocchio's
     frame Jacobian (local-world-aligned), and J̇_e from its time variation. Independent."""
-    for s in samples[:50]:
+    for s in samples:
         q, zeta_dot, ref, pr = s["q"], s["zeta_dot"], s["projected"], s["pr"]
         H, dH = quasi_velocity_basis(robot.quasi_velocities, q[2])
         S_red = ref["S"] @ H
