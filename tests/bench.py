@@ -1,4 +1,4 @@
-"""``make bench``: the figures of issue 4, each the median (and min) of repeated runs.
+"""``make bench``: the performance figures, each the median (and min) of repeated runs.
 
 1. generation of the paper model, cold (fresh output folder, no library) and warm, by stage;
 2. every robot kernel and the closed-loop right-hand sides: per call from Python (the way

@@ -10,8 +10,8 @@ estimates, not with the cost of calling the function from Python.
 How it works:
 
 * A small generic C harness (``_HARNESS_SOURCE`` below) is compiled once with
-  ``gcc -O2 ... -ldl``; the executable is cached under ``build/c_timing/`` of the
-  project, keyed by a hash of the source and the compiler flags.
+  ``gcc -O2 ... -ldl``; the executable is cached in the cache folder's ``c_timing/``
+  (``COOPCTL_CACHE`` or the user cache), keyed by a hash of the source and the compiler flags.
 * The harness ``dlopen()``s the library, looks up ``NAME``, ``NAME_work``,
   ``NAME_n_in``, ``NAME_n_out``, ``NAME_sparsity_in`` and ``NAME_sparsity_out``
   (``NAME_name_in``, ``NAME_checkout``/``_release``, ``NAME_incref``/``_decref``
@@ -47,9 +47,11 @@ from pathlib import Path
 
 import numpy as np
 
+from coopctl.model_format.build import cache_dir
+
 __all__ = ["time_in_c"]
 
-_BUILD_DIR = Path(__file__).resolve().parent.parent / "build" / "c_timing"
+_BUILD_DIR = cache_dir() / "c_timing"
 _CFLAGS = ("-O2", "-std=c11", "-Wall", "-Wextra")
 
 _HARNESS_SOURCE = r"""

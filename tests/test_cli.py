@@ -1,4 +1,4 @@
-"""The command line: run, compare, plot write what the README says (issue 3)."""
+"""The command line: run, compare, plot write what the README says."""
 import json
 import subprocess
 import sys

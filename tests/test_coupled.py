@@ -120,7 +120,7 @@ def test_coupled_base_set_is_minimal(coupled):
 
 
 def test_internal_force_through_the_robots_equations_equals_spec_11(coupled):
-    """The runtime's λ_I⁰ = −(WᵀW)⁻¹Wᵀ J_e⁻ᵀ (Mζ̈ + Cζ̇ + G + D) equals SPEC's (11),
+    """The runtime's λ_I⁰ = −(WᵀW)⁻¹Wᵀ J_e⁻ᵀ (Mζ̈ + Cζ̇ + G + D) equals MODEL §3's (11),
     Z(U_a − C*ẋ_o − G* − D), for any U_a = (Lᵀ)⁺ f; and Z(Lᵀ)⁺ equals its cheaper form."""
     team, grasps, f = coupled
     m = len(grasps)

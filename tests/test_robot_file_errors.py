@@ -1,5 +1,5 @@
 """Bad robot files are refused before any derivation, with a message that names the file,
-the key and the reason, and no traceback (issue 2)."""
+the key and the reason, and no traceback."""
 import subprocess
 import sys
 

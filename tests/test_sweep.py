@@ -1,4 +1,4 @@
-"""Batches of perturbed plants (issue 4): the batch computes what single runs compute."""
+"""Batches of perturbed plants: the batch computes what single runs compute."""
 import json
 import os
 import subprocess

@@ -313,3 +313,15 @@ def test_ctrl_c_ends_a_sweep_with_the_runs_that_finished(tmp_path):
     assert summary["interrupted"] is True and 0 < summary["runs"] == 2000
     rows = (out / "sweep.csv").read_text().splitlines()[1:]
     assert len(rows) == 2000 and any('"interrupted' in r for r in rows)
+
+
+def test_without_matplotlib_runs_write_everything_but_the_figures(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)          # import matplotlib fails
+    monkeypatch.delitem(sys.modules, "coopctl.plots", raising=False)
+    out = tmp_path / "run"
+    status, _, err = _run(capsys, "run", "paper", *QUICK, "--out", str(out))
+    assert status == 0 and "figures not drawn" in err and "coopctl[plots]" in err
+    assert (out / "summary.json").exists() and (out / "trajectory.npz").exists()
+    assert not list(out.glob("*.png"))
+    status, _, err = _run(capsys, "plot", str(out))
+    assert status == 2 and "matplotlib" in err and "Traceback" not in err
