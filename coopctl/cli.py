@@ -78,11 +78,48 @@ def _overrides(args: argparse.Namespace, adaptive: bool | None = None) -> tuple[
 PLOTS_HINT = "matplotlib is not installed: `pip install 'coopctl[plots]'` (or matplotlib)"
 
 
+class Figures:
+    """How a command draws its figures: in worker processes started at once, while the
+    command computes (:mod:`coopctl.figure_pool`); or not at all — ``--no-figures``, or
+    matplotlib missing (a notice says how to get them)."""
+
+    def __init__(self, wanted: bool):
+        import importlib.util
+
+        self.pool = None
+        if not wanted:
+            return
+        loaded = sys.modules.get("matplotlib", False)        # None: an import that failed
+        if loaded is None or (loaded is False and importlib.util.find_spec("matplotlib") is None):
+            from coopctl.model_format.errors import notice
+            notice(f"figures not drawn: {PLOTS_HINT}; then `coopctl plot RESULTS_DIR` draws them")
+            return
+        from coopctl.figure_pool import FigurePool
+        self.pool = FigurePool()
+
+    def of_run(self, arrays: dict, summary: dict, folder: Path) -> list[Path]:
+        from coopctl.figure_jobs import run_figure_jobs
+        return self.pool.draw(run_figure_jobs(arrays, summary, folder))
+
+    def of_comparison(self, adaptive: dict, baseline: dict, name: str, folder: Path) -> list[Path]:
+        from coopctl.figure_jobs import comparison_figure_jobs
+        return self.pool.draw(comparison_figure_jobs(adaptive, baseline, name, folder))
+
+    def __enter__(self) -> Figures:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.pool is not None:
+            self.pool.close()
+
+
 def _figures(name: str, required: bool = False):
     """The figure function ``name`` of :mod:`coopctl.plots`, or None (with a notice) when
     matplotlib is missing: runs then write everything but the figures."""
+    import importlib
+
     try:
-        from coopctl import plots
+        plots = importlib.import_module("coopctl.plots")
     except ModuleNotFoundError as error:
         if not (error.name or "").startswith("matplotlib"):
             raise
@@ -107,7 +144,8 @@ def _folder(path: Path, kind: str, from_option: bool):
     return OutputFolder(path, kind, "--out" if from_option else None)
 
 
-def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop) -> tuple[dict, object]:
+def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop,
+             figures: Figures) -> tuple[dict, object]:
     from coopctl.results import write_results
     from coopctl.setup import setup
     from coopctl.simulate import simulate
@@ -118,7 +156,11 @@ def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop) -
         result = simulate(prepared, progress=bar, record_every=args.record_every, stop=stop)
     finally:
         bar.close()
-    return write_results(result, folder, started, figures=_figures("run_figures")), result
+    data = write_results(result, folder, started,
+                         figures=figures.of_run if figures.pool is not None else None,
+                         report=lambda summary: _print_summary(summary, folder.path))
+    print(f"  {'whole command, figures included [s]':<34} {data['total_time_s']:.4g}")
+    return data, result
 
 
 def _print_summary(data: dict, out: Path) -> None:
@@ -135,8 +177,7 @@ def _print_summary(data: dict, out: Path) -> None:
             ("max closure residual", data["max_closure_residual"]),
             ("max cond(J_e)", data["max_cond_J_e"]),
             ("rollout wall time [s]", data["wall_time_s"]),
-            ("simulated s per wall s", data["sim_seconds_per_wall_second"]),
-            ("whole command [s]", data["total_time_s"])]
+            ("simulated s per wall s", data["sim_seconds_per_wall_second"])]
     for label, value in rows:
         print(f"  {label:<34} {fmt(value)}")
     settled = data["max_abs_tau_after_1s"] is not None
@@ -146,7 +187,7 @@ def _print_summary(data: dict, out: Path) -> None:
         print(f"  {f'max |τ| robot {i + 1} {when} [N m]':<34} " + "  ".join(f"{v:8.3g}" for v in row))
     if data["record_every"] > 1:
         print(f"  kept every {data['record_every']}th of {data['steps']} steps ({data['records']} records)")
-    print(f"  results in {out}")
+    print(f"  results in {out}", flush=True)
 
 
 def _exit_status(summaries: list[dict]) -> int:
@@ -159,22 +200,27 @@ def _run(args: argparse.Namespace) -> int:
     from coopctl.rollout import sigint_stops
 
     started = time.perf_counter()
-    scenario = _load(args)
-    out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}{'' if scenario.adaptive else '-noadapt'}"
-    folder = _folder(out, "run", bool(args.out))
-    with sigint_stops() as stop:
-        data, _ = _run_one(scenario, folder, started, args, stop)
-    _print_summary(data, folder.path)
+    with Figures(not args.no_figures) as figures:
+        scenario = _load(args)
+        out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}{'' if scenario.adaptive else '-noadapt'}"
+        folder = _folder(out, "run", bool(args.out))
+        with sigint_stops() as stop:
+            data, _ = _run_one(scenario, folder, started, args, stop, figures)
     if not data["completed"]:
         print(f"error: {data['message']}; partial results in {folder.path}", file=sys.stderr)
     return _exit_status([data])
 
 
 def _compare(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    with Figures(not args.no_figures) as figures:
+        return _compare_with(args, started, figures)
+
+
+def _compare_with(args: argparse.Namespace, started: float, figures: Figures) -> int:
     from coopctl.results import read_results
     from coopctl.rollout import sigint_stops
 
-    started = time.perf_counter()
     root = Path(args.out) if args.out else RESULTS_DIR
     scenarios = {adaptive: _load(args, adaptive) for adaptive in (True, False)}
     name = scenarios[True].name
@@ -186,8 +232,7 @@ def _compare(args: argparse.Namespace) -> int:
         for adaptive in (True, False):
             if stop.is_set():
                 break
-            data, _ = _run_one(scenarios[adaptive], folders[adaptive], started, args, stop)
-            _print_summary(data, folders[adaptive].path)
+            data, _ = _run_one(scenarios[adaptive], folders[adaptive], started, args, stop, figures)
             runs[adaptive] = data
     if len(runs) < 2:
         return _exit_status(list(runs.values()))
@@ -201,13 +246,11 @@ def _compare(args: argparse.Namespace) -> int:
                   "ratio_adaptive_to_non_adaptive": ratio,
                   "adaptive_summary": a, "non_adaptive_summary": b}
 
-    comparison_figures = _figures("comparison_figures")
-
     def write(folder: Path) -> None:
         (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
-        if comparison_figures is not None:
-            comparison_figures(read_results(folders[True].path)[0],
-                               read_results(folders[False].path)[0], name, folder)
+        if figures.pool is not None:
+            figures.of_comparison(read_results(folders[True].path)[0],
+                                  read_results(folders[False].path)[0], name, folder)
 
     compare_folder.write(write)
     w0, w1 = a["window_s"]
@@ -356,6 +399,8 @@ def _scenario_options(parser: argparse.ArgumentParser) -> None:
 def _record_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record-every", type=_number(int, 1), default=1, metavar="N",
                         help="keep every N-th step in trajectory.npz (default 1; metrics count every step)")
+    parser.add_argument("--no-figures", action="store_true",
+                        help="write no figures (`coopctl plot` draws them later)")
 
 
 def main(argv: list[str] | None = None) -> int:

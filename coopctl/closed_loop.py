@@ -28,7 +28,7 @@ from functools import cached_property, lru_cache
 import casadi as ca
 import numpy as np
 
-from coopctl.compiled import CompiledFunctions, compile_functions
+from coopctl.compiled import CompiledFunctions, compile_for_key
 from coopctl.control_law import ControlLaw, MotionControl, Tracking, tracking
 from coopctl.coupled import N_OBJECT, CoupledDynamics, CoupledKinematics, Team, coupled_base_parameters
 from coopctl.kernels import Kernel
@@ -259,14 +259,21 @@ class ClosedLoopStructure:
     @property
     def compiled(self) -> CompiledFunctions:
         """rollout (CHUNK steps), rk4_step, rhs_state and outputs, compiled (cached by source
-        hash); built once, under the structure's lock, whichever thread asks first."""
+        hash, and by a key of what the code depends on, so that a warm start builds no
+        expressions); built once, under the structure's lock, whichever thread asks first."""
         with self._lock:
             if self._compiled is None:
-                step = self.step_function()
-                rollout = repeated(step, CHUNK_LEVELS, "rollout")
-                self._compiled = compile_functions(self.stem("closed_loop"), [
-                    rollout, step, self.rhs_state, self.outputs_function])
+                key = {"models": [rob.manifest["sources"] for rob in self.team.robots],
+                       "grasps": [g.tolist() for g in self.grasps], "kappa": self.kappa,
+                       "desired": self.desired.family, "chunk": list(CHUNK_LEVELS)}
+                self._compiled = compile_for_key(self.stem("closed_loop"), key,
+                                                 ["rollout", "rk4_step", "rhs_state", "outputs"],
+                                                 self._functions)
             return self._compiled
+
+    def _functions(self) -> list[ca.Function]:
+        step = self.step_function()
+        return [repeated(step, CHUNK_LEVELS, "rollout"), step, self.rhs_state, self.outputs_function]
 
     def stem(self, kind: str) -> str:
         """The file stem of this structure's generated code, ``kind_<models>_m<m>``."""

@@ -4,12 +4,19 @@ The closed loop and the controller depend on a scenario's structure (number of r
 grasps, coupled base set, κ setting), so they are generated when a scenario is set up.
 The C lands in the user cache (:func:`~coopctl.model_format.build.cache_dir`, folder
 ``closed_loops``) under a hash of its own text; the library beside it is built only when
-missing, so a second run of the same structure costs no compilation.
+missing, so a second run of the same structure costs no compilation. Building the CasADi
+expressions and generating their C costs a few hundred milliseconds too, so
+:func:`compile_for_key` also files the C's folder under a key of everything the code is a
+function of (the runtime's sources, the models, the structure): a later run with the same
+key loads the library without building anything. The C found that way is still checked
+against the hash it is named by, and its library against the hash recorded when it was built.
 """
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Sequence
+import json
+from collections.abc import Callable, Sequence
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -43,3 +50,35 @@ def compile_functions(stem: str, functions: Sequence[ca.Function],
         write_atomically(source, source_text)
     compiled, library = load_functions(source, [f.name() for f in functions], flags, folder)
     return CompiledFunctions(compiled, library)
+
+
+@lru_cache(maxsize=1)
+def runtime_sha256() -> str:
+    """Hash of the runtime's sources: the code that builds the run-time functions."""
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256(ca.__version__.encode())
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+def compile_for_key(stem: str, key: object, names: Sequence[str],
+                    build: Callable[[], Sequence[ca.Function]],
+                    flags: tuple[str, ...] = LOOP_FLAGS) -> CompiledFunctions:
+    """The functions ``names`` compiled from ``build()`` — or, when code for ``key`` (any
+    JSON-able description of what ``build`` depends on besides the runtime's sources) was
+    generated before and is intact, loaded without calling ``build``."""
+    text = json.dumps([stem, runtime_sha256(), key, list(names), list(flags)], sort_keys=True)
+    entry = cache_dir() / "closed_loops" / "index" / f"{hashlib.sha256(text.encode()).hexdigest()[:32]}.json"
+    try:
+        folder = entry.parent.parent / json.loads(entry.read_text())["folder"]
+        source = folder / f"{stem}.c"
+        if hashlib.sha256(source.read_bytes()).hexdigest()[:16] == folder.name.rsplit("-", 1)[1]:
+            compiled, library = load_functions(source, names, flags, folder)
+            return CompiledFunctions(compiled, library)
+    except (OSError, ValueError, KeyError, IndexError):
+        pass                                  # no entry, or not intact: build it
+    compiled = compile_functions(stem, build(), flags)
+    entry.parent.mkdir(parents=True, exist_ok=True)
+    write_atomically(entry, json.dumps({"folder": compiled.library.parent.name}).encode())
+    return compiled

@@ -3,149 +3,168 @@
 Figures of one run: internal force (Fig. 2), joint positions and torques of each robot
 (Figs. 3–6), tracking error, parameter estimates, top view of the paths. Of a comparison:
 joint velocities of robot 1 with and without adaptation (Figs. 7–8) and the tracking
-errors side by side.
+errors side by side. Of a sweep: histograms of its metrics.
+
+Each figure is a job (:mod:`coopctl.figure_jobs`: the name of a function of this module and
+its arguments, plain arrays), so that a :class:`~coopctl.figure_pool.FigurePool` can draw
+them in worker processes. Figures are drawn without pyplot (an Agg canvas per figure), with fixed margins
+instead of a layout pass, lines reduced to a min–max envelope of at most ``ENVELOPE`` points
+(every peak kept: a line is a few hundred pixels wide), and written as PNG at a low zlib
+level: an eighth of the time of pyplot's defaults, the same picture.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from coopctl.figure_jobs import E_LABELS, Job, comparison_figure_jobs, run_figure_jobs
 
-Q_LABELS = ("x [m]", "y [m]", "θ [rad]", "θ₁ [rad]", "θ₂ [rad]")
-TAU_LABELS = ("τ_l", "τ_r", "τ₁", "τ₂")
-E_LABELS = ("x", "y", "z", "φ")
-
-
-def _lambda_labels(n: int) -> list[str]:
-    if n == 4:
-        return ["λ_Ix compression [N]", "λ_Iy shear [N]", "λ_Iβ bending [N m]", "λ_Iz vertical shear [N]"]
-    return [f"λ_I{k + 1}" for k in range(n)]
+DPI = 110
+ENVELOPE = 1500
+"""Buckets of the min–max envelope: 2 × 1500 points per line at most."""
 
 
-def _save(fig, path: Path) -> None:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+
+def envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) reduced to each bucket's minimum and maximum, in time order: the drawn line
+    reaches every extreme of the original."""
+    n = len(t)
+    if n <= 2 * buckets:
+        return t, y
+    width = -(-n // buckets)
+    buckets = -(-n // width)
+    padded = np.concatenate([y, np.full(width * buckets - n, y[-1])]).reshape(buckets, width)
+    start = np.arange(buckets) * width
+    i_lo = np.minimum(start + np.argmin(padded, axis=1), n - 1)
+    i_hi = np.minimum(start + np.argmax(padded, axis=1), n - 1)
+    index = np.empty(2 * buckets, dtype=int)
+    index[0::2] = np.minimum(i_lo, i_hi)
+    index[1::2] = np.maximum(i_lo, i_hi)
+    return t[index], y[index]
 
 
-def _stacked(t, columns, labels, title, path, references=None):
-    fig, axes = plt.subplots(len(labels), 1, figsize=(7, 1.6 * len(labels) + 0.6), sharex=True)
-    axes = np.atleast_1d(axes)
+def _figure(width: float, height: float, **margins) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    fig.subplots_adjust(**{"left": 0.13, "right": 0.97, "top": 0.93, "bottom": 0.1, **margins})
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
+    return Path(path)
+
+
+def stacked(t: np.ndarray, columns: np.ndarray, labels: Sequence[str], title: str, path: Path,
+            references: np.ndarray | None = None) -> Path:
+    """One panel per column over time (and the desired values, dashed)."""
+    rows = len(labels)
+    height = 1.6 * rows + 0.6
+    fig = _figure(7, height, top=1 - 0.35 / height, bottom=0.5 / height, hspace=0.12)
+    axes = np.atleast_1d(fig.subplots(rows, 1, sharex=True))
     for k, ax in enumerate(axes):
-        ax.plot(t, columns[:, k], lw=1)
+        ax.plot(*envelope(t, columns[:, k]), lw=1)
         if references is not None:
-            ax.plot(t, references[:, k], "k--", lw=0.8, label="desired")
+            ax.plot(*envelope(t, references[:, k]), "k--", lw=0.8, label="desired")
         ax.set_ylabel(labels[k])
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(title)
-    _save(fig, path)
+    return _save(fig, path)
 
 
-def run_figures(arrays: dict[str, np.ndarray], summary: dict, folder: Path) -> list[Path]:
-    """Every figure of one run into ``folder``; returns their paths."""
-    folder = Path(folder)
-    t = arrays["t"]
-    title = f"{summary['scenario']} ({'adaptive' if summary['adaptive'] else 'non-adaptive'})"
-    written = []
-
-    def path(name: str) -> Path:
-        written.append(folder / name)
-        return written[-1]
-
-    lam = arrays["lambda_I"]
-    _stacked(t, lam, _lambda_labels(lam.shape[1]), f"Internal force λ_I (Fig. 2), {title}",
-             path("fig2_internal_force.png"), arrays["lambda_Id"])
-    m = arrays["q"].shape[1]
-    for i in range(m):
-        n_pos, n_tau = (3, 4) if i == 0 else (5, 6)
-        tag = f"fig{n_pos}_" if i < 2 else ""
-        _stacked(t, arrays["q"][:, i, :], Q_LABELS, f"Joint positions of robot {i + 1}, {title}",
-                 path(f"{tag}joint_positions_robot{i + 1}.png"))
-        tag = f"fig{n_tau}_" if i < 2 else ""
-        _stacked(t, arrays["tau"][:, i, :], [f"{n} [N m]" for n in TAU_LABELS],
-                 f"Joint torques of robot {i + 1}, {title}", path(f"{tag}joint_torques_robot{i + 1}.png"))
-
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    for k in range(4):
-        ax.plot(t, arrays["e_o"][:, k], lw=1, label=f"e_o,{E_LABELS[k]}")
-    ax.plot(t, np.linalg.norm(arrays["e_o"], axis=1), "k", lw=1.2, label="‖e_o‖")
+def tracking_error(t: np.ndarray, e_o: np.ndarray, title: str, path: Path) -> Path:
+    fig = _figure(7, 3.5, bottom=0.14, top=0.9)
+    ax = fig.subplots()
+    for k in range(e_o.shape[1]):
+        ax.plot(*envelope(t, e_o[:, k]), lw=1, label=f"e_o,{E_LABELS[k]}")
+    ax.plot(*envelope(t, np.linalg.norm(e_o, axis=1)), "k", lw=1.2, label="‖e_o‖")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("tracking error [m, rad]")
     ax.set_title(f"Object tracking error, {title}")
     ax.grid(alpha=0.3)
     ax.legend(ncol=5, fontsize=8)
-    _save(fig, path("tracking_error.png"))
+    return _save(fig, path)
 
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    names = [str(n) for n in arrays["theta_names"]]
-    for k in range(arrays["theta_hat"].shape[1]):
-        ax.plot(t, arrays["theta_hat"][:, k], lw=1, label=names[k])
+
+def parameter_estimates(t: np.ndarray, theta_hat: np.ndarray, names: Sequence[str], title: str,
+                        path: Path) -> Path:
+    fig = _figure(9, 4.5, left=0.08, right=0.72, bottom=0.12, top=0.92)
+    ax = fig.subplots()
+    for k in range(theta_hat.shape[1]):
+        ax.plot(*envelope(t, theta_hat[:, k]), lw=1, label=str(names[k]))
     ax.set_xlabel("t [s]")
     ax.set_title(f"Parameter estimates ϑ̂ (coupled base set), {title}")
     ax.grid(alpha=0.3)
-    ax.legend(ncol=3, fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    _save(fig, path("parameter_estimates.png"))
+    ax.legend(ncol=2, fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return _save(fig, path)
 
-    fig, ax = plt.subplots(figsize=(7, 6))
-    ax.plot(arrays["x_od"][:, 0], arrays["x_od"][:, 1], "k--", lw=1, label="object, desired")
-    ax.plot(arrays["x_o"][:, 0], arrays["x_o"][:, 1], "k", lw=1.5, label="object")
-    for i in range(m):
-        q = arrays["q"][:, i, :]
-        line, = ax.plot(q[:, 0], q[:, 1], lw=1, label=f"robot {i + 1} axle midpoint")
-        step = max(1, len(t) // 12)
-        ax.quiver(q[::step, 0], q[::step, 1], np.cos(q[::step, 2]), np.sin(q[::step, 2]),
+
+def top_view(x_o: np.ndarray, x_od: np.ndarray, q: np.ndarray, title: str, path: Path) -> Path:
+    """The object's and the axle midpoints' paths (q: records × m × 5), arrows the headings."""
+    fig = _figure(7, 6, left=0.1, bottom=0.09)
+    ax = fig.subplots()
+    ax.plot(x_od[:, 0], x_od[:, 1], "k--", lw=1, label="object, desired")
+    ax.plot(x_o[:, 0], x_o[:, 1], "k", lw=1.5, label="object")
+    step = max(1, len(x_o) // 12)
+    for i in range(q.shape[1]):
+        line, = ax.plot(q[:, i, 0], q[:, i, 1], lw=1, label=f"robot {i + 1} axle midpoint")
+        ax.quiver(q[::step, i, 0], q[::step, i, 1], np.cos(q[::step, i, 2]), np.sin(q[::step, i, 2]),
                   color=line.get_color(), angles="xy", scale_units="xy", scale=2, width=0.005)
-    ax.set_aspect("equal")
+    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(f"Top view (arrows: headings), {title}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    _save(fig, path("top_view.png"))
-    return written
+    return _save(fig, path)
+
+
+def errors_side_by_side(runs: Sequence[tuple[np.ndarray, np.ndarray, str]], title: str, path: Path) -> Path:
+    """‖e_o‖ of several runs (t, e_o, label) in one figure."""
+    fig = _figure(7, 3.5, bottom=0.14, top=0.9)
+    ax = fig.subplots()
+    for t, e_o, label in runs:
+        ax.plot(*envelope(t, np.linalg.norm(e_o, axis=1)), lw=1, label=label)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖e_o‖")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def draw(job: Job) -> Path:
+    """Draw one figure job."""
+    function, args = job
+    return globals()[function](*args)
+
+
+def run_figures(arrays: dict[str, np.ndarray], summary: dict, folder: Path) -> list[Path]:
+    """Every figure of one run into ``folder``; returns their paths."""
+    return [draw(job) for job in run_figure_jobs(arrays, summary, folder)]
 
 
 def comparison_figures(adaptive: dict[str, np.ndarray], baseline: dict[str, np.ndarray],
                        name: str, folder: Path) -> list[Path]:
-    """Figs. 7–8 (joint velocities of robot 1, with and without adaptation) and ‖e_o‖."""
-    folder = Path(folder)
-    names = adaptive["zeta_dot_names"]
-    labels = [str(n) for n in (names[0] if names.ndim == 2 else names)]     # robot 1's
-    written = []
-    for number, arrays, kind in ((7, adaptive, "adaptive"), (8, baseline, "non-adaptive")):
-        written.append(folder / f"fig{number}_joint_velocities_robot1_{kind.replace('-', '')}.png")
-        _stacked(arrays["t"], arrays["zeta_dot"][:, 0, :], labels,
-                 f"Joint velocities of robot 1, {kind} control, {name}", written[-1])
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    for arrays, kind in ((adaptive, "adaptive"), (baseline, "non-adaptive")):
-        ax.plot(arrays["t"], np.linalg.norm(arrays["e_o"], axis=1), lw=1, label=kind)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("‖e_o‖")
-    ax.set_title(f"Tracking error with and without adaptation, {name}")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    written.append(folder / "tracking_error_comparison.png")
-    _save(fig, written[-1])
-    return written
+    """Figs. 7–8 and the tracking errors side by side into ``folder``."""
+    return [draw(job) for job in comparison_figure_jobs(adaptive, baseline, name, folder)]
 
 
 def sweep_histograms(metrics: dict[str, np.ndarray], summary: dict, folder: Path) -> Path:
     """One histogram per metric of a sweep."""
     labels = {"max_e_o_window": "max ‖e_o‖ over the window", "rms_e_o_window": "RMS ‖e_o‖ over the window",
               "max_e_I_after_1s": "max ‖e_I‖ after 1 s [N]", "max_abs_tau_after_1s": "max |τ| after 1 s [N m]"}
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6))
-    for ax, (key, label) in zip(axes.ravel(), labels.items()):
+    fig = _figure(9, 6, left=0.07, bottom=0.09, top=0.9, hspace=0.35)
+    for ax, (key, label) in zip(fig.subplots(2, 2).ravel(), labels.items()):
         values = metrics[key][np.isfinite(metrics[key])]
         ax.hist(values, bins=24, color="tab:blue", alpha=0.8)
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
     fig.suptitle(f"{summary['scenario']}: {summary['completed']}/{summary['runs']} runs, true parameters "
                  f"±{100 * summary['spread']:.0f} % (seed {summary['seed']})")
-    path = Path(folder) / "sweep_histograms.png"
-    _save(fig, path)
-    return path
+    return _save(fig, Path(folder) / "sweep_histograms.png")

@@ -70,12 +70,16 @@ def summary(result: RunResult) -> dict:
 
 
 def write_results(result: RunResult, folder: OutputFolder, started: float | None = None,
-                  figures: Callable[[dict, dict, Path], None] | None = None) -> dict:
+                  figures: Callable[[dict, dict, Path], object] | None = None,
+                  report: Callable[[dict], None] | None = None) -> dict:
     """trajectory.npz, the figures (``figures(arrays, summary, folder)``, when given) and
-    summary.json into ``folder``; ``total_time_s`` counts from ``started``
-    (``time.perf_counter()``) to the summary, figures included."""
+    summary.json into ``folder``; ``report(summary)`` runs first (the printed summary comes
+    before the figures); ``total_time_s`` counts from ``started`` (``time.perf_counter()``) to
+    the summary, figures included."""
     arrays = trajectory_arrays(result)
     data = summary(result)
+    if report is not None:
+        report(data)
 
     def write(tmp: Path) -> None:
         np.savez(tmp / TRAJECTORY, **arrays)

@@ -2,8 +2,8 @@
 signs, NaN and infinities, huge and tiny values, missing and extra keys, wrong shapes) end
 with exit 0, 2 or 3 — never an exception — and change no file outside the output folder.
 
-Hypothesis runs a fixed, derandomized set of examples so that CI is repeatable; the figures
-of accepted runs are not drawn (their code sees only validated arrays, tested elsewhere).
+Hypothesis runs a fixed, derandomized set of examples so that CI is repeatable; accepted runs
+draw no figures (``--no-figures``: their code sees only validated arrays, tested elsewhere).
 """
 import hashlib
 import math
@@ -151,10 +151,8 @@ SCENARIO = tomllib.loads(scenario_text(("duration = 10.0", "duration = 0.05"),
 @settings(max_examples=60, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(st.lists(st.tuples(st.sampled_from(key_paths(SCENARIO)), MUTATION), min_size=1, max_size=3))
-def test_mutated_scenario_files(project_before, tmp_path_factory, monkeypatch, mutations):
-    import coopctl.plots
+def test_mutated_scenario_files(project_before, tmp_path_factory, mutations):
     from coopctl.cli import main
-    monkeypatch.setattr(coopctl.plots, "run_figures", lambda arrays, summary, folder: [])
     data = SCENARIO
     for path, (how, nasty) in mutations:
         try:
@@ -165,7 +163,7 @@ def test_mutated_scenario_files(project_before, tmp_path_factory, monkeypatch, m
     folder.mkdir(exist_ok=True)
     scenario = folder / "scenario.toml"
     scenario.write_text(toml_text(data))
-    status = _status(main, ["run", str(scenario), "--out", str(folder / "out")])
+    status = _status(main, ["run", str(scenario), "--no-figures", "--out", str(folder / "out")])
     assert status in (0, 2, 3)
     assert {p.name for p in folder.iterdir()} <= {"scenario.toml", "out"}
     out = Path(folder / "out")

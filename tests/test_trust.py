@@ -54,10 +54,9 @@ def test_a_file_is_refused_and_kept(tmp_path, capsys):
 def test_a_path_below_a_file_is_refused_before_the_run(tmp_path, capsys):
     notes = tmp_path / "notes.txt"
     notes.write_text("keep me")
-    start = time.perf_counter()
     status, out, err = _run(capsys, "run", "paper", "--out", str(notes / "sub"))
     assert status == 2 and "below" in err and str(notes) in err
-    assert "results in" not in out and time.perf_counter() - start < 2.0
+    assert not out                                  # nothing ran: no summary printed
     assert notes.read_text() == "keep me"
 
 
@@ -136,11 +135,10 @@ def test_a_gamma_list_of_the_wrong_length_is_refused(tmp_path, capsys):
 
 
 def test_a_run_whose_records_do_not_fit_is_refused_with_the_fix(tmp_path, capsys):
-    start = time.perf_counter()
-    status, _, err = _run(capsys, "run", "paper", "--duration", "1e9", "--window", "0", "10",
-                          "--out", str(tmp_path / "o"))
+    status, out, err = _run(capsys, "run", "paper", "--duration", "1e9", "--window", "0", "10",
+                            "--out", str(tmp_path / "o"))
     assert status == 2 and "GiB" in err and "--record-every" in err and "[duration]" in err
-    assert time.perf_counter() - start < 5 and not (tmp_path / "o").exists()
+    assert not out and not (tmp_path / "o").exists()      # refused before the run
 
 
 def test_record_every_keeps_every_nth_step_and_the_metrics_of_every_step(tmp_path, capsys):
@@ -316,7 +314,9 @@ def test_ctrl_c_ends_a_sweep_with_the_runs_that_finished(tmp_path):
 
 
 def test_without_matplotlib_runs_write_everything_but_the_figures(tmp_path, capsys, monkeypatch):
-    monkeypatch.setitem(sys.modules, "matplotlib", None)          # import matplotlib fails
+    for name in [n for n in sys.modules if n == "matplotlib" or n.startswith("matplotlib.")]:
+        monkeypatch.setitem(sys.modules, name, None)               # importing them fails
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
     monkeypatch.delitem(sys.modules, "coopctl.plots", raising=False)
     out = tmp_path / "run"
     status, _, err = _run(capsys, "run", "paper", *QUICK, "--out", str(out))

@@ -1,0 +1,63 @@
+"""The figures of a run and of a comparison as jobs: the name of a drawing function of
+:mod:`coopctl.plots` and its arguments (plain arrays, the last the file's path). Building the
+jobs needs no matplotlib, so a command can hand them to worker processes
+(:mod:`coopctl.figure_pool`) without importing it.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+Q_LABELS = ("x [m]", "y [m]", "θ [rad]", "θ₁ [rad]", "θ₂ [rad]")
+TAU_LABELS = ("τ_l", "τ_r", "τ₁", "τ₂")
+E_LABELS = ("x", "y", "z", "φ")
+
+Job = tuple[str, tuple]
+"""A figure to draw: a function of :mod:`coopctl.plots` and its arguments (the last is the path)."""
+
+
+def _lambda_labels(n: int) -> list[str]:
+    if n == 4:
+        return ["λ_Ix compression [N]", "λ_Iy shear [N]", "λ_Iβ bending [N m]", "λ_Iz vertical shear [N]"]
+    return [f"λ_I{k + 1}" for k in range(n)]
+
+
+def run_figure_jobs(arrays: dict[str, np.ndarray], summary: dict, folder: Path) -> list[Job]:
+    """The figures of one run into ``folder``, as jobs."""
+    folder = Path(folder)
+    t = arrays["t"]
+    title = f"{summary['scenario']} ({'adaptive' if summary['adaptive'] else 'non-adaptive'})"
+    lam = arrays["lambda_I"]
+    jobs: list[Job] = [("stacked", (t, lam, _lambda_labels(lam.shape[1]), f"Internal force λ_I (Fig. 2), {title}",
+                                    folder / "fig2_internal_force.png", arrays["lambda_Id"]))]
+    for i in range(arrays["q"].shape[1]):
+        n_pos, n_tau = (3, 4) if i == 0 else (5, 6)
+        tag_pos, tag_tau = (f"fig{n_pos}_", f"fig{n_tau}_") if i < 2 else ("", "")
+        jobs.append(("stacked", (t, arrays["q"][:, i, :], Q_LABELS, f"Joint positions of robot {i + 1}, {title}",
+                                 folder / f"{tag_pos}joint_positions_robot{i + 1}.png")))
+        jobs.append(("stacked", (t, arrays["tau"][:, i, :], [f"{n} [N m]" for n in TAU_LABELS],
+                                 f"Joint torques of robot {i + 1}, {title}",
+                                 folder / f"{tag_tau}joint_torques_robot{i + 1}.png")))
+    jobs.append(("tracking_error", (t, arrays["e_o"], title, folder / "tracking_error.png")))
+    jobs.append(("parameter_estimates", (t, arrays["theta_hat"], [str(n) for n in arrays["theta_names"]],
+                                         title, folder / "parameter_estimates.png")))
+    jobs.append(("top_view", (arrays["x_o"], arrays["x_od"], arrays["q"], title, folder / "top_view.png")))
+    return jobs
+
+
+def comparison_figure_jobs(adaptive: dict[str, np.ndarray], baseline: dict[str, np.ndarray],
+                           name: str, folder: Path) -> list[Job]:
+    """Figs. 7–8 (joint velocities of robot 1, with and without adaptation) and ‖e_o‖, as jobs."""
+    folder = Path(folder)
+    names = adaptive["zeta_dot_names"]
+    labels = [str(n) for n in (names[0] if names.ndim == 2 else names)]     # robot 1's
+    jobs: list[Job] = [("stacked", (arrays["t"], arrays["zeta_dot"][:, 0, :], labels,
+                                    f"Joint velocities of robot 1, {kind} control, {name}",
+                                    folder / f"fig{number}_joint_velocities_robot1_{kind.replace('-', '')}.png"))
+                       for number, arrays, kind in ((7, adaptive, "adaptive"), (8, baseline, "non-adaptive"))]
+    jobs.append(("errors_side_by_side", ([(adaptive["t"], adaptive["e_o"], "adaptive"),
+                                          (baseline["t"], baseline["e_o"], "non-adaptive")],
+                                         f"Tracking error with and without adaptation, {name}",
+                                         folder / "tracking_error_comparison.png")))
+    return jobs
