@@ -64,6 +64,7 @@ def summary(result: RunResult) -> dict:
         **result.metrics,
         "theta_names": result.structure.theta_names,
         "wall_time_s": result.wall_time_s,
+        "stop_latency_s": result.stop_latency_s,
         "total_time_s": None,
         "sim_seconds_per_wall_second": simulated / result.wall_time_s if result.wall_time_s > 0 else None,
     }

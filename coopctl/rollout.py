@@ -51,6 +51,7 @@ class Rollout:
     messages: list[str]            # per run: "completed" or why it stopped
     interrupted: bool
     wall_time_s: float
+    stop_latency_s: float | None = None    # from the stop request to the end of the rollout
 
 
 def kept_records(steps: int, record_every: int) -> int:
@@ -115,6 +116,8 @@ def drive(source: ChunkSource, steps: int, dt: float, monitor: Monitor, metrics:
             interrupted = True
             break
     wall = time.perf_counter() - start
+    requested = getattr(stop, "requested_at", None)
+    latency = time.perf_counter() - requested if interrupted and requested is not None else None
     width_s, width_y = source.widths
     index = np.concatenate([np.zeros(0, dtype=int), *kept_index])
     states = np.vstack([np.zeros((0, width_s)), *kept_states])
@@ -127,7 +130,7 @@ def drive(source: ChunkSource, steps: int, dt: float, monitor: Monitor, metrics:
             outputs = np.vstack([outputs, last_good[0][1]])
     return Rollout(index=index, states=states, outputs=outputs, metrics=metrics,
                    completed=stop_at == n_records, messages=messages, interrupted=interrupted,
-                   wall_time_s=wall)
+                   wall_time_s=wall, stop_latency_s=latency)
 
 
 @contextmanager
@@ -137,6 +140,7 @@ def sigint_stops() -> Iterator[threading.Event]:
     at once. Outside the main thread (where signals cannot be caught) the event is never
     set by a signal."""
     event = threading.Event()
+    event.requested_at = None                # when the stop was asked for (perf_counter)
     if threading.current_thread() is not threading.main_thread():
         yield event
         return
@@ -144,6 +148,7 @@ def sigint_stops() -> Iterator[threading.Event]:
     def handler(signum, frame):
         if event.is_set():
             raise KeyboardInterrupt
+        event.requested_at = time.perf_counter()
         event.set()
 
     previous = signal.signal(signal.SIGINT, handler)

@@ -47,7 +47,7 @@ class RunResult:
     message: str
     wall_time_s: float
     record_every: int = 1
-
+    stop_latency_s: float | None = None
     @property
     def scenario(self) -> Scenario:
         return self.setup.scenario
@@ -112,4 +112,4 @@ def simulate(setup: Setup, progress: Callable[[float, float], None] | None = Non
                      schedule=schedule[0][:, index].T, metrics=rollout.metrics.summary(0),
                      completed=bool(rollout.completed[0]), interrupted=rollout.interrupted,
                      message=rollout.messages[0], wall_time_s=rollout.wall_time_s,
-                     record_every=record_every)
+                     record_every=record_every, stop_latency_s=rollout.stop_latency_s)

@@ -269,15 +269,13 @@ def test_cached_code_is_verified_before_use(tmp_path):
 
 # ---- Ctrl-C ------------------------------------------------------------------------------
 
-def _interrupt_after(process: subprocess.Popen, marker: str, timeout: float = 60) -> float:
-    """Send SIGINT once ``marker`` appears on the process's stderr; the time it was sent."""
+def _interrupt_after(process: subprocess.Popen, marker: str, timeout: float = 60) -> None:
+    """Send SIGINT once ``marker`` appears on the process's stderr."""
     seen = ""
     deadline = time.monotonic() + timeout
     while marker not in seen and time.monotonic() < deadline:
         seen += os.read(process.stderr.fileno(), 4096).decode(errors="replace")
-    sent = time.monotonic()
     process.send_signal(signal.SIGINT)
-    return sent
 
 
 def test_ctrl_c_keeps_the_partial_run(tmp_path):
@@ -285,13 +283,13 @@ def test_ctrl_c_keeps_the_partial_run(tmp_path):
     process = subprocess.Popen([sys.executable, "-m", "coopctl", "run", "paper", "--duration", "3000",
                                 "--window", "0", "3000", "--record-every", "100", "--out", str(out)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=PROJECT)
-    sent = _interrupt_after(process, "simulated")          # the progress bar is up
-    stdout, stderr = process.communicate(timeout=30)
-    stopped = time.monotonic() - sent
+    _interrupt_after(process, "simulated")                 # the progress bar is up
+    stdout, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr
-    assert b"Traceback" not in stderr and stopped < 5.0       # stops within a second, then writes
+    assert b"Traceback" not in stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["completed"] is False and summary["interrupted"] is True
+    assert 0 <= summary["stop_latency_s"] < 1.0             # the rollout stopped within a second
     assert summary["message"].startswith("interrupted at t = ")
     with np.load(out / "trajectory.npz") as npz:
         assert npz["t"][-1] > 1.0 and np.isclose(npz["t"][-1], float(summary["message"].split("= ")[1].split()[0]))
