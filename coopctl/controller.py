@@ -2,10 +2,19 @@
 the loop on another simulator or on real robots.
 
 ``Controller(setup)`` takes gains, grasps, the nominal model and the desired motion from a
-set-up scenario; :meth:`Controller.step` maps the measured object pose and velocity, the
-robots' configurations, the estimate ϑ̂ and the measured internal force λ_I to the torques
-and the estimate's rate, which the caller integrates. A controller keeps its own buffers
-and the desired motion's integration state: use one per thread.
+set-up scenario; :meth:`Controller.step` maps the time, the measured object pose and
+velocity, the robots' configurations, the estimate ϑ̂ and the measured internal force λ_I
+to the torques and the estimate's rate, which the caller integrates.
+
+One compiled function does the whole step: the desired motion at t (x_od integrated from
+the previous call's time by Gauss–Legendre quadrature, ẋ_od and ẍ_od in closed form) and
+the law. What the controller carries from call to call is its *state*
+(:func:`controller_state_layout`: the previous call's t and x_od), an input of the compiled
+step that returns the next state as an output; a law that integrates something more
+between calls adds it there. Every input and output of the compiled step is a numpy array
+bound once (a ``FunctionBuffer``): a step copies the arguments in, runs the compiled code,
+and copies the outputs out, with no casadi call machinery. A controller owns these
+buffers and its state: use one per thread.
 """
 from __future__ import annotations
 
@@ -20,6 +29,7 @@ from coopctl.compiled import compile_functions
 from coopctl.control_law import tracking
 from coopctl.coupled import N_OBJECT
 from coopctl.kernels import Kernel
+from coopctl.layout import Layout
 from coopctl.setup import Setup
 
 
@@ -42,52 +52,174 @@ def controller_function(structure: ClosedLoopStructure) -> ca.Function:
     U_b = law.internal_force_input(P["lambda_Id"], P["K_f"], lambda_I - P["lambda_Id"], F)
     U = law.generalized_input(kin, motion.U_a, U_b)
     return ca.Function(
-        "controller_step", [x_o, xdot_o, ca.vec(q), theta_hat, lambda_I, desired, P_vec],
+        "controller_law", [x_o, xdot_o, ca.vec(q), theta_hat, lambda_I, desired, P_vec],
         [ca.vertcat(*law.torques(kin, U)), motion.theta_hat_dot, motion.U_a, U_b,
          trk.e_o, trk.r, kappa],
         ["x_o", "xdot_o", "q", "theta_hat", "lambda_I", "desired", "P"],
         ["tau", "theta_hat_dot", "U_a", "U_b", "e_o", "r", "kappa"], {"cse": True})
 
 
+def controller_state_layout() -> Layout:
+    """What a controller carries between calls: the previous call's time and x_od there."""
+    return Layout("c").add("t", 1).add("x_od", N_OBJECT)
+
+
+MAX_GAP_PANELS = 100_000
+"""The longest jump of t between two calls, in quadrature panels (≈ 0.15 s to cross)."""
+
+STEP_INPUTS = ("state", "t", "x_o", "xdot_o", "q", "theta_hat", "lambda_I", "P")
+STEP_OUTPUTS = ("tau", "theta_hat_dot", "U_a", "U_b", "e_o", "r", "kappa", "state_next")
+
+
+def controller_step_functions(structure: ClosedLoopStructure) -> tuple[ca.Function, ca.Function]:
+    """The compiled step and the desired motion's panel:
+
+    - ``controller_step`` (state, t, x_o, ẋ_o, q, ϑ̂, λ_I, P) → τ, ϑ̂̇, U_a, U_b, e_o, r, κ,
+      state_next: x_od(t) by one Gauss–Legendre panel from the state's (t, x_od), ẋ_od(t),
+      ẍ_od(t) in closed form, then :func:`controller_function`'s law;
+    - ``desired_panel`` (state, t, P) → state_next: that panel alone, for the caller to
+      cross gaps longer than a panel."""
+    layout = controller_state_layout()
+    state_vec, state = layout.symbols()
+    t = ca.SX.sym("t")
+    P_vec, P = structure.parameter_layout.symbols()
+    desired = structure.desired
+    x_od = desired.gauss_legendre_panel(state["t"], state["x_od"], t, P["desired"])
+    state_next = layout.join({"t": t, "x_od": x_od})
+    panel = ca.Function("desired_panel", [state_vec, t, P_vec], [state_next],
+                        ["state", "t", "P"], ["state_next"], {"cse": True})
+    xdot_od, xddot_od = desired.symbolic(t, P["desired"])
+    law = controller_function(structure)
+    measured = [ca.SX.sym(name, law.nnz_in(i)) for i, name in enumerate(law.name_in()[:5])]
+    outputs = law(*measured, ca.vertcat(x_od, xdot_od, xddot_od), P_vec)
+    step = ca.Function("controller_step", [state_vec, t, *measured, P_vec],
+                       [*outputs, state_next], list(STEP_INPUTS), list(STEP_OUTPUTS), {"cse": True})
+    return step, panel
+
+
 @dataclass
 class ControlOutput:
+    """One step's outputs. From :meth:`Controller.step`: arrays of their own; as
+    :attr:`Controller.output`: views of the compiled step's buffers (``kappa`` a 0-d
+    array), overwritten by the next step."""
+
     tau: np.ndarray                # (m, 4): τ_l, τ_r, τ_1, τ_2 per robot
-    theta_hat_dot: np.ndarray
-    U_a: np.ndarray
-    U_b: np.ndarray
-    e_o: np.ndarray
-    r: np.ndarray
-    kappa: float
+    theta_hat_dot: np.ndarray      # ϑ̂̇ = −Γ 𝒴ᵀ r on the coupled base set (18)
+    U_a: np.ndarray                # (16), 4m
+    U_b: np.ndarray                # λ_Id − K_f e_I + F (17), n_λ
+    e_o: np.ndarray                # x_o − x_od
+    r: np.ndarray                  # ė_o + K_o e_o
+    kappa: float | np.ndarray      # κ of (17) (0 unless κ ``paper``)
+
+
+@dataclass(frozen=True)
+class ControlInput:
+    """The compiled step's measured inputs, as bound arrays to write into (see
+    :meth:`Controller.evaluate`)."""
+
+    x_o: np.ndarray                # (4,) object pose [x, y, z, φ]
+    xdot_o: np.ndarray             # (4,)
+    q: np.ndarray                  # (m, 5): robot i's coordinates in row i
+    theta_hat: np.ndarray          # ϑ̂ on the coupled base set
+    lambda_I: np.ndarray           # measured internal force, n_λ
 
 
 class Controller:
-    """The control law as a compiled step function (see the module docstring)."""
+    """The control law as a compiled step function (see the module docstring).
+
+    :meth:`step` takes the measurements as arguments and returns a :class:`ControlOutput`
+    of its own arrays. For an allocation-free loop, write the measurements into the bound
+    arrays of :attr:`input`, call :meth:`evaluate` and read :attr:`output` (views,
+    overwritten by the next call). Times may come at any spacing, also backwards: x_od(t)
+    depends on t alone (to round-off); gaps longer than a panel are crossed panel by panel,
+    up to :data:`MAX_GAP_PANELS`. A controller serves one thread: its buffers and state are
+    its own, so controllers of one set-up on different threads are independent.
+    """
 
     def __init__(self, setup: Setup):
         self.setup = setup
         self.scenario = setup.scenario
         structure = setup.structure
-        self.step_function = Kernel(compile_functions(structure.stem("controller"),
-                                                      [controller_function(structure)])["controller_step"])
-        self.parameters = setup.parameters
+        compiled = compile_functions(structure.stem("controller"), controller_step_functions(structure))
+        self._step = Kernel(compiled["controller_step"])
+        self._panel = Kernel(compiled["desired_panel"])
+        self.state_layout = controller_state_layout()
         self.theta_hat0 = setup.theta_hat0
-        self._t_desired = 0.0
-        self._x_desired = np.array(self.scenario.desired.x0, dtype=float)
+        self.panel_length = self.scenario.desired.panel_length()
+        m, n_q = self.scenario.m, structure.team.dims.coordinates
+        step = dict(zip(STEP_INPUTS, self._step.inputs)) | dict(zip(STEP_OUTPUTS, self._step.outputs))
+        step["P"][:] = setup.parameters
+        self._panel.inputs[2][:] = setup.parameters
+        self._state, self._state_next, self._t = step["state"], step["state_next"], step["t"]
+        self._state[:] = self.state_layout.pack({"t": 0.0, "x_od": self.scenario.desired.x0})
+        self.input = ControlInput(x_o=step["x_o"], xdot_o=step["xdot_o"],
+                                  q=step["q"].reshape(m, n_q), theta_hat=step["theta_hat"],
+                                  lambda_I=step["lambda_I"])
+        self.output = ControlOutput(tau=step["tau"].reshape(m, -1), theta_hat_dot=step["theta_hat_dot"],
+                                    U_a=step["U_a"], U_b=step["U_b"], e_o=step["e_o"], r=step["r"],
+                                    kappa=step["kappa"].reshape(()))
 
-    def desired(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """x_od, ẋ_od, ẍ_od at t; x_od integrated on from the previous call."""
-        x, v, a = self.scenario.desired.advance(self._t_desired, self._x_desired, t)
-        self._t_desired, self._x_desired = t, x
-        return x, v, a
+    @property
+    def t(self) -> float:
+        """The time of the last step (0 before the first)."""
+        return float(self._state[0])
+
+    @property
+    def x_od(self) -> np.ndarray:
+        """x_od at :attr:`t`."""
+        return self._state[self.state_layout.slice("x_od")].copy()
+
+    def evaluate(self, t: float) -> None:
+        """One step at time t on the measurements :attr:`input` holds, into :attr:`output`."""
+        state = self._state
+        if not abs(t - state[0]) <= self.panel_length:
+            self._cross_gap(t)
+        self._t[0] = t
+        self._step.evaluate()
+        state[:] = self._state_next
+
+    def _cross_gap(self, t: float) -> None:
+        """Advance the state by whole panels to the last panel before t (the step does that
+        one): the gap split into equal panels of at most :attr:`panel_length`."""
+        if not np.isfinite(t):
+            raise ValueError(f"controller step: t must be a finite time, got {t!r}")
+        panels = int(np.ceil(abs(t - self._state[0]) / self.panel_length))
+        if panels > MAX_GAP_PANELS:
+            raise ValueError(f"controller step: t = {t:g} s is {abs(t - self._state[0]):g} s from the "
+                             f"previous call's {self._state[0]:g} s, more than {MAX_GAP_PANELS} panels "
+                             f"of the desired motion's quadrature; t is the time since the desired "
+                             f"motion's start (x_od(0) at t = 0), not a clock's")
+        state, state_next, t_panel = self._panel.inputs[0], self._panel.outputs[0], self._panel.inputs[1]
+        state[:] = self._state
+        for edge in np.linspace(state[0], t, panels + 1)[1:-1]:
+            t_panel[0] = edge
+            self._panel.evaluate()
+            state[:] = state_next
+        self._state[:] = state
+
+    def _refuse(self, **values: Sequence[float]) -> None:
+        for name, value in values.items():
+            size = len(getattr(self.input, name))
+            if len(value) != size:
+                raise ValueError(f"controller step: {name} must have {size} entries, got {np.shape(value)}")
 
     def step(self, t: float, x_o: Sequence[float], xdot_o: Sequence[float],
              q: np.ndarray, theta_hat: Sequence[float], lambda_I: Sequence[float]) -> ControlOutput:
         """Torques for the measured object pose and velocity, robot configurations ``q``
-        (m × 5), estimate ϑ̂ and measured internal force λ_I."""
-        x_od, xdot_od, xddot_od = self.desired(t)
-        q = np.asarray(q, dtype=float).reshape(self.scenario.m, -1)
-        out = self.step_function(x_o, xdot_o, q.ravel(), theta_hat, lambda_I,
-                                 np.concatenate([x_od, xdot_od, xddot_od]), self.parameters)
-        tau, theta_hat_dot, U_a, U_b, e_o, r, kappa = out
-        return ControlOutput(tau=tau.reshape(self.scenario.m, -1), theta_hat_dot=theta_hat_dot,
-                             U_a=U_a, U_b=U_b, e_o=e_o, r=r, kappa=float(kappa[0]))
+        (m × 5), estimate ϑ̂ and measured internal force λ_I at time t."""
+        i = self.input
+        if (len(x_o) != len(i.x_o) or len(xdot_o) != len(i.xdot_o) or len(theta_hat) != len(i.theta_hat)
+                or len(lambda_I) != len(i.lambda_I)):
+            self._refuse(x_o=x_o, xdot_o=xdot_o, theta_hat=theta_hat, lambda_I=lambda_I)
+        i.x_o[:], i.xdot_o[:], i.theta_hat[:], i.lambda_I[:] = x_o, xdot_o, theta_hat, lambda_I
+        if type(q) is np.ndarray and q.shape == i.q.shape:
+            i.q[:] = q
+        elif np.size(q) == i.q.size:
+            i.q[:] = np.asarray(q, dtype=float).reshape(i.q.shape)
+        else:
+            raise ValueError(f"controller step: q must be {i.q.shape[0]} × {i.q.shape[1]} "
+                             f"(one robot a row), got {np.shape(q)}")
+        self.evaluate(t)
+        o = self.output
+        return ControlOutput(tau=o.tau.copy(), theta_hat_dot=o.theta_hat_dot.copy(), U_a=o.U_a.copy(),
+                             U_b=o.U_b.copy(), e_o=o.e_o.copy(), r=o.r.copy(), kappa=float(o.kappa))

@@ -4,8 +4,10 @@ A family gives the desired velocity ẋ_od(t) in closed form as a CasADi express
 acceleration (and the jerk) are its exact derivatives by AD. The position is the integral,
 x_od(t) = x_od(0) + ∫₀ᵗ ẋ_od: the paper's motion has no closed form, so the closed loop
 carries x_od in its state and integrates it with the same RK4 step (Simpson's rule on a
-function of time, error O(dt⁴)); :meth:`DesiredMotion.advance` integrates it by
-Gauss–Legendre quadrature for users of the controller step API.
+function of time, error O(dt⁴)); the controller step API integrates it in its compiled
+step by Gauss–Legendre quadrature from the previous call's time
+(:meth:`DesiredMotion.gauss_legendre_panel`, accurate to round-off on panels of at most
+:meth:`DesiredMotion.panel_length`).
 
 Families (``[desired] type``) and their parameters:
 - ``paper``: ẋ_od = [v cos(a sin ωt + ψ), v sin(a sin ωt + ψ), 0, b cos ωt] with
@@ -27,42 +29,52 @@ import numpy as np
 
 N = 4
 
-_FAMILIES: dict[str, tuple[dict[str, object], Callable]] = {}
+PANEL = 0.25
+"""Longest Gauss–Legendre panel [s] of the controller's desired motion."""
+GAUSS_LEGENDRE_NODES = 8
+"""Nodes per panel: exact for polynomials of degree 15; on a panel of length h the error on
+a component of angular frequency ω is ≈ 2e-23 (ωh)¹⁶ relative, round-off for ωh ≤ 2."""
+
+_FAMILIES: dict[str, tuple[dict[str, object], Callable, Callable]] = {}
 
 
-def _family(name: str, defaults: dict[str, object]):
+def _family(name: str, defaults: dict[str, object], rate: Callable[[Mapping[str, object]], float]):
+    """Register a family: its parameters' defaults, its velocity ẋ_od(t, parameters) and
+    ``rate``, a bound on the angular frequencies [rad/s] in ẋ_od (what sets the panel)."""
     def register(velocity: Callable):
-        _FAMILIES[name] = (defaults, velocity)
+        _FAMILIES[name] = (defaults, velocity, rate)
         return velocity
     return register
 
 
 @_family("paper", {"speed": 1.0, "heading_amplitude": 1.0, "heading_offset": float(np.pi / 2),
-                   "yaw_amplitude": 1.01, "frequency": 1.0})
+                   "yaw_amplitude": 1.01, "frequency": 1.0},
+         rate=lambda p: abs(p["frequency"]) * (1 + abs(p["heading_amplitude"])))
 def _paper(t, p):
     heading = p["heading_amplitude"] * ca.sin(p["frequency"] * t) + p["heading_offset"]
     return ca.vertcat(p["speed"] * ca.cos(heading), p["speed"] * ca.sin(heading), 0,
                       p["yaw_amplitude"] * ca.cos(p["frequency"] * t))
 
 
-@_family("hold", {})
+@_family("hold", {}, rate=lambda p: 0.0)
 def _hold(t, p):
     return ca.SX.zeros(N) + 0 * t
 
 
-@_family("line", {"velocity": [0.0] * N})
+@_family("line", {"velocity": [0.0] * N}, rate=lambda p: 0.0)
 def _line(t, p):
     return p["velocity"] + 0 * t
 
 
-@_family("sinusoid", {"amplitude": [0.0] * N, "frequency": 1.0, "phase": [0.0] * N})
+@_family("sinusoid", {"amplitude": [0.0] * N, "frequency": 1.0, "phase": [0.0] * N},
+         rate=lambda p: abs(p["frequency"]))
 def _sinusoid(t, p):
     return p["amplitude"] * p["frequency"] * ca.cos(p["frequency"] * t + p["phase"])
 
 
 def families() -> dict[str, dict[str, object]]:
     """Family name → its parameters and their defaults."""
-    return {name: dict(defaults) for name, (defaults, _) in _FAMILIES.items()}
+    return {name: dict(defaults) for name, (defaults, _, _) in _FAMILIES.items()}
 
 
 def parameter_size(value: object) -> int:
@@ -79,24 +91,45 @@ class DesiredMotion:
 
     def vector(self) -> np.ndarray:
         """The parameters as the flat vector the compiled closed loop takes."""
-        defaults, _ = _FAMILIES[self.family]
+        defaults = _FAMILIES[self.family][0]
         return np.concatenate([np.atleast_1d(np.asarray(self.parameters[k], dtype=float))
                                for k in defaults] or [np.zeros(0)])
 
     def vector_size(self) -> int:
-        defaults, _ = _FAMILIES[self.family]
+        defaults = _FAMILIES[self.family][0]
         return sum(parameter_size(v) for v in defaults.values())
 
-    def symbolic(self, t: ca.SX, vector: ca.SX) -> tuple[ca.SX, ca.SX]:
-        """(ẋ_od, ẍ_od) at time t for the parameter vector (as :meth:`vector` packs it)."""
-        defaults, velocity = _FAMILIES[self.family]
+    def velocity(self, t: ca.SX, vector: ca.SX) -> ca.SX:
+        """ẋ_od at time t for the parameter vector (as :meth:`vector` packs it)."""
+        defaults, velocity, _ = _FAMILIES[self.family]
         p, offset = {}, 0
         for key, default in defaults.items():
             size = parameter_size(default)
             p[key] = vector[offset:offset + size] if size > 1 else vector[offset]
             offset += size
-        v = velocity(t, p)
+        return velocity(t, p)
+
+    def symbolic(self, t: ca.SX, vector: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """(ẋ_od, ẍ_od) at time t for the parameter vector (as :meth:`vector` packs it)."""
+        v = self.velocity(t, vector)
         return v, ca.jacobian(v, t)
+
+    def gauss_legendre_panel(self, t0: ca.SX, x_od0: ca.SX, t1: ca.SX, vector: ca.SX) -> ca.SX:
+        """x_od(t1) = x_od(t0) + ∫ ẋ_od over [t0, t1] (either direction) by one panel of
+        :data:`GAUSS_LEGENDRE_NODES`-node Gauss–Legendre quadrature: round-off accurate
+        while |t1 − t0| ≤ :meth:`panel_length`."""
+        nodes, weights = np.polynomial.legendre.leggauss(GAUSS_LEGENDRE_NODES)
+        position = x_od0
+        for node, weight in zip(nodes, weights):
+            t = (t0 + t1) / 2 + (t1 - t0) / 2 * node
+            position = position + (t1 - t0) / 2 * weight * self.velocity(t, vector)
+        return position
+
+    def panel_length(self) -> float:
+        """The longest panel [s]: :data:`PANEL`, shorter for fast motions (ω h ≤ 2 for
+        the family's largest angular frequency ω)."""
+        rate = _FAMILIES[self.family][2](self.parameters)
+        return PANEL if rate * PANEL <= 2 else 2 / rate
 
     @cached_property
     def _numeric(self) -> ca.Function:
@@ -107,16 +140,3 @@ class DesiredMotion:
     def derivatives(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(ẋ_od, ẍ_od, x⃛_od) at t."""
         return tuple(np.array(out).ravel() for out in self._numeric(t))
-
-    def advance(self, t0: float, x_od0: np.ndarray, t1: float,
-                nodes: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x_od, ẋ_od, ẍ_od) at t1 given x_od(t0): composite Gauss–Legendre quadrature,
-        8 nodes per panel of at most 0.25 s (round-off accurate for these families)."""
-        xg, wg = np.polynomial.legendre.leggauss(nodes)
-        edges = np.linspace(t0, t1, max(1, int(np.ceil(abs(t1 - t0) / 0.25))) + 1)
-        position = np.array(x_od0, dtype=float)
-        for a, b in zip(edges[:-1], edges[1:]):
-            for x, w in zip(xg, wg):
-                position = position + (b - a) / 2 * w * self.derivatives((a + b) / 2 + (b - a) / 2 * x)[0]
-        v, acc, _ = self.derivatives(t1)
-        return position, v, acc

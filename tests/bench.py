@@ -26,6 +26,7 @@ HERE = Path(__file__).resolve().parent
 PROJECT = HERE.parent
 sys.path.insert(0, str(HERE))
 
+from bench_controller import bench_controller, print_controller  # noqa: E402
 from c_timing import time_in_c  # noqa: E402
 from reference_loop import time_reference  # noqa: E402
 
@@ -178,6 +179,8 @@ def main() -> int:
     report["reference"] = bench_reference(scenario, report["paper_scenario"]["adaptive"]["wall_s"]["median"])
     print("batch ...", flush=True)
     report["batch"] = bench_batch(scenario)
+    print("controller step ...", flush=True)
+    report["controller"] = bench_controller()
     report["bench_time_s"] = time.perf_counter() - started
     out = PROJECT / "results" / "bench.json"
     out.parent.mkdir(exist_ok=True)
@@ -236,6 +239,8 @@ def print_report(r: dict) -> None:
         s = b[f"threads_{threads}"]["runs_per_second"]
         print(f"  {threads} thread{'s' if threads > 1 else ' '} {s['median']:6.1f} runs/s (min {s['min']:.1f})")
     print(f"  2 threads / 1 thread = {b['speedup_2_vs_1']:.2f}   [{mark(b['speedup_2_vs_1'] >= 1.8)}] target ≥ 1.8")
+
+    print_controller(r["controller"])
 
 
 if __name__ == "__main__":

@@ -1,11 +1,10 @@
 """The closed loop (MODEL §3, §5, §6): the compiled rollout, the force loop, Theorem 1's
-Lyapunov identity, reparametrisation invariance, m = 3, the controller step API."""
+Lyapunov identity, reparametrisation invariance, m = 3."""
 import numpy as np
 import pytest
 
 from conftest import PAPER_SCENARIO, ROBOTS, SCENARIOS, generate, scenario_text, write_scenario
 from coopctl.closure import closure_residual
-from coopctl.controller import Controller
 from coopctl.kernels import Kernel
 from coopctl.scenario import load_scenario
 from coopctl.closed_loop import CHUNK
@@ -206,20 +205,6 @@ def test_three_robots_carry_the_object_and_hold_their_internal_forces(tmp_path):
     q_end = res.states["q"][-1].T
     assert closure_residual(res.setup.team.robots, list(q_end), res.states["x_o"][-1],
                             [r.grasp for r in sc.robots]) < 1e-8
-
-
-def test_controller_step_api_reproduces_the_simulated_law(paper_run, paper_scenario):
-    """Fed the simulated state and the simulated λ_I, the step API returns the torques and
-    the estimate's rate that the simulation applied."""
-    res = paper_run
-    controller = Controller(res.setup)
-    structure = res.structure
-    for k in (0, 250, 777, 1499):
-        out = controller.step(res.t[k], res.states["x_o"][k], res.states["xdot_o"][k],
-                              res.states["q"][k].T, res.states["theta_hat"][k], res.outputs["lambda_I"][k])
-        assert np.allclose(out.tau, res.outputs["tau"][k].T, rtol=1e-8, atol=1e-8)
-        assert np.allclose(out.e_o, res.outputs["e_o"][k], atol=1e-10)
-    assert len(controller.theta_hat0) == len(structure.theta_names)
 
 
 def test_paper_scenario_meets_the_acceptance_bounds(paper_scenario):

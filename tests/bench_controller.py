@@ -1,0 +1,78 @@
+"""``make bench``, the controller step API: ``Controller.step`` per call from Python with t
+advancing 1 ms a call (measurements of a model-plant run's records), the allocation-free
+path (measurements written into the bound arrays, ``Controller.evaluate``), the compiled
+step inside C, and the ratio of a step to one call of a robot kernel (``rob.Y``) from
+Python. Median and min of repeats; nothing is asserted.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from c_timing import time_in_c
+from coopctl.compiled import compile_functions
+from coopctl.controller import Controller, controller_step_functions
+from coopctl.kernels import load_robot
+from coopctl.scenario import load_scenario
+from coopctl.setup import setup
+from coopctl.simulate import simulate
+
+TARGET_RATIO = 4.0
+"""A step may cost at most this many calls of one compiled robot kernel from Python."""
+
+
+def per_call(call, calls: int = 2000, repeats: int = 7) -> dict:
+    """Seconds per ``call(k)``, k = 0 … calls − 1: median and min over the repeats."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for k in range(calls):
+            call(k)
+        times.append((time.perf_counter() - start) / calls)
+    return {"median_us": float(np.median(times)) * 1e6, "min_us": float(min(times)) * 1e6}
+
+
+def bench_controller(dt: float = 1e-3, records: int = 100) -> dict:
+    scenario = load_scenario("paper", {"duration": 1.0, "metrics": {"window": [0.5, 1.0]}})
+    prepared = setup(scenario)
+    run = simulate(prepared)
+    s = run.states
+    measured = [(s["x_o"][k], s["xdot_o"][k], np.ascontiguousarray(s["q"][k].T), s["theta_hat"][k],
+                 run.outputs["lambda_I"][k]) for k in range(records)]
+    controller = Controller(prepared)
+    clock = iter(range(1, 1 << 40))
+
+    def step(k: int) -> None:
+        controller.step(next(clock) * dt, *measured[k % records])
+
+    step_time = per_call(step)
+    inputs = controller.input
+    inputs.x_o[:], inputs.xdot_o[:], inputs.q[:], inputs.theta_hat[:], inputs.lambda_I[:] = measured[0]
+    evaluate_time = per_call(lambda k: controller.evaluate(next(clock) * dt))
+
+    rob = load_robot("paper")
+    q, zeta = measured[0][2][0], np.array([0.3, -0.2, 0.1, 0.4])
+    kernel_time = per_call(lambda k: rob.Y(q, zeta, zeta, zeta))
+
+    functions = controller_step_functions(prepared.structure)
+    library = compile_functions(prepared.structure.stem("controller"), functions).library
+    state = controller.state_layout.pack({"t": 0.5, "x_od": scenario.desired.x0})
+    in_c = time_in_c(library, "controller_step", [state, np.array([0.501]), *measured[0][:2],
+                                                  measured[0][2].ravel(), *measured[0][3:],
+                                                  prepared.parameters])
+    return {"step": step_time, "evaluate": evaluate_time, "rob_Y": kernel_time,
+            "ratio": step_time["median_us"] / kernel_time["median_us"],
+            "compiled_step_c_ns": in_c["median_ns"], "n_instructions": functions[0].n_instructions()}
+
+
+def print_controller(c: dict) -> None:
+    ok = c["ratio"] <= TARGET_RATIO
+    print("\n== controller step API (median / min of 7 × 2000 calls, t advancing 1 ms a call) ==")
+    print(f"  Controller.step     {c['step']['median_us']:6.2f} / {c['step']['min_us']:6.2f} µs = "
+          f"{c['ratio']:.2f} × one rob.Y call from Python ({c['rob_Y']['median_us']:.2f} µs)   "
+          f"[{'ok ' if ok else 'MISS'}] target ≤ {TARGET_RATIO:g}×")
+    print(f"  Controller.evaluate {c['evaluate']['median_us']:6.2f} / {c['evaluate']['min_us']:6.2f} µs "
+          f"(measurements written into the bound arrays)")
+    print(f"  compiled step in C  {c['compiled_step_c_ns'] / 1e3:6.2f} µs ({c['n_instructions']} instructions: "
+          f"desired motion and law)")
