@@ -2,7 +2,7 @@
 advancing 1 ms a call (measurements of a model-plant run's records), the allocation-free
 path (measurements written into the bound arrays, ``Controller.evaluate``), the compiled
 step inside C, and the ratio of a step to one call of a robot kernel (``rob.Y``) from
-Python. Median and min of repeats; nothing is asserted.
+Python, timed in turn with it. Median and min of repeats; nothing is asserted.
 """
 from __future__ import annotations
 
@@ -22,15 +22,20 @@ TARGET_RATIO = 4.0
 """A step may cost at most this many calls of one compiled robot kernel from Python."""
 
 
-def per_call(call, calls: int = 2000, repeats: int = 7) -> dict:
-    """Seconds per ``call(k)``, k = 0 … calls − 1: median and min over the repeats."""
-    times = []
+def per_call(calls_of: dict, calls: int = 2000, repeats: int = 7) -> dict:
+    """Seconds per ``call(k)``, k = 0 … calls − 1, of each named call: the calls timed in
+    turn within each repeat (so that a load on the machine hits them alike), median and min
+    over the repeats, and each call's median ratio to the first's."""
+    times = {name: [] for name in calls_of}
     for _ in range(repeats):
-        start = time.perf_counter()
-        for k in range(calls):
-            call(k)
-        times.append((time.perf_counter() - start) / calls)
-    return {"median_us": float(np.median(times)) * 1e6, "min_us": float(min(times)) * 1e6}
+        for name, call in calls_of.items():
+            start = time.perf_counter()
+            for k in range(calls):
+                call(k)
+            times[name].append((time.perf_counter() - start) / calls)
+    first = np.array(next(iter(times.values())))
+    return {name: {"median_us": float(np.median(t)) * 1e6, "min_us": float(min(t)) * 1e6,
+                   "ratio": float(np.median(np.array(t) / first))} for name, t in times.items()}
 
 
 def bench_controller(dt: float = 1e-3, records: int = 100) -> dict:
@@ -41,19 +46,21 @@ def bench_controller(dt: float = 1e-3, records: int = 100) -> dict:
     measured = [(s["x_o"][k], s["xdot_o"][k], np.ascontiguousarray(s["q"][k].T), s["theta_hat"][k],
                  run.outputs["lambda_I"][k]) for k in range(records)]
     controller = Controller(prepared)
+    rob = load_robot("paper")
+    q, zeta = measured[0][2][0], np.array([0.3, -0.2, 0.1, 0.4])
     clock = iter(range(1, 1 << 40))
 
     def step(k: int) -> None:
         controller.step(next(clock) * dt, *measured[k % records])
 
-    step_time = per_call(step)
     inputs = controller.input
-    inputs.x_o[:], inputs.xdot_o[:], inputs.q[:], inputs.theta_hat[:], inputs.lambda_I[:] = measured[0]
-    evaluate_time = per_call(lambda k: controller.evaluate(next(clock) * dt))
 
-    rob = load_robot("paper")
-    q, zeta = measured[0][2][0], np.array([0.3, -0.2, 0.1, 0.4])
-    kernel_time = per_call(lambda k: rob.Y(q, zeta, zeta, zeta))
+    def evaluate(k: int) -> None:
+        inputs.x_o[:], inputs.xdot_o[:], inputs.q[:], inputs.theta_hat[:], inputs.lambda_I[:] = \
+            measured[k % records]
+        controller.evaluate(next(clock) * dt)
+
+    timed = per_call({"rob_Y": lambda k: rob.Y(q, zeta, zeta, zeta), "step": step, "evaluate": evaluate})
 
     functions = controller_step_functions(prepared.structure)
     library = compile_functions(prepared.structure.stem("controller"), functions).library
@@ -61,18 +68,18 @@ def bench_controller(dt: float = 1e-3, records: int = 100) -> dict:
     in_c = time_in_c(library, "controller_step", [state, np.array([0.501]), *measured[0][:2],
                                                   measured[0][2].ravel(), *measured[0][3:],
                                                   prepared.parameters])
-    return {"step": step_time, "evaluate": evaluate_time, "rob_Y": kernel_time,
-            "ratio": step_time["median_us"] / kernel_time["median_us"],
-            "compiled_step_c_ns": in_c["median_ns"], "n_instructions": functions[0].n_instructions()}
+    return {**timed, "ratio": timed["step"]["ratio"], "compiled_step_c_ns": in_c["median_ns"],
+            "n_instructions": functions[0].n_instructions()}
 
 
 def print_controller(c: dict) -> None:
     ok = c["ratio"] <= TARGET_RATIO
     print("\n== controller step API (median / min of 7 × 2000 calls, t advancing 1 ms a call) ==")
     print(f"  Controller.step     {c['step']['median_us']:6.2f} / {c['step']['min_us']:6.2f} µs = "
-          f"{c['ratio']:.2f} × one rob.Y call from Python ({c['rob_Y']['median_us']:.2f} µs)   "
+          f"{c['ratio']:.2f} × one rob.Y call from Python ({c['rob_Y']['median_us']:.2f} / "
+          f"{c['rob_Y']['min_us']:.2f} µs)   "
           f"[{'ok ' if ok else 'MISS'}] target ≤ {TARGET_RATIO:g}×")
-    print(f"  Controller.evaluate {c['evaluate']['median_us']:6.2f} / {c['evaluate']['min_us']:6.2f} µs "
-          f"(measurements written into the bound arrays)")
+    print(f"  Controller.evaluate {c['evaluate']['median_us']:6.2f} / {c['evaluate']['min_us']:6.2f} µs = "
+          f"{c['evaluate']['ratio']:.2f} × rob.Y (measurements written into the bound arrays)")
     print(f"  compiled step in C  {c['compiled_step_c_ns'] / 1e3:6.2f} µs ({c['n_instructions']} instructions: "
           f"desired motion and law)")
