@@ -263,13 +263,16 @@ class ClosedLoopStructure:
         expressions); built once, under the structure's lock, whichever thread asks first."""
         with self._lock:
             if self._compiled is None:
-                key = {"models": [rob.manifest["sources"] for rob in self.team.robots],
-                       "grasps": [g.tolist() for g in self.grasps], "kappa": self.kappa,
-                       "desired": self.desired.family, "chunk": list(CHUNK_LEVELS)}
-                self._compiled = compile_for_key(self.stem("closed_loop"), key,
+                self._compiled = compile_for_key(self.stem("closed_loop"), self.key(),
                                                  ["rollout", "rk4_step", "rhs_state", "outputs"],
                                                  self._functions)
             return self._compiled
+
+    def key(self) -> dict:
+        """What this structure's generated code depends on besides the runtime's sources."""
+        return {"models": [rob.manifest["sources"] for rob in self.team.robots],
+                "grasps": [g.tolist() for g in self.grasps], "kappa": self.kappa,
+                "desired": self.desired.family, "chunk": list(CHUNK_LEVELS)}
 
     def _functions(self) -> list[ca.Function]:
         step = self.step_function()
