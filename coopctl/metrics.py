@@ -80,6 +80,10 @@ class RunMetrics:
             valid: np.ndarray) -> None:
         """Records at times ``t`` (k,), ``states`` and ``outputs`` runs × k × entries, ``valid``
         runs × k (False at and after a run's stop)."""
+        with np.errstate(over="ignore", invalid="ignore"):     # records past a stop may overflow
+            self._add(t, states, outputs, valid)
+
+    def _add(self, t: np.ndarray, states: np.ndarray, outputs: np.ndarray, valid: np.ndarray) -> None:
         w = self.windows
         start, end = w.window
         half = valid & (t >= w.duration / 2)

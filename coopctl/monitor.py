@@ -14,6 +14,11 @@ import numpy as np
 
 from coopctl.layout import Layout
 
+NEAR_SINGULAR_PITCH = 0.1
+"""|sin θ_2| below which an arm counts as near its J_e singularity in a diagnosis (cond J_e
+mixes metres and radians, so it alone can stay modest while J_e⁻¹ already amplifies
+round-off enough to open the closure)."""
+
 
 class Monitor:
     """Stop checks on blocks of records (runs × records × entries, or records × entries)."""
@@ -70,7 +75,7 @@ class Monitor:
         parts = [f"cond(J_e) = {cond:.3g} (bound {mon.max_cond_J_e:g})",
                  f"min |sin θ_2| = {sin_pitch:.3g}"]
         near = []
-        if np.isfinite(cond) and cond > 1e-2 * mon.max_cond_J_e:
+        if (np.isfinite(cond) and cond > 1e-2 * mon.max_cond_J_e) or sin_pitch < NEAR_SINGULAR_PITCH:
             near.append("a robot's arm is close to its J_e singularity (sin θ_2 = 0)")
         if self.paper_quasi:
             sin_heading = float(np.abs(np.sin(state[self.heading])).min())

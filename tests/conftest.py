@@ -23,8 +23,9 @@ def generate(robot_file: Path, out: Path) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="session")
 def generated_long_arm(tmp_path_factory) -> Path:
-    """The second robot file, generated for this test session (it is not committed)."""
-    out = tmp_path_factory.mktemp("long_arm")
+    """The second robot file, generated for this test session (it is not committed), into
+    a folder of models: ``generated_long_arm.parent`` can be a scenario's model folder."""
+    out = tmp_path_factory.mktemp("models") / "long_arm"
     result = generate(ROBOTS / "long_arm.toml", out)
     assert result.returncode == 0, result.stderr
     return out

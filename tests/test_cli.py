@@ -74,3 +74,106 @@ def test_compare_writes_both_runs_and_figures_7_8(tmp_path):
 def test_plot_refuses_a_folder_without_results(tmp_path):
     result = coopctl("plot", str(tmp_path))
     assert result.returncode == 2 and "not a results folder" in result.stderr
+
+
+# ---- every option, its effect checked -----------------------------------------------
+
+def _in_process(capsys, *args) -> tuple[int, str, str]:
+    from coopctl.cli import main
+    status = main(list(args))
+    out = capsys.readouterr()
+    return status, out.out, out.err
+
+
+SHORT = ["--duration", "1.0", "--window", "0.5", "1.0", "--no-figures"]
+
+
+def _summary(folder):
+    return json.loads((folder / "summary.json").read_text())
+
+
+def test_gamma_kappa_dt_and_no_adapt_change_what_they_say(tmp_path, capsys):
+    runs = {"base": [], "gamma5": ["--gamma", "5"], "gamma0": ["--gamma", "0"], "noadapt": ["--no-adapt"],
+            "off": ["--kappa", "off"], "model": ["--kappa", "model"], "dt": ["--dt", "0.002"]}
+    for name, extra in runs.items():
+        status, out, _ = _in_process(capsys, "run", "paper", *SHORT, *extra, "--out", str(tmp_path / name))
+        assert status == 0 and "results in" in out
+    data = {name: np.load(tmp_path / name / "trajectory.npz") for name in runs}
+    s = {name: _summary(tmp_path / name) for name in runs}
+    # Γ scales the adaptation rate: the estimate moves further with Γ = 5 than with 0.5
+    moved = {n: np.abs(data[n]["theta_hat"][-1] - data[n]["theta_hat"][0]).max() for n in ("base", "gamma5")}
+    assert s["gamma5"]["Gamma"] == 5 and moved["gamma5"] > 3 * moved["base"] > 0
+    # Γ = 0 is the non-adaptive baseline, record for record
+    assert np.array_equal(data["gamma0"]["tau"], data["noadapt"]["tau"]) and s["noadapt"]["adaptive"] is False
+    assert np.abs(data["noadapt"]["theta_hat"] - data["noadapt"]["theta_hat"][0]).max() == 0
+    # κ: the paper's term is positive, off and model carry none; none moves the object
+    assert s["off"]["kappa"] == "off" and np.abs(data["off"]["kappa"]).max() == 0
+    assert data["base"]["kappa"].min() > 0 and np.abs(data["model"]["kappa"]).max() == 0
+    assert np.allclose(data["off"]["x_o"], data["base"]["x_o"], atol=1e-12)
+    assert s["off"]["max_e_I_after_1s"] != s["base"]["max_e_I_after_1s"]
+    # --dt: the step and the number of records
+    assert s["dt"]["dt_s"] == 0.002 and s["dt"]["steps"] == 500 and np.allclose(np.diff(data["dt"]["t"]), 0.002)
+    assert not list((tmp_path / "base").glob("*.png"))      # --no-figures
+
+
+def test_sweep_options(tmp_path, capsys):
+    def sweep(name, *extra):
+        status, out, _ = _in_process(capsys, "sweep", "paper", "--duration", "1.2", "--window", "0.5", "1.2",
+                                     "--n", "3", *extra, "--out", str(tmp_path / name))
+        assert status == 0 and "runs/s" in out
+        return (tmp_path / name / "sweep.csv").read_text().splitlines()[1:], _summary(tmp_path / name)
+    rows, summary = sweep("spread0", "--spread", "0")
+    assert summary["spread"] == 0 and len(rows) == 3
+    assert len({row.split(",", 1)[1] for row in rows}) == 1              # one plant, three times
+    single, _ = sweep("seed", "--spread", "0.3", "--seed", "4")
+    threads, _ = sweep("threads", "--spread", "0.3", "--seed", "4", "--threads", "3")
+    other, _ = sweep("seed5", "--spread", "0.3", "--seed", "5")
+    assert single == threads and single != other
+    noadapt, summary = sweep("noadapt", "--spread", "0", "--no-adapt")
+    assert summary["adaptive"] is False and noadapt[0] != rows[0]
+
+
+def test_info_describes_the_model(capsys):
+    from coopctl.kernels import load_robot
+    status, out, _ = _in_process(capsys, "info", "paper")
+    rob = load_robot("paper")
+    assert status == 0 and f"{rob.dims.standard} standard parameters -> {rob.dims.base} base parameters" in out
+    base = rob.to_base(rob.standard_defaults())
+    for (name, definition), value in zip(rob.base_definitions.items(), base):
+        line = next(line for line in out.splitlines() if line.strip().startswith(name + " "))
+        assert definition in line and np.isclose(float(line.split("=")[1].split()[0]), value, rtol=1e-3, atol=1e-4)
+    assert "per-call time" in out and "unicycle" in out
+    status, out_folder, _ = _in_process(capsys, "info", str(rob.directory))
+    assert status == 0 and out_folder.splitlines()[0] == out.splitlines()[0]
+
+
+def test_scenario_keys_reach_the_plant(tmp_path, capsys):
+    """[true_inertials], a robot's own true_inertials, [initial] xdot_o and q0 each change
+    exactly what they name."""
+    from coopctl.scenario import load_scenario
+    from coopctl.setup import setup
+    from conftest import scenario_text, write_scenario
+    short = (("duration = 10.0", "duration = 0.5"), ("window = [5.0, 10.0]", "window = [0.0, 0.5]"))
+    heavy = '{ mass = 3.0, com = [0.3, 0.0, 0.0], inertia = [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]] }'
+    shared = setup(load_scenario(write_scenario(tmp_path, scenario_text(
+        *short, ("[nominal_inertials]", f"[true_inertials]\nlink2 = {heavy}\n\n[nominal_inertials]")), "shared")))
+    own = setup(load_scenario(write_scenario(tmp_path, scenario_text(
+        *short, ("disturbance = { amplitude = [0.2, -0.2, 0.0, 0.0, 0.0], frequency = 1.0 }",
+                 "disturbance = { amplitude = [0.2, -0.2, 0.0, 0.0, 0.0], frequency = 1.0 }\n"
+                 f"true_inertials = {{ link2 = {heavy} }}")), "own")))
+    plain = setup(load_scenario(write_scenario(tmp_path, scenario_text(*short), "plain")))
+    index = plain.team.robots[0].standard_names.index("link2.m")
+    assert [r.true_parameters[index] for r in plain.scenario.robots] == [1.0, 1.0]
+    assert [r.true_parameters[index] for r in shared.scenario.robots] == [3.0, 3.0]
+    assert [r.true_parameters[index] for r in own.scenario.robots] == [1.0, 3.0]
+    assert all(np.array_equal(a.nominal_parameters, b.nominal_parameters)
+               for a, b in zip(own.scenario.robots, plain.scenario.robots))
+    moving = setup(load_scenario(write_scenario(tmp_path, scenario_text(
+        *short, ("[object]", "[initial]\nxdot_o = [0.1, 0.2, 0.0, 0.05]\n\n[object]")), "moving")))
+    layout = moving.structure.state_layout
+    assert np.array_equal(layout.unpack(moving.initial_state)["xdot_o"][0], [0.1, 0.2, 0.0, 0.05])
+    q0 = plain.q0[0]
+    given = setup(load_scenario(write_scenario(tmp_path, scenario_text(
+        *short, ("heading = 1.5707963267948966     # θ_1(0) = π/2",
+                 f"q0 = [{', '.join(repr(float(v)) for v in q0)}]  #")), "given")))
+    assert np.array_equal(given.q0[0], q0) and np.array_equal(given.initial_state, plain.initial_state)
