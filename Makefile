@@ -9,7 +9,7 @@ MODELS := paper tall
 # the committed models, generated from modelgen/robots/<name>.toml into generated/<name>/
 export COOPCTL_CACHE := $(CURDIR)/.cache
 
-.PHONY: run test generate bench clean
+.PHONY: run test generate bench mutation-test clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -28,6 +28,9 @@ run: generate
 
 bench: generate
 	$(PY) tests/bench.py
+
+mutation-test: generate
+	$(PY) tests/mutation_check.py
 
 clean:
 	rm -rf results .cache build .pytest_cache

@@ -2,6 +2,8 @@
 physically valid inertials. Every property test draws many samples from these."""
 from __future__ import annotations
 
+import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +16,23 @@ from coopctl.kernels import RobotModel, load_robot
 PROJECT = Path(__file__).resolve().parent.parent
 ROBOTS = PROJECT / "modelgen" / "robots"
 N_SAMPLES = 120
+
+
+def tracked_copy(destination: Path) -> Path:
+    """The project's files as git knows them (the working tree's versions, links kept), to
+    build or mutate without writing into the checkout."""
+    names = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+                           capture_output=True, text=True, cwd=PROJECT, check=True).stdout.split()
+    for name in names:
+        source, target = PROJECT / name, destination / name
+        if not source.exists() and not source.is_symlink():
+            continue                                       # deleted, not yet committed
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if source.is_symlink():
+            os.symlink(os.readlink(source), target)
+        else:
+            shutil.copy2(source, target)
+    return destination
 
 
 def generate(robot_file: Path, out: Path) -> subprocess.CompletedProcess:

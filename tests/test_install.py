@@ -3,7 +3,6 @@ package runs the paper scenario from any folder: the committed model ships with 
 libraries go to the user cache, results and generated models to the working folder, and
 nothing is written into site-packages."""
 import os
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -11,24 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import PROJECT
-
-
-def _tracked_copy(destination: Path) -> Path:
-    """The project's files as git knows them (links kept), to build from without writing
-    into the checkout."""
-    names = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
-                           capture_output=True, text=True, cwd=PROJECT, check=True).stdout.split()
-    for name in names:
-        source, target = PROJECT / name, destination / name
-        if not source.exists() and not source.is_symlink():
-            continue                                       # deleted, not yet committed
-        target.parent.mkdir(parents=True, exist_ok=True)
-        if source.is_symlink():
-            os.symlink(os.readlink(source), target)
-        else:
-            shutil.copy2(source, target)
-    return destination
+from conftest import tracked_copy
 
 
 def _files(folder: Path) -> dict[str, int]:
@@ -40,7 +22,7 @@ def installed(tmp_path_factory):
     """A fresh virtual environment with the wheel installed (its dependencies are this
     environment's, through a path entry, so that no download is needed)."""
     root = tmp_path_factory.mktemp("install")
-    source = _tracked_copy(root / "source")
+    source = tracked_copy(root / "source")
     subprocess.run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir",
                     str(root / "dist"), str(source)], check=True, capture_output=True)
     wheel = next((root / "dist").glob("coopctl-*.whl"))
