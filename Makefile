@@ -10,7 +10,7 @@ ROBOT := modelgen/robots/paper.toml
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,mujoco]'
 	touch $(STAMP)
 
 generate: $(STAMP)

@@ -1,0 +1,330 @@
+"""A MuJoCo plant of the scene: reset to a state, apply torques and disturbances, step at the
+control period, read out the measured quantities.
+
+Coordinates: the model's q_i = [x, y, θ, θ1, θ2] are the platform's free joint (axle
+midpoint x, y; heading θ, the yaw of its x axis, unwrapped continuously), and the hinges θ1,
+θ2; x_o = [x, y, z, φ] are the object's three slides and its yaw hinge.
+
+Disturbances d_i (SPEC §6) are generalized forces in q coordinates entering the model as
+``M q̈ + C q̇ + G + d = B τ + …``, so MuJoCo receives −d_i as ``qfrc_applied``: on the free
+joint's world-frame translational dofs −(d_x, d_y) (the free joint's linear velocity is the
+frame origin's, the axle midpoint), on its rotational dofs, whose velocity is the angular
+velocity in the body frame, the moment −d_θ about the *world* vertical, i.e. −d_θ R[2, :]
+with R the platform's rotation (θ̇ = R[2, :] ω_body), and −d_θ1, −d_θ2 on the hinges.
+
+Grasp wrenches F_e,i = [f_x, f_y, f_z, τ_β] (SPEC §2: the force the object exerts on the
+gripper, at the tip, and the moment about the vertical) come from the grasp rows' constraint
+forces of the last MuJoCo step: the ``connect`` force f_c on the tip and the yaw tendon's
+tension T along n = (A − B)/|A − B| at its gripper site A, so f = f_c + T n and
+τ_β = ((A − tip) × T n)_z. They are the forces MuJoCo applied over the last substep (a
+sensor's reading half a substep old), computed together with the positions used, vectorised.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import mujoco
+import numpy as np
+
+from coopctl.kernels import Kernel
+
+from coopctl.mujoco.mjcf import ACTUATORS, Scene, object_body_inertia
+
+RESET_PENETRATION = 1e-6
+"""Depth [m] the wheels and supports are pressed into the ground at a reset: MuJoCo leaves a
+contact at exactly zero distance inactive."""
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    """d_i(t) = bias_i + amplitude_i ∘ sin(ω_i t + ϕ_i) in q coordinates, for m robots."""
+
+    bias: np.ndarray          # (m, 5)
+    amplitude: np.ndarray     # (m, 5)
+    frequency: np.ndarray     # (m,)
+    phase: np.ndarray         # (m,)
+
+    def at(self, t: float) -> np.ndarray:
+        return self.bias + self.amplitude * np.sin(self.frequency * t + self.phase)[:, None]
+
+
+@dataclass
+class Measurement:
+    """What the plant's sensors read at one instant (views refreshed by :meth:`MujocoPlant.read`)."""
+
+    t: float
+    x_o: np.ndarray           # (4,)
+    xdot_o: np.ndarray        # (4,)
+    q: np.ndarray             # (m, 5)
+    qdot: np.ndarray          # (m, 5)
+    zeta_dot: np.ndarray      # (m, 4) in the scene's quasi-velocities
+    F_e: np.ndarray           # (m, 4) grasp wrenches [f_x, f_y, f_z, τ_β], last substep
+    lateral_slip: np.ndarray  # (m,) platform's sideways speed [m/s], signed (left positive)
+    tilt: np.ndarray          # (m,) platform's angle from level [rad] (the model has 0)
+    lambda_I: np.ndarray | None = None   # −(WᵀW)⁻¹WᵀF_e, with an internal-force map
+
+
+class MujocoPlant:
+    """The scene of :func:`coopctl.mujoco.mjcf.scene_mjcf` in MuJoCo, stepped at
+    ``control_period`` (an integer number of the scene's timesteps) with torques held over
+    the period and disturbances evaluated at each substep."""
+
+    def __init__(self, scene: Scene, control_period: float, quasi_velocities: str = "unicycle",
+                 disturbances: Disturbances | None = None,
+                 internal_force_map: np.ndarray | None = None):
+        """``internal_force_map`` S0 = −(W₀ᵀW₀)⁻¹W₀ᵀ at object yaw 0, for an internal-force
+        basis that turns with the object (W(φ) = R̄(φ)W₀): then :meth:`read` also gives
+        λ_I = S0 R̄(φ)ᵀ F_e, the wrist sensors' internal force (SPEC §2)."""
+        self.scene = scene
+        self.model = mujoco.MjModel.from_xml_string(scene.xml)
+        self.data = mujoco.MjData(self.model)
+        h = self.model.opt.timestep
+        substeps = round(control_period / h)
+        if substeps < 1 or abs(substeps * h - control_period) > 1e-9 * control_period:
+            raise ValueError(f"control period {control_period} is not a multiple of the "
+                             f"timestep {h}")
+        self.substeps, self.control_period, self.timestep = substeps, control_period, h
+        if quasi_velocities not in ("unicycle", "paper"):
+            raise ValueError(f"unknown quasi-velocities {quasi_velocities!r}")
+        self.quasi_velocities = quasi_velocities
+        self.disturbances = disturbances
+        self.m = m = scene.robots
+        mdl = self.model
+
+        def jid(name):
+            return mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_JOINT, name)
+
+        def sid(name):
+            return mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_SITE, name)
+
+        base_q = np.array([mdl.jnt_qposadr[jid(f"r{i}_base")] for i in range(m)])
+        base_v = np.array([mdl.jnt_dofadr[jid(f"r{i}_base")] for i in range(m)])
+        arm_q = np.array([[mdl.jnt_qposadr[jid(f"r{i}_theta_{k}")] for k in (1, 2)] for i in range(m)])
+        arm_v = np.array([[mdl.jnt_dofadr[jid(f"r{i}_theta_{k}")] for k in (1, 2)] for i in range(m)])
+        wheel_v = np.array([[mdl.jnt_dofadr[jid(f"r{i}_wheel_{s}")] for s in ("left", "right")]
+                            for i in range(m)])
+        # gathers: per robot [x, y, z, qw, qx, qy, qz, θ1, θ2] and [vx, vy, vz, ωx, ωy, ωz, θ̇1, θ̇2]
+        self._qpos_index = np.column_stack([base_q[:, None] + np.arange(7), arm_q])
+        self._qvel_index = np.column_stack([base_v[:, None] + np.arange(6), arm_v])
+        self._wheel_v = wheel_v
+        self._force_index = np.column_stack([base_v[:, None] + np.array([0, 1, 3, 4, 5]), arm_v])
+        self._disturbance_forces = Kernel(self._disturbance_function()) if disturbances else None
+        wheels = [mdl.body_pos[mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_BODY, f"r{i}_wheel_left")]
+                  for i in range(m)]
+        self.half_axle = np.array([w[1] for w in wheels])        # l
+        self.wheel_radius = np.array([w[2] for w in wheels])     # r
+        actuators = [mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_ACTUATOR, f"r{i}_{a}")
+                     for i in range(m) for a in ACTUATORS]
+        if actuators != list(range(4 * m)):
+            raise ValueError("scene actuators are not in the order r0 τ_l, τ_r, τ_1, τ_2, r1 …")
+        self.has_object = scene.has_object
+        if self.has_object:
+            obj = [jid(f"object_{n}") for n in ("x", "y", "z", "yaw")]
+            self._object_q = np.array([mdl.jnt_qposadr[j] for j in obj])
+            self._object_v = np.array([mdl.jnt_dofadr[j] for j in obj])
+            self._object_body = mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_BODY, "object")
+            self._tip = np.array([sid(f"r{i}_tip") for i in range(m)])
+            self._yaw_gripper = np.array([sid(f"r{i}_yaw") for i in range(m)])
+            self._yaw_object = np.array([sid(f"object_yaw{i}") for i in range(m)])
+            self._grasp_rows = 4 * m
+            eq_types = [mdl.eq_type[e] for e in range(mdl.neq)]
+            expected = [mujoco.mjtEq.mjEQ_CONNECT, mujoco.mjtEq.mjEQ_TENDON] * m
+            if mdl.neq != 2 * m or eq_types != expected:
+                raise ValueError("scene equalities are not connect, tendon per robot")
+        self._heading = np.zeros(m)
+        self._no_rows = np.zeros(4 * m)
+        self.internal_force_map = internal_force_map
+        self._sensors = Kernel(self._sensor_function())
+        shapes = {"x_o": (4,), "xdot_o": (4,), "q": (m, 5), "qdot": (m, 5), "zeta_dot": (m, 4),
+                  "F_e": (m, 4), "lateral_slip": (m,), "tilt": (m,)}
+        if internal_force_map is not None:
+            shapes["lambda_I"] = (internal_force_map.shape[0],)
+        self._layout, offset = {}, 0
+        for name, shape in shapes.items():
+            size = int(np.prod(shape))
+            self._layout[name] = (slice(offset, offset + size), shape)
+            offset += size
+        self._slices = {name: sl for name, (sl, _) in self._layout.items()}
+        self.t = 0.0
+
+    # ---- state ---------------------------------------------------------------------
+    def set_object_inertials(self, mass: float, inertia: float) -> None:
+        """The object's true m_o, I_o (for schedules); raised to the scene's minima."""
+        opts = self.scene.options
+        self.model.body_mass[self._object_body] = max(float(mass), opts.min_mass)
+        self.model.body_inertia[self._object_body] = object_body_inertia(inertia, opts.min_inertia)
+
+    def qdot_from_zeta_dot(self, q: np.ndarray, zeta_dot: np.ndarray) -> np.ndarray:
+        """q̇_i = H̄(q_i) ζ̇_i for the scene's quasi-velocities (SPEC §1)."""
+        q, zeta_dot = np.atleast_2d(q), np.atleast_2d(zeta_dot)
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        qdot = np.zeros_like(q)
+        if self.quasi_velocities == "unicycle":
+            qdot[:, 0], qdot[:, 1], qdot[:, 2] = c * zeta_dot[:, 0], s * zeta_dot[:, 0], zeta_dot[:, 1]
+        else:
+            qdot[:, 0], qdot[:, 1], qdot[:, 2] = c / s * zeta_dot[:, 0], zeta_dot[:, 0], zeta_dot[:, 1]
+        qdot[:, 3:] = zeta_dot[:, 2:]
+        return qdot
+
+    def reset(self, q: np.ndarray, x_o: Sequence[float] | None = None,
+              xdot_o: Sequence[float] | None = None, zeta_dot: np.ndarray | None = None,
+              t: float = 0.0) -> None:
+        """Put the robots at q (m × 5), level on the ground, the object at x_o with velocity
+        ẋ_o; robot velocities from ζ̇ (m × 4), or, when None, those that keep every grasp,
+        wheel and support constraint (the least-squares solution of MuJoCo's constraint
+        Jacobian for the object's velocity: the closure ζ̇_i = L_i ẋ_o). Wheels roll."""
+        d, mdl = self.data, self.model
+        mujoco.mj_resetData(mdl, d)
+        q = np.asarray(q, dtype=float).reshape(self.m, 5)
+        pos = np.zeros((self.m, 9))
+        pos[:, 0:2], pos[:, 2] = q[:, 0:2], -RESET_PENETRATION
+        pos[:, 3], pos[:, 6] = np.cos(q[:, 2] / 2), np.sin(q[:, 2] / 2)
+        pos[:, 7:9] = q[:, 3:5]
+        d.qpos[self._qpos_index] = pos
+        self._heading = q[:, 2].copy()
+        if self.has_object:
+            d.qpos[self._object_q] = np.asarray(x_o, dtype=float)
+            d.qvel[self._object_v] = np.zeros(4) if xdot_o is None else np.asarray(xdot_o, dtype=float)
+        if zeta_dot is not None:
+            self._set_robot_velocities(q, self.qdot_from_zeta_dot(q, zeta_dot))
+        elif self.has_object and np.any(d.qvel[self._object_v] != 0):
+            self._closure_velocities()
+        self.t = float(t)
+        mujoco.mj_forward(mdl, d)
+        if self.has_object and not np.all(d.efc_type[:self._grasp_rows] == mujoco.mjtConstraint.mjCNSTR_EQUALITY):
+            raise RuntimeError("the grasp rows are not the first constraint rows")
+
+    def _set_robot_velocities(self, q: np.ndarray, qdot: np.ndarray) -> None:
+        vel = np.zeros((self.m, 8))
+        vel[:, 0:2], vel[:, 5], vel[:, 6:8] = qdot[:, 0:2], qdot[:, 2], qdot[:, 3:5]
+        self.data.qvel[self._qvel_index] = vel
+        forward = np.cos(q[:, 2]) * qdot[:, 0] + np.sin(q[:, 2]) * qdot[:, 1]
+        spin = (forward[:, None] + np.outer(self.half_axle * qdot[:, 2], [-1.0, 1.0])) / self.wheel_radius[:, None]
+        self.data.qvel[self._wheel_v] = spin
+
+    def _closure_velocities(self) -> None:
+        mdl, d = self.model, self.data
+        mujoco.mj_forward(mdl, d)
+        J = np.asarray(d.efc_J).reshape(d.nefc, mdl.nv)
+        robot = np.setdiff1d(np.arange(mdl.nv), self._object_v)
+        v_robot, *_ = np.linalg.lstsq(J[:, robot], -J[:, self._object_v] @ d.qvel[self._object_v],
+                                      rcond=None)
+        d.qvel[robot] = v_robot
+
+    # ---- stepping ------------------------------------------------------------------
+    def step(self, tau: np.ndarray) -> None:
+        """Hold τ (m × 4: τ_l, τ_r, τ_1, τ_2) over one control period, disturbances applied at
+        each substep's start."""
+        d, mdl = self.data, self.model
+        d.ctrl[:] = np.ravel(tau)
+        if self.disturbances is None:
+            mujoco.mj_step(mdl, d, self.substeps)
+        else:
+            for k in range(self.substeps):
+                self._apply_disturbances(self.t + k * self.timestep)
+                mujoco.mj_step(mdl, d)
+        self.t += self.control_period
+
+    @property
+    def unstable(self) -> str | None:
+        """MuJoCo's own diagnosis when it found non-finite or huge accelerations, positions
+        or velocities since the reset (it then resets the data and carries on), else None."""
+        for kind in ("mjWARN_BADQACC", "mjWARN_BADQVEL", "mjWARN_BADQPOS"):
+            info = self.data.warning[int(getattr(mujoco.mjtWarning, kind))]
+            if info.number:
+                return f"MuJoCo found a bad {kind[-4:].lower()} (dof {info.lastinfo}): the simulation is unstable"
+        return None
+
+    def _apply_disturbances(self, t: float) -> None:
+        (force,) = self._disturbance_forces.views(t, self.data.qpos)
+        self.data.qfrc_applied[self._force_index] = force.reshape(self.m, 7)
+
+    def _disturbance_function(self) -> ca.Function:
+        """(t, qpos) → −d_i(t) on the dofs [v_x, v_y, ω_x, ω_y, ω_z, θ̇1, θ̇2] of each robot:
+        the moment −d_θ about the world vertical is −d_θ R[2, :] in body axes."""
+        dist = self.disturbances
+        t, qpos = ca.SX.sym("t"), ca.SX.sym("qpos", self.model.nq)
+        out = []
+        for i in range(self.m):
+            d_i = ca.DM(dist.bias[i]) + ca.DM(dist.amplitude[i]) * ca.sin(float(dist.frequency[i]) * t
+                                                                   + float(dist.phase[i]))
+            w, x, y, z = (qpos[int(j)] for j in self._qpos_index[i, 3:7])
+            row = [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]
+            out += [-d_i[0], -d_i[1], *(-d_i[2] * r for r in row), -d_i[3], -d_i[4]]
+        return ca.Function("disturbance_forces", [t, qpos], [ca.vertcat(*out)], {"cse": True})
+
+    # ---- read-out -------------------------------------------------------------------
+    def _sensor_function(self) -> ca.Function:
+        """(qpos, qvel, grasp-row forces, site positions, previous headings) → every reading
+        as one flat vector (see :meth:`read`): one compiled evaluation instead of dozens of
+        small numpy operations."""
+        mdl, m = self.model, self.m
+        qpos, qvel = ca.SX.sym("qpos", mdl.nq), ca.SX.sym("qvel", mdl.nv)
+        rows, sites = ca.SX.sym("rows", 4 * m), ca.SX.sym("sites", 3 * mdl.nsite)
+        previous = ca.SX.sym("heading", m)
+        q, qdot, zeta_dot, slip, tilt, wrench = [], [], [], [], [], []
+        for i in range(m):
+            pos = [qpos[int(j)] for j in self._qpos_index[i]]
+            vel = [qvel[int(j)] for j in self._qvel_index[i]]
+            w, x, y, z = pos[3:7]
+            raw = ca.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            heading = previous[i] + ca.atan2(ca.sin(raw - previous[i]), ca.cos(raw - previous[i]))
+            yaw_rate = (2 * (x * z - w * y) * vel[3] + 2 * (y * z + w * x) * vel[4]
+                        + (1 - 2 * (x * x + y * y)) * vel[5])
+            c, s = ca.cos(heading), ca.sin(heading)
+            q += [pos[0], pos[1], heading, pos[7], pos[8]]
+            qdot += [vel[0], vel[1], yaw_rate, vel[6], vel[7]]
+            first = vel[1] if self.quasi_velocities == "paper" else c * vel[0] + s * vel[1]
+            zeta_dot += [first, yaw_rate, vel[6], vel[7]]
+            slip.append(-s * vel[0] + c * vel[1])
+            # cos(tilt) = R[2, 2]; asin of the horizontal part keeps small angles accurate
+            tilt.append(ca.asin(ca.fmin(1, 2 * ca.sqrt(x * x + y * y) * ca.sqrt(w * w + z * z))))
+            if self.has_object:
+                def site(index):
+                    return ca.vertcat(*(sites[3 * int(index) + k] for k in range(3)))
+                A, B, tip = site(self._yaw_gripper[i]), site(self._yaw_object[i]), site(self._tip[i])
+                n = A - B
+                pull = rows[4 * i + 3] * n / ca.norm_2(n)
+                lever = A - tip
+                wrench += [rows[4 * i + k] + pull[k] for k in range(3)]
+                wrench.append(lever[0] * pull[1] - lever[1] * pull[0])
+        if self.has_object:
+            x_o = [qpos[int(j)] for j in self._object_q]
+            xdot_o = [qvel[int(j)] for j in self._object_v]
+        else:
+            x_o = xdot_o = [0.0] * 4
+            wrench = [0.0] * (4 * m)
+        out = [*x_o, *xdot_o, *q, *qdot, *zeta_dot, *wrench, *slip, *tilt]
+        if self.internal_force_map is not None:
+            phi = x_o[3]
+            c, s = ca.cos(phi), ca.sin(phi)
+            local = []
+            for i in range(m):
+                fx, fy, fz, tz = wrench[4 * i:4 * i + 4]
+                local += [c * fx + s * fy, -s * fx + c * fy, fz, tz]
+            out += ca.vertsplit(ca.mtimes(ca.DM(self.internal_force_map), ca.vertcat(*local)))
+        return ca.Function("sensors", [qpos, qvel, rows, sites, previous], [ca.vertcat(*out)],
+                           {"cse": True})
+
+    def read(self) -> Measurement:
+        """Object and robot states now, grasp wrenches of the last substep, lateral slip (and
+        λ_I when the plant has an internal-force map). The arrays are views of the sensor
+        buffer, valid until the next read."""
+        d = self.data
+        rows = d.efc_force[:self._grasp_rows] if self.has_object else self._no_rows
+        (y,) = self._sensors.views(d.qpos, d.qvel, rows, d.site_xpos.ravel(), self._heading)
+        self._heading[:] = y[self._slices["q"]].reshape(self.m, 5)[:, 2]
+        views = {name: y[sl].reshape(shape) for name, (sl, shape) in self._layout.items()}
+        return Measurement(t=self.t, **views)
+
+    def grasp_wrenches(self) -> np.ndarray:
+        """F_e (m × 4): [f_x, f_y, f_z, τ_β] the object exerts on each gripper (world axes)."""
+        return self.read().F_e.copy()
+
+
+def internal_force_reading(F_e: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """λ_I = −(WᵀW)⁻¹ Wᵀ F_e (SPEC §2): what wrist force/torque sensors give."""
+    return -np.linalg.solve(W.T @ W, W.T @ np.ravel(F_e))
+
