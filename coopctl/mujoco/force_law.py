@@ -12,7 +12,7 @@ turned: it diverges within milliseconds.
 The law here keeps the structure (feed-forward plus feedback) but lets each part do what it
 can on a compliant plant:
 
-    U_b = λ_Id + F − K_P ē_I − K_I z,     ż = ē_I,     T_f dē_I/dt + ē_I = e_I = λ_I − λ_Id
+    U_b = λ_Id + F − K_P e_I − K_I z,     ż = e_I = λ_I − λ_Id
 
 - F, the feed-forward of the κ setting — ``model``: F = −Ẑ(U_a − Ĉ*ẋ_o − Ĝ* − D̂), the nominal
   model's prediction of the internal force the motion causes, which carries most of the
@@ -44,34 +44,47 @@ FORCE_LAWS = ("paper", "integral")
 
 @dataclass(frozen=True)
 class IntegralForceSettings:
-    """``K_fi`` [1/s], ``K_fii`` [1/s²] and ``K_fp`` [–] (scalars × I, or n_λ × n_λ),
-    ``force_filter`` T_f [s]."""
+    """``K_fi`` [1/s] and ``K_fp`` [–]: scalars (× I) or n_λ × n_λ matrices."""
 
     K_fi: float | np.ndarray = 40.0
-    K_fii: float | np.ndarray = 0.0
     K_fp: float | np.ndarray = 0.0
-    force_filter: float = 0.0
+
+
+def _gain(value: float | np.ndarray, n: int) -> np.ndarray:
+    value = np.asarray(value, dtype=float)
+    return value * np.eye(n) if value.ndim == 0 else value
 
 
 class IntegralForceLaw:
-    """The discrete-time law at the control period dt: backward-Euler filter and integrator,
-    so that the correction at a step already uses that step's measurement."""
+    """The law at the control period dt with the measured λ_I: z advanced by backward Euler,
+    so that each step's correction already contains that step's measurement."""
 
     def __init__(self, settings: IntegralForceSettings, n_lambda: int, dt: float):
-        self.settings = settings
-        def matrix(value):
-            value = np.asarray(value, dtype=float)
-            return value * np.eye(n_lambda) if value.ndim == 0 else value
-        self.K_I, self.K_II, self.K_P = (matrix(v) for v in (settings.K_fi, settings.K_fii, settings.K_fp))
+        self.K_I, self.K_P = _gain(settings.K_fi, n_lambda), _gain(settings.K_fp, n_lambda)
         self.dt = dt
-        self.blend = dt / (settings.force_filter + dt)
-        self.filtered = np.zeros(n_lambda)
         self.integral = np.zeros(n_lambda)
-        self.double_integral = np.zeros(n_lambda)
 
     def correction(self, e_I: np.ndarray) -> np.ndarray:
-        """−K_P ē_I − K_I z₁ − K_II z₂ after this step's measured error e_I = λ_I − λ_Id."""
-        self.filtered += self.blend * (e_I - self.filtered)
-        self.integral += self.dt * self.filtered
-        self.double_integral += self.dt * self.integral
-        return -(self.K_P @ self.filtered + self.K_I @ self.integral + self.K_II @ self.double_integral)
+        """−K_P e_I − K_I z for this step's measured error e_I = λ_I − λ_Id."""
+        self.integral += self.dt * e_I
+        return -(self.K_P @ e_I + self.K_I @ self.integral)
+
+
+def on_model_plant(lambda_0_plus_F: np.ndarray, dt: float, settings: IntegralForceSettings) -> np.ndarray:
+    """e_I(t) of the law on the rigid model plant, where λ_I = λ_I⁰ + U_b holds at once, from
+    the samples of λ_I⁰ + F along a run (the motion does not depend on U_b): the exact loop
+    e_I = (I + K_P)⁻¹(λ_I⁰ + F − K_I z), ż = e_I, z integrated by the trapezoidal rule."""
+    n = lambda_0_plus_F.shape[1]
+    K_I, K_P = _gain(settings.K_fi, n), _gain(settings.K_fp, n)
+    A = np.linalg.inv(np.eye(n) + K_P)
+    # z_{k+1} = z_k + dt/2 (e_k + e_{k+1}), e = A (v − K_I z): solve for z_{k+1}
+    step = np.linalg.inv(np.eye(n) + dt / 2 * A @ K_I)
+    z = np.zeros(n)
+    out = np.empty_like(lambda_0_plus_F)
+    e = A @ lambda_0_plus_F[0]
+    out[0] = e
+    for k in range(1, len(lambda_0_plus_F)):
+        z = step @ (z + dt / 2 * (e + A @ lambda_0_plus_F[k]))
+        e = A @ (lambda_0_plus_F[k] - K_I @ z)
+        out[k] = e
+    return out

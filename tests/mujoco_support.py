@@ -1,0 +1,42 @@
+"""Helpers of the MuJoCo tests: MuJoCo's own rigid constraint solution at a state."""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from coopctl.mujoco.plant import MujocoPlant
+
+
+def constraint_rows_times_velocity(plant: MujocoPlant) -> np.ndarray:
+    mujoco.mj_forward(plant.model, plant.data)
+    d = plant.data
+    return np.asarray(d.efc_J).reshape(d.nefc, plant.model.nv) @ d.qvel
+
+
+def rigid_solution(plant: MujocoPlant, h: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """(q̈, constraint forces) of MuJoCo's mass matrix, bias forces, applied forces and
+    constraint Jacobian at the plant's state with every constraint row rigid (contacts
+    bilateral, no slip): [M Jᵀ; J 0] [a; −f] = [τ + f_applied − c; −J̇ v], J̇ v by central
+    differences of J v along the motion. Redundant rows (four supports and two wheels for
+    three tilt dofs) make the system singular; the least-squares solution is exact in a and
+    in the forces of non-redundant rows."""
+    mdl, d = plant.model, plant.data
+    qpos, qvel = d.qpos.copy(), d.qvel.copy()
+    rates = []
+    for sign in (1.0, -1.0):
+        d.qpos[:] = qpos
+        mujoco.mj_integratePos(mdl, d.qpos, qvel, sign * h)
+        rates.append(constraint_rows_times_velocity(plant))
+    d.qpos[:] = qpos
+    mujoco.mj_forward(mdl, d)
+    J = np.asarray(d.efc_J).reshape(d.nefc, mdl.nv).copy()
+    if rates[0].shape != (d.nefc,) or rates[1].shape != (d.nefc,):
+        raise AssertionError("the constraint rows changed along the finite difference")
+    J_dot_v = (rates[0] - rates[1]) / (2 * h)
+    M = np.zeros((mdl.nv, mdl.nv))
+    mujoco.mj_fullM(mdl, d, M)
+    rhs_dyn = d.qfrc_actuator + d.qfrc_applied + d.qfrc_passive - d.qfrc_bias
+    n = mdl.nv
+    K = np.block([[M, J.T], [J, np.zeros((d.nefc, d.nefc))]])
+    solution, *_ = np.linalg.lstsq(K, np.concatenate([rhs_dyn, -J_dot_v]), rcond=None)
+    return solution[:n], -solution[n:]
