@@ -25,6 +25,7 @@ run: generate
 
 bench: generate
 	$(PY) tests/bench.py
+	$(PY) tests/bench_mujoco.py
 
 clean:
 	rm -rf results build .pytest_cache

@@ -37,11 +37,14 @@ def test_model_force_feed_reproduces_the_model_plant(short_paper):
     assert np.abs(mj.records["lateral_slip"]).max() < 5e-3          # m/s: rolls without slipping
 
 
-def test_paper_force_law_diverges_on_measured_forces(short_paper):
-    """K_f = 5000 around the measured λ_I of a compliant chain: unstable within milliseconds."""
+def test_paper_force_law_diverges_on_measured_forces(short_paper, tmp_path, monkeypatch):
+    """K_f = 5000 around the measured λ_I of a compliant chain: unstable within milliseconds,
+    reported as such (and MuJoCo's warning kept, not logged into the working directory)."""
+    monkeypatch.chdir(tmp_path)
     run = run_mujoco(short_paper.with_changes(duration=0.05), force="measured", force_law="paper")
-    assert not run.completed
+    assert not run.completed and "unstable" in run.message
     assert run.t[-1] < 0.02
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_integral_law_on_mujoco_is_the_law_on_the_model_plant(short_paper):

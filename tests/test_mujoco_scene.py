@@ -8,7 +8,7 @@ from conftest import random_inertials, random_q
 from coopctl.inertial import parse_inertial
 from coopctl.mujoco.closed_loop import sensor_map
 from coopctl.mujoco.from_scenario import robot_inertials, scenario_plant, scenario_scene
-from coopctl.mujoco.mjcf import RobotSpec, SceneOptions, scene_mjcf
+from coopctl.mujoco.mjcf import RobotSpec, scene_mjcf
 from coopctl.mujoco.plant import Disturbances, MujocoPlant, internal_force_reading
 from coopctl.scenario import load_scenario
 from mujoco_support import rigid_solution
@@ -93,7 +93,7 @@ def test_single_robot_response_to_torques_is_the_models(paper):
         tau = rng.normal(scale=5.0, size=4)
         plant.reset(q, zeta_dot=zeta_dot[None])
         plant.data.ctrl[:] = tau
-        plant._apply_disturbances(0.0)
+        plant.apply_disturbances(0.0)
         qacc, _ = rigid_solution(plant)
         model = np.linalg.solve(paper.M1(q, p), paper.B1(q) @ tau - paper.C1(q, zeta_dot, p) @ zeta_dot
                                 - paper.G1(q, p) - paper.H_bar(q).T @ d)

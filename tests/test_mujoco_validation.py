@@ -1,6 +1,5 @@
 """The grasped scene against the coupled model: the model run's torques applied open loop,
 and MuJoCo's rigid constraint solution at the model run's states."""
-import mujoco
 import numpy as np
 import pytest
 
@@ -56,7 +55,7 @@ def test_rigid_constraint_solution_is_the_models():
     res = simulate(sc)
     plant = scenario_plant(sc, None, sensor_map(sc))
     assert plant.scene.changes == ()
-    mdl, d = plant.model, plant.data
+    d = plant.data
     for k in (0, 37, 150, 299):
         q = res.states["q"][k].T
         # the reset presses the platforms into the ground by RESET_PENETRATION (contacts at
@@ -64,7 +63,7 @@ def test_rigid_constraint_solution_is_the_models():
         x_o = res.states["x_o"][k] - [0, 0, RESET_PENETRATION, 0]
         plant.reset(q, x_o, res.states["xdot_o"][k], res.outputs["zeta_dot"][k].T)
         d.ctrl[:] = res.outputs["tau"][k].T.ravel()
-        plant._apply_disturbances(res.t[k])
+        plant.apply_disturbances(res.t[k])
         plant.set_object_inertials(*sc.object_true.at(res.t[k]))
         qacc, forces = rigid_solution(plant)
         xddot_o = qacc[plant._object_v]

@@ -1,9 +1,11 @@
 """The controller's step API closing the loop on the MuJoCo plant at the scenario's dt.
 
-Per control step k (t_k = k dt): read the plant (object and robot states, grasp wrenches),
-form the internal force fed to the controller, call :class:`coopctl.controller.Controller`,
-record, hold τ over the period (MuJoCo substeps), integrate ϑ̂ (explicit Euler, as a digital
-controller does). The internal force fed to the controller is
+A prototype of the MuJoCo rollout on today's step API. Per control step k (t_k = k dt): read
+the plant (object and robot states, grasp wrenches), form the internal force fed to the
+controller, call :class:`coopctl.controller.Controller`, record, hold τ over the period
+(MuJoCo substeps), integrate ϑ̂ (explicit Euler, as a digital controller does). A run stops
+when MuJoCo reports an unstable simulation or ‖e_o‖ exceeds MAX_TRACKING_ERROR; the records
+up to there are kept. The internal force fed to the controller is
 
 - ``force="model"``: the rigid model's prediction at the measured state, the force loop closed
   exactly as on the model plant: λ_I = λ_Id + (I + K_f)⁻¹ (λ_I⁰ + F) with
@@ -12,8 +14,8 @@ controller does). The internal force fed to the controller is
   constraint forces, with the paper's law (``force_law="paper"``) or the integral law of
   :mod:`coopctl.mujoco.force_law` (``force_law="integral"``, which needs κ ``model``: the
   controller then runs with that feed-forward, and the law's correction enters through the
-  measured-force input of the step API, λ_in = λ_Id + K_f⁻¹(K_P ē_I + K_I z), which makes the
-  controller's U_b = λ_Id + F − K_P ē_I − K_I z exactly).
+  measured-force input of the step API, λ_in = λ_Id + K_f⁻¹(K_P e_I + K_I z), which makes the
+  controller's U_b = λ_Id + F − K_P e_I − K_I z exactly).
 """
 from __future__ import annotations
 
@@ -25,9 +27,9 @@ import casadi as ca
 import numpy as np
 
 from coopctl.controller import Controller
-from coopctl.coupled import CoupledDynamics, CoupledKinematics
+from coopctl.coupled import CoupledDynamics, CoupledKinematics, spec_lever_arms
 from coopctl.kernels import Kernel
-from coopctl.mujoco.force_law import IntegralForceLaw, IntegralForceSettings
+from coopctl.mujoco.force_law import FORCE_LAWS, IntegralForceLaw, IntegralForceSettings
 from coopctl.mujoco.from_scenario import scenario_plant
 from coopctl.mujoco.mjcf import SceneOptions
 from coopctl.mujoco.plant import MujocoPlant
@@ -56,7 +58,6 @@ def model_internal_force(scenario) -> Kernel:
 def sensor_map(scenario) -> np.ndarray:
     """S0 = −(W₀ᵀW₀)⁻¹W₀ᵀ at φ = 0; W turns with the object (W(φ) = R̄(φ) W₀, R̄ the yaw rotation
     of each gripper's (f_x, f_y)), so λ_I = S0 R̄(φ)ᵀ F_e."""
-    from coopctl.coupled import spec_lever_arms
     rob = scenario.robot
     grasps = [np.asarray(r.grasp, float) for r in scenario.robots]
     lever = spec_lever_arms(grasps)
@@ -86,6 +87,8 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
     """The scenario's closed loop on MuJoCo (see the module docstring)."""
     if force not in FORCE_SOURCES:
         raise ValueError(f"force must be one of {FORCE_SOURCES}")
+    if force_law not in FORCE_LAWS:
+        raise ValueError(f"force_law must be one of {FORCE_LAWS}")
     if force_law == "integral":
         scenario = scenario.with_changes(kappa="model")
     S0 = sensor_map(scenario)
@@ -104,15 +107,16 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
         predict = model_internal_force(scenario)
         p_true = np.column_stack([r.true_parameters for r in scenario.robots]).ravel(order="F")
     theta = controller.theta_hat0.copy()
+    n_lambda = len(lam_d)
+    sensors = np.full((n + 1, plant.sensor_vector.size), np.nan)
     rec = {name: np.full((n + 1, *shape), np.nan) for name, shape in {
-        "x_o": (4,), "xdot_o": (4,), "x_od": (4,), "q": (m, 5), "zeta_dot": (m, 4),
-        "lambda_I": (len(lam_d),), "lambda_I_measured": (len(lam_d),), "tau": (m, 4),
-        "theta_hat": (len(theta),), "e_o": (4,), "F_e": (m, 4), "lateral_slip": (m,), "tilt": (m,),
-        "U_b": (len(lam_d),), "force_correction": (len(lam_d),), "object_true": (2,)}.items()}
+        "tau": (m, 4), "theta_hat": (len(theta),), "e_o": (4,), "U_b": (n_lambda,),
+        "lambda_I_fed": (n_lambda,)}.items()}
     t_all = np.arange(n + 1) * dt
     schedule = scenario.object_true.at(t_all)
     timing = {"plant_step": 0.0, "read": 0.0, "controller": 0.0, "force": 0.0}
     message, completed, k = "completed", True, 0
+    limit = MAX_TRACKING_ERROR ** 2
     clock = time.perf_counter
     start = clock()
     last_object = None
@@ -123,7 +127,7 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
             last_object = schedule[k]
         c0 = clock()
         meas = plant.read()
-        lam_meas = meas.lambda_I
+        sensors[k] = plant.sensor_vector
         c1 = clock()
         if force == "model":
             first = controller.step(t, meas.x_o, meas.xdot_o, meas.q, theta, lam_d)
@@ -135,37 +139,28 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
                            schedule[k], d_now)
             lam_in = lam_d + np.linalg.solve(I_plus_K_f, lam0 + feedforward)
         elif law is not None:
-            correction = law.correction(lam_meas - lam_d)
-            rec["force_correction"][k] = correction
-            lam_in = lam_d - K_f_inv @ correction
+            lam_in = lam_d - K_f_inv @ law.correction(meas.lambda_I - lam_d)
         else:
-            lam_in = lam_meas
+            lam_in = meas.lambda_I
         c2 = clock()
         out = controller.step(t, meas.x_o, meas.xdot_o, meas.q, theta, lam_in)
         c3 = clock()
-        for name, value in (("x_o", meas.x_o), ("xdot_o", meas.xdot_o), ("q", meas.q),
-                            ("zeta_dot", meas.zeta_dot), ("lambda_I_measured", lam_meas),
-                            ("tau", out.tau), ("theta_hat", theta), ("e_o", out.e_o),
-                            ("F_e", meas.F_e), ("lateral_slip", meas.lateral_slip), ("tilt", meas.tilt),
-                            ("U_b", out.U_b), ("object_true", schedule[k])):
-            rec[name][k] = value
-        rec["x_od"][k] = meas.x_o - out.e_o
-        rec["lambda_I"][k] = lam_meas if force == "measured" else lam_in
-        e_norm = float(np.linalg.norm(out.e_o))
-        if not np.isfinite(e_norm) or e_norm > MAX_TRACKING_ERROR or not np.all(np.isfinite(out.tau)):
+        rec["tau"][k], rec["theta_hat"][k], rec["e_o"][k] = out.tau, theta, out.e_o
+        rec["U_b"][k], rec["lambda_I_fed"][k] = out.U_b, lam_in
+        size = float(out.e_o @ out.e_o)
+        if not size <= limit:                      # also catches NaN
             completed = False
-            message = (f"stopped at t = {t:.4f} s: the tracking error ‖e_o‖ = {e_norm:.3g} "
+            message = (f"stopped at t = {t:.4f} s: the tracking error ‖e_o‖ = {np.sqrt(size):.3g} "
                        f"left {MAX_TRACKING_ERROR:g} (diverged)")
             break
         if k == n:
             break
         c4 = clock()
-        plant.step(out.tau)
-        theta = theta + dt * out.theta_hat_dot
-        c5 = clock()
-        if plant.unstable:
+        if not plant.step(out.tau):
             completed, message = False, f"stopped at t = {t + dt:.4f} s: {plant.unstable}"
             break
+        theta = theta + dt * out.theta_hat_dot
+        c5 = clock()
         timing["read"] += c1 - c0
         timing["force"] += c2 - c1
         timing["controller"] += c3 - c2
@@ -174,7 +169,14 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
             progress(t, scenario.duration)
     wall = clock() - start
     steps = max(k, 1)
-    return MujocoRun(t=t_all[:k + 1], records={name: v[:k + 1] for name, v in rec.items()},
+    records = {name: v[:k + 1] for name, v in rec.items()}
+    for name, (sl, shape) in plant.sensor_layout.items():
+        records[name] = sensors[:k + 1, sl].reshape(k + 1, *shape)
+    records["lambda_I_measured"] = records.pop("lambda_I")
+    records["lambda_I"] = records["lambda_I_measured"] if force == "measured" else records["lambda_I_fed"]
+    records["x_od"] = records["x_o"] - records["e_o"]
+    records["object_true"] = schedule[:k + 1]
+    return MujocoRun(t=t_all[:k + 1], records=records,
                      completed=completed, message=message, wall_time_s=wall,
                      changes=plant.scene.changes,
                      timing={name: value / steps for name, value in timing.items()})

@@ -1,37 +1,48 @@
 """An internal-force law that works with *measured* internal forces (``force_law = "integral"``).
 
 Why the paper's law cannot: (17) ``U_b = λ_Id − K_f e_I + F`` with K_f = 5000 relies on the
-rigid model's force loop ``λ_I = λ_I⁰ + U_b``, which holds *at once*: there the loop is an
-algebraic equation with the solution ``e_I = (I + K_f)⁻¹ (λ_I⁰ + F)``. A real chain of robots
-and object is compliant: a commanded internal force appears in the measurement only after the
-contacts and grasps have deformed, over milliseconds (and partly, with cross-coupling, within
-one sample). Closing a static gain of 5000 around such a lag — and around the one-sample delay
-of any digital loop — has a loop gain of thousands at frequencies where the phase has long
-turned: it diverges within milliseconds.
+rigid model's force loop ``λ_I = λ_I⁰ + U_b``, which holds *at once*; there the loop is an
+algebraic equation with the solution ``e_I = (I + K_f)⁻¹ (λ_I⁰ + F)``. In a chain with any
+compliance a commanded internal force appears in the measurement only as the chain deforms.
+On the MuJoCo plant (contacts and grasps with a 1 ms time constant) a step of U_b appears in
+the shear and bending within 1–2 ms, but in the compression and the vertical shear only
+after ≈ 10 ms, overshooting by 35–45 % at 12–20 ms (a mode near 170 rad/s, damping ≈ 0.3).
+Compression is produced by yawing the platforms: the gripper force is radial to the arm and
+reaches the platform at the mount point, d ahead of the axle, so the chain's compliance works
+against an equivalent mass I_z/d² ≈ 31/0.09 ≈ 340 kg. A static gain of 5000 around such a
+response (and the sample delay of a digital loop) diverges within milliseconds.
 
-The law here keeps the structure (feed-forward plus feedback) but lets each part do what it
-can on a compliant plant:
+The law keeps the structure (feed-forward plus feedback) and gives each part what it can do:
 
-    U_b = λ_Id + F − K_P e_I − K_I z,     ż = e_I = λ_I − λ_Id
+    U_b = λ_Id + F − K_P e_I − K_I z,     ż = e_I = λ_I − λ_Id    (z(0) = 0)
 
-- F, the feed-forward of the κ setting — ``model``: F = −Ẑ(U_a − Ĉ*ẋ_o − Ĝ* − D̂), the nominal
-  model's prediction of the internal force the motion causes, which carries most of the
-  squeeze dynamics without any loop;
-- the integral of the (filtered) measured error removes what the nominal model gets wrong
-  (wrong masses, the unknown disturbances): slow, so that at its crossover (≈ K_I rad/s) the
-  plant's force response is still its static gain, which is 1 (at rest the chain carries
-  exactly λ_I⁰ + U_b), and the compliance lag and the sample delay cost little phase;
-- an optional proportional part K_P (dimensionless, < 1 keeps the high-frequency loop gain
-  below one) and a first-order measurement filter T_f (0: none).
+- F, the κ setting's feed-forward, ``model``: F = −Ẑ(U_a − Ĉ*ẋ_o − Ĝ* − D̂), the nominal
+  model's prediction of the internal force the motion causes;
+- integral action on the measured error removes what the nominal model gets wrong, slowly
+  enough that at its crossover (≈ K_I rad/s) the chain's force response is still its static
+  gain, 1 (at rest the chain carries exactly λ_I⁰ + U_b). At the slowest channel's mode the
+  loop gain is K_I/(2ζω_n): K_I = 40 s⁻¹ makes it ≈ 0.4 (on MuJoCo the loop is stable up to
+  K_I ≈ 100 and diverges at 150, as that estimate puts the limit);
+- an optional proportional part K_P (dimensionless; keep it below 1: the high-frequency loop
+  gain).
 
-State: z (n_λ) and, when T_f > 0, ē_I (n_λ); both start at 0. Parameters (scenario keys of
-``[controller]``): ``force_law = "integral"``, ``K_fi`` (K_I, 1/s), ``K_fp`` (K_P), ``force_filter``
-(T_f, s); K_f is not used by this law.
+Scenario keys (``[controller]``): ``force_law = "paper" | "integral"``; ``K_fi`` (K_I, 1/s,
+default 40) and ``K_fp`` (K_P, default 0), each a number (× I), a list (diagonal) or an
+n_λ × n_λ matrix; ``kappa = "model"`` supplies F (K_f is not used by this law).
 
-On the rigid model plant, λ_I = λ_I⁰ + U_b holds exactly, so the closed loop gains the states
-z (and ē_I) with
-    T_f > 0:  ż = ē_I,  dē_I/dt = (λ_I⁰ + F − K_P ē_I − K_I z − ē_I) / T_f   (no algebraic loop)
-    T_f = 0:  ē_I = e_I = (I + K_P)⁻¹ (λ_I⁰ + F − K_I z),  ż = e_I.
+On the rigid model plant (λ_I = λ_I⁰ + U_b at once) the closed loop gains the state z:
+e_I = (I + K_P)⁻¹(λ_I⁰ + F − K_I z), ż = e_I; with K_P = 0 there is no algebraic loop at all.
+The motion does not depend on U_b on that plant, so :func:`on_model_plant` obtains e_I(t)
+from a run's λ_I⁰ + F.
+
+What it leaves: e_I ≈ (d/dt)(λ_I⁰ + F)/K_I, the rate at which the nominal feed-forward's
+error changes, divided by the loop's bandwidth. With the paper's nominal model (platform and
+wheel yaw inertia 16 kg m² instead of 31) that error reaches ≈ 90 N in compression while the
+platforms turn, with slopes of ≈ 280 N/s, so max ‖e_I‖ after 1 s is ≈ 7 N at K_I = 40 (≈ 2.8 N
+at the stability limit's K_I = 100) — the same
+on the rigid model plant as on MuJoCo: the plant's compliance costs nothing at this bandwidth,
+and the remaining error is the nominal model's. Reaching 1 N needs a better internal-force
+feed-forward (the robots' own inertias) or a force loop above the compression mode.
 """
 from __future__ import annotations
 

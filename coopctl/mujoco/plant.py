@@ -12,6 +12,8 @@ frame origin's, the axle midpoint), on its rotational dofs, whose velocity is th
 velocity in the body frame, the moment −d_θ about the *world* vertical, i.e. −d_θ R[2, :]
 with R the platform's rotation (θ̇ = R[2, :] ω_body), and −d_θ1, −d_θ2 on the hinges.
 
+Disturbances are held over each control period at their value at its midpoint.
+
 Grasp wrenches F_e,i = [f_x, f_y, f_z, τ_β] (SPEC §2: the force the object exerts on the
 gripper, at the tip, and the moment about the vertical) come from the grasp rows' constraint
 forces of the last MuJoCo step: the ``connect`` force f_c on the tip and the yaw tendon's
@@ -21,6 +23,7 @@ sensor's reading half a substep old), computed together with the positions used,
 """
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -31,6 +34,14 @@ import numpy as np
 from coopctl.kernels import Kernel
 
 from coopctl.mujoco.mjcf import ACTUATORS, Scene, object_body_inertia
+
+WARNINGS: deque[str] = deque(maxlen=20)
+"""MuJoCo's latest warning messages. MuJoCo would print them and append them to a
+MUJOCO_LOG.TXT in the working directory; this package keeps them here instead (the plant
+reports an unstable simulation through :attr:`MujocoPlant.unstable`)."""
+
+if mujoco.get_mju_user_warning() is None:
+    mujoco.set_mju_user_warning(WARNINGS.append)
 
 RESET_PENETRATION = 1e-6
 """Depth [m] the wheels and supports are pressed into the ground at a reset: MuJoCo leaves a
@@ -148,6 +159,10 @@ class MujocoPlant:
             offset += size
         self._slices = {name: sl for name, (sl, _) in self._layout.items()}
         self.t = 0.0
+        self.sensor_vector = np.zeros(offset)
+        self.measurement = Measurement(t=0.0, **{name: self.sensor_vector[sl].reshape(shape)
+                                                 for name, (sl, shape) in self._layout.items()})
+        self._headings_in_vector = np.arange(self._slices["q"].start + 2, self._slices["q"].stop, 5)
 
     # ---- state ---------------------------------------------------------------------
     def set_object_inertials(self, mass: float, inertia: float) -> None:
@@ -192,6 +207,7 @@ class MujocoPlant:
         elif self.has_object and np.any(d.qvel[self._object_v] != 0):
             self._closure_velocities()
         self.t = float(t)
+        d.time = self.t
         mujoco.mj_forward(mdl, d)
         if self.has_object and not np.all(d.efc_type[:self._grasp_rows] == mujoco.mjtConstraint.mjCNSTR_EQUALITY):
             raise RuntimeError("the grasp rows are not the first constraint rows")
@@ -214,18 +230,19 @@ class MujocoPlant:
         d.qvel[robot] = v_robot
 
     # ---- stepping ------------------------------------------------------------------
-    def step(self, tau: np.ndarray) -> None:
-        """Hold τ (m × 4: τ_l, τ_r, τ_1, τ_2) over one control period, disturbances applied at
-        each substep's start."""
-        d, mdl = self.data, self.model
+    def step(self, tau: np.ndarray) -> bool:
+        """Hold τ (m × 4: τ_l, τ_r, τ_1, τ_2) and the disturbances over one control period
+        (its substeps); the disturbances are evaluated at the period's midpoint, which is
+        second-order accurate for their impulse over the period. False when MuJoCo found the
+        simulation unstable (see :attr:`unstable`) and reset its data."""
+        d = self.data
         d.ctrl[:] = np.ravel(tau)
-        if self.disturbances is None:
-            mujoco.mj_step(mdl, d, self.substeps)
-        else:
-            for k in range(self.substeps):
-                self._apply_disturbances(self.t + k * self.timestep)
-                mujoco.mj_step(mdl, d)
+        if self._disturbance_forces is not None:
+            self.apply_disturbances(self.t + self.control_period / 2)
+        mujoco.mj_step(self.model, d, self.substeps)
         self.t += self.control_period
+        # MuJoCo's reset after a bad acceleration sets its clock back to zero
+        return abs(d.time - self.t) < 0.5 * self.timestep
 
     @property
     def unstable(self) -> str | None:
@@ -237,7 +254,8 @@ class MujocoPlant:
                 return f"MuJoCo found a bad {kind[-4:].lower()} (dof {info.lastinfo}): the simulation is unstable"
         return None
 
-    def _apply_disturbances(self, t: float) -> None:
+    def apply_disturbances(self, t: float) -> None:
+        """Set −d_i(t) as MuJoCo's applied generalized forces (see the module docstring)."""
         (force,) = self._disturbance_forces.views(t, self.data.qpos)
         self.data.qfrc_applied[self._force_index] = force.reshape(self.m, 7)
 
@@ -309,19 +327,21 @@ class MujocoPlant:
                            {"cse": True})
 
     def read(self) -> Measurement:
-        """Object and robot states now, grasp wrenches of the last substep, lateral slip (and
-        λ_I when the plant has an internal-force map). The arrays are views of the sensor
-        buffer, valid until the next read."""
+        """Object and robot states now, grasp wrenches of the last substep, lateral slip,
+        tilt (and λ_I when the plant has an internal-force map): :attr:`measurement`, whose
+        arrays are views of :attr:`sensor_vector`, refreshed in place by every read."""
         d = self.data
         rows = d.efc_force[:self._grasp_rows] if self.has_object else self._no_rows
         (y,) = self._sensors.views(d.qpos, d.qvel, rows, d.site_xpos.ravel(), self._heading)
-        self._heading[:] = y[self._slices["q"]].reshape(self.m, 5)[:, 2]
-        views = {name: y[sl].reshape(shape) for name, (sl, shape) in self._layout.items()}
-        return Measurement(t=self.t, **views)
+        self.sensor_vector[:] = y
+        self._heading[:] = y[self._headings_in_vector]
+        self.measurement.t = self.t
+        return self.measurement
 
-    def grasp_wrenches(self) -> np.ndarray:
-        """F_e (m × 4): [f_x, f_y, f_z, τ_β] the object exerts on each gripper (world axes)."""
-        return self.read().F_e.copy()
+    @property
+    def sensor_layout(self) -> dict[str, tuple[slice, tuple[int, ...]]]:
+        """Where each reading sits in :attr:`sensor_vector`: name → (slice, shape)."""
+        return dict(self._layout)
 
 
 def internal_force_reading(F_e: np.ndarray, W: np.ndarray) -> np.ndarray:
