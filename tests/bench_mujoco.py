@@ -14,11 +14,29 @@ import numpy as np
 PROJECT = Path(__file__).resolve().parent.parent
 
 from bench import python_call_time as per_call, stats  # noqa: E402  (tests/ is on the path)
-from coopctl.controller import Controller  # noqa: E402
+from coopctl.controller import Controller, ControlOutput  # noqa: E402
 from coopctl.mujoco.closed_loop import run_mujoco, sensor_map  # noqa: E402
 from coopctl.mujoco.force_law import IntegralForceSettings  # noqa: E402
 from coopctl.mujoco.from_scenario import scenario_plant  # noqa: E402
 from coopctl.scenario import load_scenario  # noqa: E402
+
+
+class Replay:
+    """A stand-in for the controller that costs (almost) nothing: the outputs of a run, step
+    by step, so that the loop's own cost can be timed."""
+
+    def __init__(self, run, theta_hat0):
+        self.theta_hat0 = theta_hat0
+        r = run.records
+        self.outputs = [ControlOutput(tau=r["tau"][k], theta_hat_dot=np.zeros_like(theta_hat0),
+                                      U_a=None, U_b=r["U_b"][k], e_o=r["e_o"][k], r=None, kappa=0.0)
+                        for k in range(len(run.t))]
+        self.k = 0
+
+    def step(self, t, x_o, xdot_o, q, theta_hat, lambda_I):
+        out = self.outputs[self.k]
+        self.k += 1
+        return out
 
 
 def main() -> int:
@@ -51,11 +69,31 @@ def main() -> int:
             parts.append(run.timing)
         loops[label] = {"per_step_s": stats(walls),
                         "parts_s": {k: float(np.median([p[k] for p in parts])) for k in parts[0]}}
-    bare_s = bare["median"]
+    # the loop around a controller that costs nothing: the records of a run replayed; and the
+    # bare mj_step loop along the same run (its torques replayed open loop)
+    replay = run_mujoco(sc.with_changes(duration=2.0), force="measured", force_law="integral")
+    taus = replay.records["tau"][:-1].reshape(len(replay.t) - 1, -1).copy()
+
+    def bare_replay() -> None:
+        plant.reset(np.array([r.q0 for r in sc.robots]), sc.x_o0, sc.xdot_o0)
+        for tau_k in taus:
+            data.ctrl[:] = tau_k
+            mujoco.mj_step(model, data, substeps)
+    bare_along = per_call(bare_replay, 1, 3)
+    bare_along = {k: v / len(taus) if k != "n" else v for k, v in bare_along.items()}
+    walls = []
+    for _ in range(3):
+        run = run_mujoco(sc.with_changes(duration=2.0), force="measured", force_law="integral",
+                         controller=Replay(replay, controller.theta_hat0))
+        walls.append(run.wall_time_s / (len(run.t) - 1))
+    loops["measured_integral_replayed_controller"] = {"per_step_s": stats(walls), "parts_s": {
+        k: float(v) for k, v in run.timing.items()}}
+    bare_s = bare_along["median"]
     report = {
         "mujoco_version": mujoco.__version__, "timestep_s": model.opt.timestep,
         "substeps_per_control_step": substeps, "control_period_s": sc.dt,
-        "bare_mj_step_per_control_step_s": bare, "plant_step_s": step, "plant_read_s": read,
+        "bare_mj_step_per_control_step_s": bare, "bare_mj_step_along_the_run_s": bare_along,
+        "plant_step_s": step, "plant_read_s": read,
         "controller_step_s": ctrl_step, "closed_loop": loops,
     }
     for label, loop in loops.items():
@@ -70,7 +108,8 @@ def main() -> int:
     us = 1e6
     print(f"\n== MuJoCo plant ({mujoco.__version__}, timestep {model.opt.timestep * 1e3:g} ms, "
           f"{substeps} substeps per {sc.dt * 1e3:g} ms control step; median / min) ==")
-    print(f"  bare mj_step × {substeps} (one control step)  {bare['median'] * us:7.1f} / {bare['min'] * us:6.1f} µs")
+    print(f"  bare mj_step × {substeps} (one control step)  {bare['median'] * us:7.1f} / {bare['min'] * us:6.1f} µs; "
+          f"along the run's torques (the ratios' base) {bare_along['median'] * us:.1f} / {bare_along['min'] * us:.1f} µs")
     print(f"  plant.step (torques, disturbances)   {step['median'] * us:7.1f} / {step['min'] * us:6.1f} µs")
     print(f"  plant.read (all sensors, λ_I)        {read['median'] * us:7.1f} / {read['min'] * us:6.1f} µs")
     print(f"  Controller.step (today's)            {ctrl_step['median'] * us:7.1f} / {ctrl_step['min'] * us:6.1f} µs")

@@ -83,8 +83,11 @@ class MujocoRun:
 def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
                law_settings: IntegralForceSettings | None = None,
                options: SceneOptions | None = None,
-               progress: Callable[[float, float], None] | None = None) -> MujocoRun:
-    """The scenario's closed loop on MuJoCo (see the module docstring)."""
+               progress: Callable[[float, float], None] | None = None,
+               controller: Controller | None = None) -> MujocoRun:
+    """The scenario's closed loop on MuJoCo (see the module docstring). ``controller``: any
+    object with the step API of :class:`coopctl.controller.Controller` (``theta_hat0``,
+    ``step``); default the scenario's."""
     if force not in FORCE_SOURCES:
         raise ValueError(f"force must be one of {FORCE_SOURCES}")
     if force_law not in FORCE_LAWS:
@@ -93,7 +96,7 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
         scenario = scenario.with_changes(kappa="model")
     S0 = sensor_map(scenario)
     plant: MujocoPlant = scenario_plant(scenario, options, S0)
-    controller = Controller(scenario)
+    controller = controller if controller is not None else Controller(scenario)
     m, n = scenario.m, scenario.steps
     dt = scenario.dt
     lam_d = scenario.gains.lambda_Id
@@ -103,6 +106,8 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
     if force == "measured" and force_law == "integral":
         law = IntegralForceLaw(law_settings or IntegralForceSettings(), len(lam_d), dt)
         K_f_inv = np.linalg.inv(K_f)
+        if np.allclose(K_f, K_f[0, 0] * np.eye(len(lam_d))):
+            K_f_inv = 1.0 / K_f[0, 0]          # a scalar: one multiplication a step
     if force == "model":
         predict = model_internal_force(scenario)
         p_true = np.column_stack([r.true_parameters for r in scenario.robots]).ravel(order="F")
@@ -114,17 +119,17 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
         "lambda_I_fed": (n_lambda,)}.items()}
     t_all = np.arange(n + 1) * dt
     schedule = scenario.object_true.at(t_all)
+    switches = set(np.flatnonzero(np.any(np.diff(schedule, axis=0) != 0, axis=1)) + 1)
+    plant.set_object_inertials(*schedule[0])
     timing = {"plant_step": 0.0, "read": 0.0, "controller": 0.0, "force": 0.0}
     message, completed, k = "completed", True, 0
     limit = MAX_TRACKING_ERROR ** 2
     clock = time.perf_counter
     start = clock()
-    last_object = None
     for k in range(n + 1):
         t = t_all[k]
-        if last_object is None or np.any(schedule[k] != last_object):
+        if k in switches:
             plant.set_object_inertials(*schedule[k])
-            last_object = schedule[k]
         c0 = clock()
         meas = plant.read()
         sensors[k] = plant.sensor_vector
@@ -139,7 +144,7 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
                            schedule[k], d_now)
             lam_in = lam_d + np.linalg.solve(I_plus_K_f, lam0 + feedforward)
         elif law is not None:
-            lam_in = lam_d - K_f_inv @ law.correction(meas.lambda_I - lam_d)
+            lam_in = lam_d - np.dot(K_f_inv, law.correction(meas.lambda_I - lam_d))
         else:
             lam_in = meas.lambda_I
         c2 = clock()

@@ -74,11 +74,16 @@ class IntegralForceLaw:
         self.K_I, self.K_P = _gain(settings.K_fi, n_lambda), _gain(settings.K_fp, n_lambda)
         self.dt = dt
         self.integral = np.zeros(n_lambda)
+        # [K_P  K_I] acting on [e_I; z] in one product
+        self._gains = -np.hstack([self.K_P, self.K_I])
+        self._stacked = np.zeros(2 * n_lambda)
 
     def correction(self, e_I: np.ndarray) -> np.ndarray:
         """−K_P e_I − K_I z for this step's measured error e_I = λ_I − λ_Id."""
+        n = len(self.integral)
         self.integral += self.dt * e_I
-        return -(self.K_P @ e_I + self.K_I @ self.integral)
+        self._stacked[:n], self._stacked[n:] = e_I, self.integral
+        return self._gains @ self._stacked
 
 
 def on_model_plant(lambda_0_plus_F: np.ndarray, dt: float, settings: IntegralForceSettings) -> np.ndarray:
