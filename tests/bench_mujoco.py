@@ -16,6 +16,7 @@ PROJECT = Path(__file__).resolve().parent.parent
 from bench import python_call_time as per_call, stats  # noqa: E402  (tests/ is on the path)
 from coopctl.controller import Controller, ControlOutput  # noqa: E402
 from coopctl.mujoco.closed_loop import run_mujoco, sensor_map  # noqa: E402
+from coopctl.mujoco.force_estimator import EstimatorSettings, InternalForceParameterEstimator  # noqa: E402
 from coopctl.mujoco.force_law import IntegralForceSettings  # noqa: E402
 from coopctl.mujoco.from_scenario import scenario_plant  # noqa: E402
 from coopctl.scenario import load_scenario  # noqa: E402
@@ -58,10 +59,18 @@ def main() -> int:
     theta = controller.theta_hat0
     lam = sc.gains.lambda_Id
     ctrl_step = per_call(lambda: controller.step(0.0, meas.x_o, meas.xdot_o, meas.q, theta, lam), 500)
+    rob = sc.robot
+    estimator = InternalForceParameterEstimator(rob, sensor_map(sc), rob.to_base(sc.nominal_parameters),
+                                                sc.dt, EstimatorSettings())
+    estimator.update(meas.x_o, meas.q, meas.zeta_dot, meas.lambda_I, lam)
+    estimate = per_call(lambda: estimator.update(meas.x_o, meas.q, meas.zeta_dot, meas.lambda_I, lam), 2000)
     loops = {}
     for label, kwargs in (("force_model", {"force": "model"}),
                           ("force_measured_integral", {"force": "measured", "force_law": "integral",
-                                                       "law_settings": IntegralForceSettings()})):
+                                                       "law_settings": IntegralForceSettings()}),
+                          ("force_measured_integral_estimated_robots", {
+                              "force": "measured", "force_law": "integral",
+                              "law_settings": IntegralForceSettings(), "estimator": EstimatorSettings()})):
         walls, parts = [], []
         for _ in range(3):
             run = run_mujoco(sc.with_changes(duration=2.0), **kwargs)
@@ -94,7 +103,7 @@ def main() -> int:
         "substeps_per_control_step": substeps, "control_period_s": sc.dt,
         "bare_mj_step_per_control_step_s": bare, "bare_mj_step_along_the_run_s": bare_along,
         "plant_step_s": step, "plant_read_s": read,
-        "controller_step_s": ctrl_step, "closed_loop": loops,
+        "controller_step_s": ctrl_step, "estimator_update_s": estimate, "closed_loop": loops,
     }
     for label, loop in loops.items():
         per = loop["per_step_s"]["median"]
@@ -113,9 +122,10 @@ def main() -> int:
     print(f"  plant.step (torques, disturbances)   {step['median'] * us:7.1f} / {step['min'] * us:6.1f} µs")
     print(f"  plant.read (all sensors, λ_I)        {read['median'] * us:7.1f} / {read['min'] * us:6.1f} µs")
     print(f"  Controller.step (today's)            {ctrl_step['median'] * us:7.1f} / {ctrl_step['min'] * us:6.1f} µs")
+    print(f"  force estimator update (numpy)       {estimate['median'] * us:7.1f} / {estimate['min'] * us:6.1f} µs")
     for label, loop in loops.items():
         per, parts = loop["per_step_s"], loop["parts_s"]
-        print(f"  closed loop, {label:<24} {per['median'] * us:7.1f} µs/step = {loop['ratio_to_bare']:.1f}× bare "
+        print(f"  closed loop, {label:<40} {per['median'] * us:7.1f} µs/step = {loop['ratio_to_bare']:.1f}× bare "
               f"(controller {parts['controller'] * us:.0f}, plant {parts['plant_step'] * us:.0f}, "
               f"read {parts['read'] * us:.0f}, force {parts['force'] * us:.0f} µs); without the controller "
               f"{loop['ratio_to_bare_without_controller']:.2f}×, with a 15 µs controller "

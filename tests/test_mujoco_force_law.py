@@ -3,7 +3,8 @@ integral law with measured forces."""
 import numpy as np
 import pytest
 
-from coopctl.mujoco.closed_loop import run_mujoco
+from coopctl.mujoco.closed_loop import run_mujoco, sensor_map
+from coopctl.mujoco.force_estimator import EstimatorSettings, InternalForceParameterEstimator
 from coopctl.mujoco.force_law import IntegralForceSettings, on_model_plant
 from coopctl.scenario import load_scenario
 from coopctl.simulate import simulate
@@ -64,3 +65,59 @@ def test_integral_law_on_mujoco_is_the_law_on_the_model_plant(short_paper):
     assert np.abs(e_mujoco[settled] - e_model[settled]).max() < 0.05 * np.abs(e_model[settled]).max()
     scale = np.linalg.norm(model.outputs["e_o"], axis=1).max()
     assert np.abs(mj.records["e_o"] - model.outputs["e_o"]).max() < 0.02 * scale
+
+
+def test_estimator_recovers_the_internal_force_model(paper):
+    """Fed exact measurements y = Φ π_b at random closed-chain states and accelerations (π_b of
+    a random physical robot), the estimate is the regularised least-squares solution
+    argmin w dt Σ|y − Φπ|² + |π − π_nominal|²/p0 (recursive least squares, unfiltered), and it
+    predicts the internal force of fresh states a hundred times better than the nominal."""
+    from conftest import random_parameters
+    from coopctl.coupled import random_coupled_state
+    sc = load_scenario("paper")
+    grasps = [np.asarray(r.grasp, float) for r in sc.robots]
+    rng = np.random.default_rng(5)
+    b_true = paper.to_base(random_parameters(paper, rng))
+    b_nominal = paper.to_base(sc.nominal_parameters)
+    settings = EstimatorSettings(estimator_filter=0.0)
+    dt = 1e-3
+    estimator = InternalForceParameterEstimator(paper, sensor_map(sc), b_nominal, dt, settings)
+
+    def sample():
+        x_o, qs = random_coupled_state(paper, grasps, rng)
+        return x_o, np.array(qs), rng.normal(size=(2, 4)), rng.normal(size=(2, 4))
+    rows = []
+    for _ in range(200):
+        x_o, q, zd, zdd = sample()
+        Phi = estimator.regressor(x_o, q, zd, zdd)
+        rows.append(Phi)
+        estimator.update(x_o, q, zd, Phi @ b_true, np.zeros(4), zdd)
+    A = np.vstack(rows)
+    w = settings.estimator_weight * dt
+    ridge = np.linalg.solve(w * A.T @ A + np.eye(len(b_true)) / settings.estimator_prior,
+                            w * A.T @ (A @ b_true) + b_nominal / settings.estimator_prior)
+    assert np.abs(estimator.b - ridge).max() < 1e-8 * np.abs(ridge).max()
+    for _ in range(20):
+        x_o, q, zd, zdd = sample()
+        Phi = estimator.regressor(x_o, q, zd, zdd)
+        assert (np.abs(Phi @ (estimator.b - b_true)).max()
+                < 1e-2 * np.abs(Phi @ (b_nominal - b_true)).max())
+
+
+def test_integral_law_with_estimated_robots_meets_one_newton(short_paper):
+    """The paper run with measured forces, the integral law and the feed-forward of the
+    estimated robots: tracking as on the model plant, ‖e_I‖ ≤ 1 N once past the start, and
+    the estimate of the dominant parameter (the platforms' yaw-inertia group) near the
+    plant's."""
+    rob = short_paper.robot
+    run = run_mujoco(short_paper, force="measured", force_law="integral", estimator=EstimatorSettings())
+    assert run.completed, run.message
+    e_I = np.linalg.norm(run.records["lambda_I"] - short_paper.gains.lambda_Id, axis=1)
+    assert e_I[run.t >= 1.0].max() <= 1.0
+    model = simulate(short_paper)
+    scale = np.linalg.norm(model.outputs["e_o"], axis=1).max()
+    assert np.abs(run.records["e_o"] - model.outputs["e_o"]).max() < 0.02 * scale
+    yaw = rob.base_names.index("beta.platform.Izz")
+    true, nominal = (rob.to_base(p)[yaw] for p in (short_paper.robots[0].true_parameters,
+                                                   short_paper.nominal_parameters))
+    assert abs(run.records["robot_base_estimate"][-1, yaw] - true) < 0.05 * abs(nominal - true)

@@ -13,7 +13,9 @@ up to there are kept. The internal force fed to the controller is
 - ``force="measured"``: what wrist F/T sensors read, λ_I = −(WᵀW)⁻¹ Wᵀ F_e from MuJoCo's grasp
   constraint forces, with the paper's law (``force_law="paper"``) or the integral law of
   :mod:`coopctl.mujoco.force_law` (``force_law="integral"``, which needs κ ``model``: the
-  controller then runs with that feed-forward, and the law's correction enters through the
+  controller then runs with that feed-forward — with ``estimator`` settings, evaluated with
+  the robot parameters estimated online, written into the controller's nominal-robot
+  parameters each step — and the law's correction enters through the
   measured-force input of the step API, λ_in = λ_Id + K_f⁻¹(K_P e_I + K_I z), which makes the
   controller's U_b = λ_Id + F − K_P e_I − K_I z exactly).
 """
@@ -29,6 +31,7 @@ import numpy as np
 from coopctl.controller import Controller
 from coopctl.coupled import CoupledDynamics, CoupledKinematics, spec_lever_arms
 from coopctl.kernels import Kernel
+from coopctl.mujoco.force_estimator import EstimatorSettings, InternalForceParameterEstimator
 from coopctl.mujoco.force_law import FORCE_LAWS, IntegralForceLaw, IntegralForceSettings
 from coopctl.mujoco.from_scenario import scenario_plant
 from coopctl.mujoco.mjcf import SceneOptions
@@ -84,7 +87,8 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
                law_settings: IntegralForceSettings | None = None,
                options: SceneOptions | None = None,
                progress: Callable[[float, float], None] | None = None,
-               controller: Controller | None = None) -> MujocoRun:
+               controller: Controller | None = None,
+               estimator: EstimatorSettings | None = None) -> MujocoRun:
     """The scenario's closed loop on MuJoCo (see the module docstring). ``controller``: any
     object with the step API of :class:`coopctl.controller.Controller` (``theta_hat0``,
     ``step``); default the scenario's."""
@@ -113,6 +117,16 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
         p_true = np.column_stack([r.true_parameters for r in scenario.robots]).ravel(order="F")
     theta = controller.theta_hat0.copy()
     n_lambda = len(lam_d)
+    parameters = None
+    if estimator is not None:
+        if law is None:
+            raise ValueError("the parameter estimator belongs to the integral force law with measured forces")
+        rob = scenario.robot
+        parameters = InternalForceParameterEstimator(rob, S0, rob.to_base(scenario.nominal_parameters),
+                                                     dt, estimator)
+        nominal_slice = controller.structure.params.slice("robot_nominal")
+        U_b_applied = lam_d.copy()
+        estimates = np.full((n + 1, len(rob.base_names)), np.nan)
     sensors = np.full((n + 1, plant.sensor_vector.size), np.nan)
     rec = {name: np.full((n + 1, *shape), np.nan) for name, shape in {
         "tau": (m, 4), "theta_hat": (len(theta),), "e_o": (4,), "U_b": (n_lambda,),
@@ -144,7 +158,13 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
                            schedule[k], d_now)
             lam_in = lam_d + np.linalg.solve(I_plus_K_f, lam0 + feedforward)
         elif law is not None:
-            lam_in = lam_d - np.dot(K_f_inv, law.correction(meas.lambda_I - lam_d))
+            correction = law.correction(meas.lambda_I - lam_d)
+            if parameters is not None:
+                # the feed-forward (κ model) with the estimated robots in place of the nominal
+                b_hat = parameters.update(meas.x_o, meas.q, meas.zeta_dot, meas.lambda_I, U_b_applied)
+                estimates[k] = b_hat
+                controller.parameters[nominal_slice] = scenario.robot.from_base(b_hat)
+            lam_in = lam_d - np.dot(K_f_inv, correction)
         else:
             lam_in = meas.lambda_I
         c2 = clock()
@@ -152,6 +172,8 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
         c3 = clock()
         rec["tau"][k], rec["theta_hat"][k], rec["e_o"][k] = out.tau, theta, out.e_o
         rec["U_b"][k], rec["lambda_I_fed"][k] = out.U_b, lam_in
+        if parameters is not None:
+            U_b_applied = out.U_b
         size = float(out.e_o @ out.e_o)
         if not size <= limit:                      # also catches NaN
             completed = False
@@ -181,6 +203,8 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
     records["lambda_I"] = records["lambda_I_measured"] if force == "measured" else records["lambda_I_fed"]
     records["x_od"] = records["x_o"] - records["e_o"]
     records["object_true"] = schedule[:k + 1]
+    if parameters is not None:
+        records["robot_base_estimate"] = estimates[:k + 1]
     return MujocoRun(t=t_all[:k + 1], records=records,
                      completed=completed, message=message, wall_time_s=wall,
                      changes=plant.scene.changes,

@@ -14,35 +14,40 @@ response (and the sample delay of a digital loop) diverges within milliseconds.
 
 The law keeps the structure (feed-forward plus feedback) and gives each part what it can do:
 
-    U_b = λ_Id + F − K_P e_I − K_I z,     ż = e_I = λ_I − λ_Id    (z(0) = 0)
+    U_b = λ_Id + F(π̂) − K_P e_I − K_I z,     ż = e_I = λ_I − λ_Id    (z(0) = 0)
 
-- F, the κ setting's feed-forward, ``model``: F = −Ẑ(U_a − Ĉ*ẋ_o − Ĝ* − D̂), the nominal
-  model's prediction of the internal force the motion causes;
-- integral action on the measured error removes what the nominal model gets wrong, slowly
-  enough that at its crossover (≈ K_I rad/s) the chain's force response is still its static
-  gain, 1 (at rest the chain carries exactly λ_I⁰ + U_b). At the slowest channel's mode the
-  loop gain is K_I/(2ζω_n): K_I = 40 s⁻¹ makes it ≈ 0.4 (on MuJoCo the loop is stable up to
+- F(π̂), the κ ``model`` feed-forward F = −Ẑ(U_a − Ĉ*ẋ_o − Ĝ* − D̂), the prediction of the
+  internal force the motion causes, evaluated with the robots' base parameters π̂ estimated
+  online from the measured internal force (:mod:`coopctl.mujoco.force_estimator`; the
+  nominal ones with ``force_estimator = false``). It carries the squeeze: the internal force
+  the robots' own inertia causes is large (≈ 90 N in compression here while the platforms
+  turn), and no loop on this plant is fast enough to follow it;
+- integral action on the measured error removes what the feed-forward still gets wrong
+  (disturbances, the object's nominal parameters in the predicted motion), slowly enough
+  that at its crossover (≈ K_I rad/s) the chain's force response is still its static gain,
+  1 (at rest the chain carries exactly λ_I⁰ + U_b). At the slowest channel's mode the loop
+  gain is K_I/(2ζω_n): K_I = 40 s⁻¹ makes it ≈ 0.4 (on MuJoCo the loop is stable up to
   K_I ≈ 100 and diverges at 150, as that estimate puts the limit);
 - an optional proportional part K_P (dimensionless; keep it below 1: the high-frequency loop
   gain).
 
 Scenario keys (``[controller]``): ``force_law = "paper" | "integral"``; ``K_fi`` (K_I, 1/s,
 default 40) and ``K_fp`` (K_P, default 0), each a number (× I), a list (diagonal) or an
-n_λ × n_λ matrix; ``kappa = "model"`` supplies F (K_f is not used by this law).
+n_λ × n_λ matrix; ``force_estimator`` (default true) with ``estimator_weight``,
+``estimator_prior``, ``estimator_filter`` (see the estimator); ``kappa = "model"`` is implied
+(K_f is not used by this law).
 
-On the rigid model plant (λ_I = λ_I⁰ + U_b at once) the closed loop gains the state z:
-e_I = (I + K_P)⁻¹(λ_I⁰ + F − K_I z), ż = e_I; with K_P = 0 there is no algebraic loop at all.
-The motion does not depend on U_b on that plant, so :func:`on_model_plant` obtains e_I(t)
-from a run's λ_I⁰ + F.
+On the rigid model plant (λ_I = λ_I⁰ + U_b at once) the closed loop gains the state z, with
+e_I = (I + K_P)⁻¹(λ_I⁰ + F(π̂) − K_I z), ż = e_I, and the estimator's states fed with
+y = λ_I − U_b = λ_I⁰ and the model's ζ̈. With K_P = 0 there is no algebraic loop.
 
-What it leaves: e_I ≈ (d/dt)(λ_I⁰ + F)/K_I, the rate at which the nominal feed-forward's
-error changes, divided by the loop's bandwidth. With the paper's nominal model (platform and
-wheel yaw inertia 16 kg m² instead of 31) that error reaches ≈ 90 N in compression while the
-platforms turn, with slopes of ≈ 280 N/s, so max ‖e_I‖ after 1 s is ≈ 7 N at K_I = 40 (≈ 2.8 N
-at the stability limit's K_I = 100) — the same
-on the rigid model plant as on MuJoCo: the plant's compliance costs nothing at this bandwidth,
-and the remaining error is the nominal model's. Reaching 1 N needs a better internal-force
-feed-forward (the robots' own inertias) or a force loop above the compression mode.
+Measured (paper scenario, 10 s, max ‖e_I‖ after 1 s): without the estimator (nominal
+feed-forward) the error is (d/dt)(λ_I⁰ + F)/K_I, ≈ 7 N adaptive and 5 N non-adaptive, the
+same on the rigid model plant as on MuJoCo, because the nominal platform and wheel yaw
+inertia is 16 kg m² instead of 31. With the estimator it is 0.24 N adaptive (0.58 N on the
+model plant) and 4.0 N non-adaptive (2.4 N). In the non-adaptive run the feed-forward's
+predicted motion, built from the nominal object and without disturbances, is what remains
+wrong.
 """
 from __future__ import annotations
 
