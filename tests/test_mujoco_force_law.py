@@ -70,8 +70,9 @@ def test_integral_law_on_mujoco_is_the_law_on_the_model_plant(short_paper):
 def test_estimator_recovers_the_internal_force_model(paper):
     """Fed exact measurements y = Φ π_b at random closed-chain states and accelerations (π_b of
     a random physical robot), the estimate is the regularised least-squares solution
-    argmin w dt Σ|y − Φπ|² + |π − π_nominal|²/p0 (recursive least squares, unfiltered), and it
-    predicts the internal force of fresh states a hundred times better than the nominal."""
+    argmin Σ w dt/n_k² |y_k − Φ_k π|² + |π − π_nominal|²/p0 (normalised recursive least
+    squares, unfiltered, n_k² = 1 + w τ_e tr(Φ_k P_{k−1} Φ_kᵀ)), and it predicts the internal
+    force of fresh states a hundred times better than the nominal."""
     from conftest import random_parameters
     from coopctl.coupled import random_coupled_state
     sc = load_scenario("paper")
@@ -86,16 +87,17 @@ def test_estimator_recovers_the_internal_force_model(paper):
     def sample():
         x_o, qs = random_coupled_state(paper, grasps, rng)
         return x_o, np.array(qs), rng.normal(size=(2, 4)), rng.normal(size=(2, 4))
-    rows = []
-    for _ in range(200):
+    w = settings.estimator_weight * dt
+    information = np.eye(len(b_true)) / settings.estimator_prior
+    target = b_nominal / settings.estimator_prior
+    for _ in range(1000):              # each step removes at most ≈ dt/τ_e of the error
         x_o, q, zd, zdd = sample()
         Phi = estimator.regressor(x_o, q, zd, zdd)
-        rows.append(Phi)
+        weight = w / (1 + w * estimator.steps * np.trace(Phi @ estimator.P @ Phi.T))
+        information += weight * Phi.T @ Phi
+        target += weight * Phi.T @ (Phi @ b_true)
         estimator.update(x_o, q, zd, Phi @ b_true, np.zeros(4), zdd)
-    A = np.vstack(rows)
-    w = settings.estimator_weight * dt
-    ridge = np.linalg.solve(w * A.T @ A + np.eye(len(b_true)) / settings.estimator_prior,
-                            w * A.T @ (A @ b_true) + b_nominal / settings.estimator_prior)
+    ridge = np.linalg.solve(information, target)
     assert np.abs(estimator.b - ridge).max() < 1e-8 * np.abs(ridge).max()
     for _ in range(20):
         x_o, q, zd, zdd = sample()
@@ -107,8 +109,8 @@ def test_estimator_recovers_the_internal_force_model(paper):
 def test_integral_law_with_estimated_robots_meets_one_newton(short_paper):
     """The paper run with measured forces, the integral law and the feed-forward of the
     estimated robots: tracking as on the model plant, ‖e_I‖ ≤ 1 N once past the start, and
-    the estimate of the dominant parameter (the platforms' yaw-inertia group) near the
-    plant's."""
+    the estimate of the dominant parameter (the platforms' yaw-inertia group) within a tenth
+    of the nominal's error of the plant's after 1.5 s (it converges over τ_e-scaled steps)."""
     rob = short_paper.robot
     run = run_mujoco(short_paper, force="measured", force_law="integral", estimator=EstimatorSettings())
     assert run.completed, run.message
@@ -120,4 +122,4 @@ def test_integral_law_with_estimated_robots_meets_one_newton(short_paper):
     yaw = rob.base_names.index("beta.platform.Izz")
     true, nominal = (rob.to_base(p)[yaw] for p in (short_paper.robots[0].true_parameters,
                                                    short_paper.nominal_parameters))
-    assert abs(run.records["robot_base_estimate"][-1, yaw] - true) < 0.05 * abs(nominal - true)
+    assert abs(run.records["robot_base_estimate"][-1, yaw] - true) < 0.1 * abs(nominal - true)

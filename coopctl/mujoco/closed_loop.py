@@ -180,6 +180,9 @@ def run_mujoco(scenario, force: str = "model", force_law: str = "paper",
             message = (f"stopped at t = {t:.4f} s: the tracking error ‖e_o‖ = {np.sqrt(size):.3g} "
                        f"left {MAX_TRACKING_ERROR:g} (diverged)")
             break
+        if not np.isfinite(out.tau).all():         # MuJoCo would zero them and carry on
+            completed, message = False, f"stopped at t = {t:.4f} s: non-finite torques"
+            break
         if k == n:
             break
         c4 = clock()

@@ -14,13 +14,20 @@ step k:
 
     ζ̈_k = (ζ̇_k − ζ̇_{k−1}) / dt                            (difference quotient)
     Φ_f ← Φ_f + α (Φ_k − Φ_f),  y_f ← y_f + α (y_k − y_f),  α = dt / (T_e + dt)
-    K = w dt P Φ_fᵀ (I + w dt Φ_f P Φ_fᵀ)⁻¹
-    π̂ ← π̂ + K (y_f − Φ_f π̂),  P ← P − K Φ_f P
+    n² = 1 + w τ_e tr(Φ_f P Φ_fᵀ),  H = Φ_f / n,  η = y_f / n         (normalisation)
+    K = w dt P Hᵀ (I + w dt H P Hᵀ)⁻¹
+    π̂ ← π̂ + K (η − H π̂),  P ← P − K H P
 
 from π̂ = the nominal model's base parameters, P = p0 I. The filter (T_e) keeps the chain's
 fast force transients and the differencing noise out; w [1/s] weighs the information a
-second of data brings (the continuous-time form is d(P⁻¹)/dt = w Φ_fᵀΦ_f,
-dπ̂/dt = w P Φ_fᵀ (y_f − Φ_f π̂), T_e dΦ_f/dt = Φ − Φ_f, T_e dy_f/dt = y − y_f). The
+second of data brings. The normalisation bounds what one step can do: no step removes more
+than ≈ dt/τ_e of the prediction error, and the huge regressor of a start transient cannot
+drive P indefinite (without it the estimate of the paper run with a 10 kg object ran away
+within 25 ms). τ_e = 1 ms (one control period) is what was measured best on the paper
+scenario; τ_e = 0.1 s converges too slowly there (max ‖e_I‖ after 1 s 1.3 N adaptive,
+8.6 N non-adaptive). The
+continuous-time form: d(P⁻¹)/dt = w Φ_fᵀΦ_f / n², dπ̂/dt = w P Φ_fᵀ (y_f − Φ_f π̂) / n²,
+T_e dΦ_f/dt = Φ − Φ_f, T_e dy_f/dt = y − y_f, n² = 1 + w τ_e tr(Φ_f P Φ_fᵀ). The
 feed-forward then uses π̂ in place of the nominal robot parameters; the object's nominal
 parameters stay (they do not enter λ_I⁰ except through the motion).
 """
@@ -39,11 +46,13 @@ from coopctl.linalg import cholesky_solve, symmetric_triple_product
 
 @dataclass(frozen=True)
 class EstimatorSettings:
-    """``estimator_weight`` w [1/s], ``estimator_prior`` p0, ``estimator_filter`` T_e [s]."""
+    """``estimator_weight`` w [1/s], ``estimator_prior`` p0, ``estimator_filter`` T_e [s],
+    ``estimator_time`` τ_e [s] (no step moves the estimate faster than dt/τ_e of its error)."""
 
     estimator_weight: float = 1000.0
     estimator_prior: float = 10.0
     estimator_filter: float = 0.01
+    estimator_time: float = 0.001
 
 
 def _regressor_sx(rob, S0: np.ndarray, x_o, qs, zeta_dots, zeta_ddots) -> ca.SX:
@@ -71,19 +80,23 @@ def estimator_functions(rob, S0: np.ndarray, m: int) -> list[ca.Function]:
                             ["x_o", "q", "zeta_dot", "zeta_ddot"], ["Phi"], {"cse": True})
     y, b = ca.SX.sym("y", n_l), ca.SX.sym("b", n_b)
     P, Phi_f, y_f = ca.SX.sym("P", n_b, n_b), ca.SX.sym("Phi_f", n_l, n_b), ca.SX.sym("y_f", n_l)
-    alpha, weight = ca.SX.sym("alpha"), ca.SX.sym("weight")
-    H = Phi_f + alpha * (Phi - Phi_f)
+    alpha, weight, steps = ca.SX.sym("alpha"), ca.SX.sym("weight"), ca.SX.sym("steps")
+    Phi_new = Phi_f + alpha * (Phi - Phi_f)
     y_new = y_f + alpha * (y - y_f)
+    # normalised: a step brings at most about as much information as the estimate already has
+    HPHt = symmetric_triple_product(Phi_new.T, P)
+    scale = ca.sqrt(1 + steps * weight * ca.trace(HPHt))
+    H, target = Phi_new / scale, y_new / scale
     HP = ca.mtimes(H, P)
-    innovation = ca.SX.eye(n_l) + weight * symmetric_triple_product(H.T, P)      # I + w H P Hᵀ
+    innovation = ca.SX.eye(n_l) + weight * HPHt / scale ** 2                     # I + w H P Hᵀ
     gain = weight * cholesky_solve(innovation, HP).T                             # w P Hᵀ (…)⁻¹
-    b_new = b + ca.mtimes(gain, y_new - ca.mtimes(H, b))
+    b_new = b + ca.mtimes(gain, target - ca.mtimes(H, b))
     P_new = P - ca.mtimes([gain, H, P])
     P_new = (P_new + P_new.T) / 2
-    step = ca.Function("estimator_step", [x_o, q, zd, zdd, y, b, P, Phi_f, y_f, alpha, weight],
-                       [b_new, P_new, H, y_new],
+    step = ca.Function("estimator_step", [x_o, q, zd, zdd, y, b, P, Phi_f, y_f, alpha, weight, steps],
+                       [b_new, P_new, Phi_new, y_new],
                        ["x_o", "q", "zeta_dot", "zeta_ddot", "y", "b", "P", "Phi_f", "y_f", "alpha",
-                        "weight"], ["b_next", "P_next", "Phi_f_next", "y_f_next"], {"cse": True})
+                        "weight", "steps"], ["b_next", "P_next", "Phi_f_next", "y_f_next"], {"cse": True})
     return [regressor, step]
 
 
@@ -99,9 +112,12 @@ class InternalForceParameterEstimator:
         self.P = settings.estimator_prior * np.eye(len(self.b))
         self.blend = dt / (settings.estimator_filter + dt)
         self.weight = settings.estimator_weight * dt
+        self.steps = settings.estimator_time / dt
         self.previous_zeta_dot: np.ndarray | None = None
-        self.y_f: np.ndarray | None = None
-        self.Phi_f: np.ndarray | None = None
+        # the filters start at zero: the first samples, while the chain takes up the first
+        # command, then weigh little
+        self.y_f = np.zeros(S0.shape[0])
+        self.Phi_f = np.zeros((S0.shape[0], len(self.b)))
         digest = hashlib.sha256(S0.tobytes()).hexdigest()[:8]
         compiled = compile_functions(f"estimator_{rob.name}_m{m}_{digest}", estimator_functions(rob, S0, m))
         self._regressor = Kernel(compiled["internal_force_regressor"])
@@ -123,10 +139,7 @@ class InternalForceParameterEstimator:
             zeta_ddot = (zeta_dot - self.previous_zeta_dot) / self.dt
             self.previous_zeta_dot = np.array(zeta_dot, dtype=float)
         y = lambda_I - U_b_applied
-        if self.y_f is None:         # the filters start at the first measurement
-            self.Phi_f = self.regressor(x_o, q, zeta_dot, zeta_ddot)
-            self.y_f = np.array(y, dtype=float)
         self.b, self.P, self.Phi_f, self.y_f = self._step(
             x_o, np.ravel(q), np.ravel(zeta_dot), np.ravel(zeta_ddot), y, self.b, self.P,
-            self.Phi_f, self.y_f, self.blend, self.weight)
+            self.Phi_f, self.y_f, self.blend, self.weight, self.steps)
         return self.b

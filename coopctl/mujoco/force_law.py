@@ -44,10 +44,11 @@ y = λ_I − U_b = λ_I⁰ and the model's ζ̈. With K_P = 0 there is no algebr
 Measured (paper scenario, 10 s, max ‖e_I‖ after 1 s): without the estimator (nominal
 feed-forward) the error is (d/dt)(λ_I⁰ + F)/K_I, ≈ 7 N adaptive and 5 N non-adaptive, the
 same on the rigid model plant as on MuJoCo, because the nominal platform and wheel yaw
-inertia is 16 kg m² instead of 31. With the estimator it is 0.24 N adaptive (0.58 N on the
-model plant) and 4.0 N non-adaptive (2.4 N). In the non-adaptive run the feed-forward's
+inertia is 16 kg m² instead of 31. With the estimator it is 0.48 N adaptive (0.63 N on the
+model plant) and 1.3 N non-adaptive (2.2 N). In the non-adaptive run the feed-forward's
 predicted motion, built from the nominal object and without disturbances, is what remains
-wrong.
+wrong. ``paper_mass_switch`` (a 10 kg object from t = 0) diverges on MuJoCo at 0.4–0.5 s with
+measured forces under this law, with or without the estimator.
 """
 from __future__ import annotations
 
