@@ -122,7 +122,7 @@ def main() -> int:
     print(f"  plant.step (torques, disturbances)   {step['median'] * us:7.1f} / {step['min'] * us:6.1f} µs")
     print(f"  plant.read (all sensors, λ_I)        {read['median'] * us:7.1f} / {read['min'] * us:6.1f} µs")
     print(f"  Controller.step (today's)            {ctrl_step['median'] * us:7.1f} / {ctrl_step['min'] * us:6.1f} µs")
-    print(f"  force estimator update (numpy)       {estimate['median'] * us:7.1f} / {estimate['min'] * us:6.1f} µs")
+    print(f"  force estimator update (compiled)    {estimate['median'] * us:7.1f} / {estimate['min'] * us:6.1f} µs")
     for label, loop in loops.items():
         per, parts = loop["per_step_s"], loop["parts_s"]
         print(f"  closed loop, {label:<40} {per['median'] * us:7.1f} µs/step = {loop['ratio_to_bare']:.1f}× bare "
