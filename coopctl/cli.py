@@ -1,82 +1,125 @@
-"""``coopctl``: run, compare and plot scenarios, describe models (see the README)."""
+"""``coopctl``: run, compare, sweep and plot scenarios, describe models, write a scenario's
+MuJoCo scene (see the README).
+
+Exit status: 0 done, 2 bad input (a file, a key or an option, named in the message),
+3 a run that stopped (singular, diverging; its results up to the stop are written),
+130 interrupted by Ctrl-C (what was computed is written).
+"""
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from coopctl.errors import CoopctlError
-from coopctl.manifest import PROJECT_DIR
+from coopctl.model_format.errors import CoopctlError
 
-RESULTS_DIR = PROJECT_DIR / "results"
-EXIT_INPUT, EXIT_STOPPED = 2, 3
+RESULTS_DIR = Path("results")
+"""Results go to ./results/ of the working folder unless --out says otherwise."""
+EXIT_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 2, 3, 130
 
 
-class ProgressBar:
-    """A bar on stderr for runs that take longer than a second (shown from the first
-    chunk whose projected total exceeds one second)."""
+class Progress:
+    """A progress bar (tqdm) on stderr with the simulated time and an ETA, shown only for
+    runs that last longer than a second."""
 
-    def __init__(self, label: str, width: int = 30):
-        self.label, self.width = label, width
-        self.start = time.perf_counter()
-        self.shown = False
+    def __init__(self, label: str):
+        self.label = label
+        self.bar = None
 
     def __call__(self, done: float, total: float) -> None:
-        if done == 0:                       # the rollout starts: time it alone
-            self.start = time.perf_counter()
-            return
-        elapsed = time.perf_counter() - self.start
-        if not self.shown and (done <= 0 or elapsed / done * total < 1.0):
-            return
-        self.shown = True
-        fraction = min(1.0, done / total)
-        bar = "#" * int(round(fraction * self.width))
-        sys.stderr.write(f"\r{self.label} [{bar:<{self.width}}] {done:6.2f}/{total:g} s sim, "
-                         f"{elapsed:5.1f} s")
-        sys.stderr.flush()
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=self.label, unit="s", delay=1.0, file=sys.stderr,
+                            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} s "
+                                       "simulated [{elapsed}<{remaining}]")
+        self.bar.update(done - self.bar.n)
 
     def close(self) -> None:
-        if self.shown:
-            sys.stderr.write("\n")
+        if self.bar is not None:
+            self.bar.close()
 
 
-def _overrides(args: argparse.Namespace, adaptive: bool | None = None) -> dict:
+def _overrides(args: argparse.Namespace, adaptive: bool | None = None) -> tuple[dict, dict]:
+    """The scenario values the options set (nested like the file) and, by dotted key, the
+    option each came from."""
     out: dict = {}
+    origins: dict[str, str] = {}
+
+    def put(key: str, value, option: str) -> None:
+        *path, last = key.split(".")
+        table = out
+        for part in path:
+            table = table.setdefault(part, {})
+        table[last] = value
+        origins[key] = option
+
     if getattr(args, "duration", None) is not None:
-        out["duration"] = args.duration
+        put("duration", args.duration, "--duration")
     if getattr(args, "dt", None) is not None:
-        out["dt"] = args.dt
-    controller: dict = {}
+        put("dt", args.dt, "--dt")
+    if getattr(args, "window", None) is not None:
+        put("metrics.window", list(args.window), "--window")
     if adaptive is not None:
-        controller["adaptive"] = adaptive
+        out.setdefault("controller", {})["adaptive"] = adaptive
     elif getattr(args, "no_adapt", False):
-        controller["adaptive"] = False
+        put("controller.adaptive", False, "--no-adapt")
     if getattr(args, "gamma", None) is not None:
-        controller["Gamma"] = args.gamma
+        put("controller.Gamma", args.gamma, "--gamma")
     if getattr(args, "kappa", None) is not None:
-        controller["kappa"] = args.kappa
-    if controller:
-        out["controller"] = controller
-    return out
+        put("controller.kappa", args.kappa, "--kappa")
+    return out, origins
 
 
-def _default_out(scenario, suffix: str = "") -> Path:
-    return RESULTS_DIR / f"{scenario.name}{suffix}"
+PLOTS_HINT = "matplotlib is not installed: `pip install 'coopctl[plots]'` (or matplotlib)"
 
 
-def _run_one(scenario, out: Path, started: float) -> tuple[dict, object]:
-    from coopctl.plots import run_figures
+def _figures(name: str, required: bool = False):
+    """The figure function ``name`` of :mod:`coopctl.plots`, or None (with a notice) when
+    matplotlib is missing: runs then write everything but the figures."""
+    try:
+        from coopctl import plots
+    except ModuleNotFoundError as error:
+        if not (error.name or "").startswith("matplotlib"):
+            raise
+        if required:
+            raise CoopctlError(f"cannot draw figures: {PLOTS_HINT}") from None
+        from coopctl.model_format.errors import notice
+        notice(f"figures not drawn: {PLOTS_HINT}; then `coopctl plot RESULTS_DIR` draws them")
+        return None
+    return getattr(plots, name)
+
+
+def _load(args: argparse.Namespace, adaptive: bool | None = None):
+    from coopctl.scenario import load_scenario
+
+    overrides, origins = _overrides(args, adaptive)
+    return load_scenario(args.scenario, overrides, origins)
+
+
+def _folder(path: Path, kind: str, from_option: bool):
+    from coopctl.output_folder import OutputFolder
+
+    return OutputFolder(path, kind, "--out" if from_option else None)
+
+
+def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop) -> tuple[dict, object]:
     from coopctl.results import write_results
-    from coopctl.simulate import simulate
+    from coopctl.setup import setup
 
-    bar = ProgressBar(f"{scenario.name}{'' if scenario.adaptive else ' (non-adaptive)'}")
-    result = simulate(scenario, progress=bar)
-    bar.close()
-    return write_results(result, out, started, figures=run_figures), result
+    simulate = _plant_simulation(scenario, args)
+    prepared = setup(scenario)
+    bar = Progress(f"{scenario.name}{'' if scenario.adaptive else ' (non-adaptive)'}")
+    try:
+        result = simulate(prepared, progress=bar, record_every=args.record_every, stop=stop)
+    finally:
+        bar.close()
+    return write_results(result, folder, started, figures=_figures("run_figures")), result
 
 
 def _print_summary(data: dict, out: Path) -> None:
@@ -95,88 +138,118 @@ def _print_summary(data: dict, out: Path) -> None:
             ("rollout wall time [s]", data["wall_time_s"]),
             ("simulated s per wall s", data["sim_seconds_per_wall_second"]),
             ("whole command [s]", data["total_time_s"])]
-    for label, value in rows:
+    for label, value in rows + _plant_rows(data):
         print(f"  {label:<34} {fmt(value)}")
-    tau = np.array(data["max_abs_tau_after_1s"] or data["max_abs_tau"] or [])
+    settled = data["max_abs_tau_after_1s"] is not None
+    tau = np.array(data["max_abs_tau_after_1s"] if settled else data["max_abs_tau"] or [])
+    when = "after 1 s" if settled else "(whole run)"
     for i, row in enumerate(tau):
-        print(f"  max |τ| robot {i + 1} after 1 s [N m]      " + "  ".join(f"{v:8.3g}" for v in row))
+        print(f"  {f'max |τ| robot {i + 1} {when} [N m]':<34} " + "  ".join(f"{v:8.3g}" for v in row))
+    if data["record_every"] > 1:
+        print(f"  kept every {data['record_every']}th of {data['steps']} steps ({data['records']} records)")
     print(f"  results in {out}")
 
 
+def _exit_status(summaries: list[dict]) -> int:
+    if any(d["interrupted"] for d in summaries):
+        return EXIT_INTERRUPTED
+    return EXIT_STOPPED if any(not d["completed"] for d in summaries) else 0
+
+
 def _run(args: argparse.Namespace) -> int:
-    from coopctl.scenario import load_scenario
+    from coopctl.rollout import sigint_stops
 
     started = time.perf_counter()
-    scenario = load_scenario(args.scenario, _overrides(args))
-    out = Path(args.out) if args.out else _default_out(scenario, "" if scenario.adaptive else "-noadapt")
-    data, _ = _run_one(scenario, out, started)
-    _print_summary(data, out)
+    scenario = _load(args)
+    out = Path(args.out) if args.out else RESULTS_DIR / _run_name(scenario, args.plant, args.force)
+    folder = _folder(out, "run", bool(args.out))
+    with sigint_stops() as stop:
+        data, _ = _run_one(scenario, folder, started, args, stop)
+    _print_summary(data, folder.path)
     if not data["completed"]:
-        print(f"error: {data['message']}; partial results in {out}", file=sys.stderr)
-        return EXIT_STOPPED
-    return 0
+        print(f"error: {data['message']}; partial results in {folder.path}", file=sys.stderr)
+    return _exit_status([data])
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from coopctl.plots import comparison_figures
-    from coopctl.results import read_results, write_directory
-    from coopctl.scenario import load_scenario
+    from coopctl.results import read_results
+    from coopctl.rollout import sigint_stops
 
+    if args.plants or args.no_adapt:
+        return _compare_plants(args)
     started = time.perf_counter()
+    root = Path(args.out) if args.out else RESULTS_DIR
+    scenarios = {adaptive: _load(args, adaptive) for adaptive in (True, False)}
+    name = scenarios[True].name
+    folders = {adaptive: _folder(root / _run_name(scenarios[adaptive], args.plant, args.force), "run",
+                                 bool(args.out)) for adaptive in (True, False)}
+    compare_folder = _folder(root / f"{_run_name(scenarios[True], args.plant, args.force)}-compare", "compare",
+                             bool(args.out))
     runs = {}
-    for adaptive in (True, False):
-        scenario = load_scenario(args.scenario, _overrides(args, adaptive))
-        root = Path(args.out) if args.out else RESULTS_DIR
-        out = root / f"{scenario.name}{'' if adaptive else '-noadapt'}"
-        data, _ = _run_one(scenario, out, started)
-        _print_summary(data, out)
-        runs[adaptive] = (data, out)
-    (a, a_dir), (b, b_dir) = runs[True], runs[False]
+    with sigint_stops() as stop:
+        for adaptive in (True, False):
+            if stop.is_set():
+                break
+            data, _ = _run_one(scenarios[adaptive], folders[adaptive], started, args, stop)
+            _print_summary(data, folders[adaptive].path)
+            runs[adaptive] = data
+    if len(runs) < 2:
+        return _exit_status(list(runs.values()))
+    a, b = runs[True], runs[False]
     ratio = {key: (a[key] / b[key] if a[key] is not None and b[key] else None)
              for key in ("max_e_o_last_half", "rms_e_o_last_half", "max_e_o_window", "rms_e_o_window",
                          "max_e_I_after_1s")}
-    comparison = {"scenario": a["scenario"], "adaptive": str(a_dir), "non_adaptive": str(b_dir),
+    comparison = {"scenario": name,
+                  "adaptive": os.path.relpath(folders[True].path, compare_folder.path),
+                  "non_adaptive": os.path.relpath(folders[False].path, compare_folder.path),
                   "ratio_adaptive_to_non_adaptive": ratio,
                   "adaptive_summary": a, "non_adaptive_summary": b}
-    compare_dir = (Path(args.out) if args.out else RESULTS_DIR) / f"{a['scenario']}-compare"
+
+    comparison_figures = _figures("comparison_figures")
 
     def write(folder: Path) -> None:
         (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
-        comparison_figures(read_results(a_dir)[0], read_results(b_dir)[0], a["scenario"], folder)
+        if comparison_figures is not None:
+            comparison_figures(read_results(folders[True].path)[0],
+                               read_results(folders[False].path)[0], name, folder)
 
-    write_directory(compare_dir, write)
+    compare_folder.write(write)
     w0, w1 = a["window_s"]
-    print(f"{a['scenario']}: adaptive / non-adaptive over [{w0:g}, {w1:g}] s: "
-          f"RMS ‖e_o‖ {a['rms_e_o_window']:.4g} / {b['rms_e_o_window']:.4g} = "
-          f"{ratio['rms_e_o_window']:.3f}, max ‖e_o‖ {a['max_e_o_window']:.4g} / "
-          f"{b['max_e_o_window']:.4g} = {ratio['max_e_o_window']:.3f}; figures in {compare_dir}")
-    stopped = [d for d, _ in runs.values() if not d["completed"]]
-    return EXIT_STOPPED if stopped else 0
+
+    def fmt(v):
+        return "—" if v is None else f"{v:.4g}"
+    print(f"{name}: adaptive / non-adaptive over [{w0:g}, {w1:g}] s: "
+          f"RMS ‖e_o‖ {fmt(a['rms_e_o_window'])} / {fmt(b['rms_e_o_window'])} = "
+          f"{fmt(ratio['rms_e_o_window'])}, max ‖e_o‖ {fmt(a['max_e_o_window'])} / "
+          f"{fmt(b['max_e_o_window'])} = {fmt(ratio['max_e_o_window'])}; figures in {compare_folder.path}")
+    return _exit_status([a, b])
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from coopctl.errors import InputError
-    from coopctl.plots import sweep_histograms
-    from coopctl.results import write_directory
-    from coopctl.scenario import load_scenario
+    from coopctl.rollout import sigint_stops
     from coopctl.sweep import METRICS, perturbed_scenarios, run_batch, sweep_summary, sweep_table
 
-    if args.n < 1:
-        raise InputError(None, "--n", f"needs at least one run, got {args.n}")
-    if not 0 <= args.spread < 1:
-        raise InputError(None, "--spread", f"expected 0 ≤ spread < 1, got {args.spread}")
-    scenario = load_scenario(args.scenario, _overrides(args))
-    plants = perturbed_scenarios(scenario, args.n, args.spread, args.seed)
-    result = run_batch(plants, args.threads)
-    summary = sweep_summary(result, scenario, args.seed, args.spread)
+    from coopctl.setup import setup
+
+    scenario = _load(args)
     out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}-sweep"
+    folder = _folder(out, "sweep", bool(args.out))
+    prepared = setup(scenario)
+    plants = perturbed_scenarios(prepared, args.n, args.spread, args.seed)
+    with sigint_stops() as stop:
+        result = run_batch(prepared, plants, args.threads, stop)
+    summary = sweep_summary(result, scenario, args.seed, args.spread)
+    summary["interrupted"] = stop.is_set()
 
-    def write(folder: Path) -> None:
-        (folder / "sweep.csv").write_text(sweep_table(result))
-        (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        sweep_histograms(result.metrics, summary, folder)
+    sweep_histograms = _figures("sweep_histograms")
 
-    write_directory(out, write)
+    def write(tmp: Path) -> None:
+        (tmp / "sweep.csv").write_text(sweep_table(result))
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        if sweep_histograms is not None:
+            sweep_histograms(result.metrics, summary, tmp)
+
+    folder.write(write)
     print(f"{scenario.name}: {summary['completed']}/{summary['runs']} runs completed, true parameters "
           f"±{100 * args.spread:.0f} %, {result.runs_per_second:.1f} runs/s on {args.threads} threads")
     print(f"  {'metric':<24} {'min':>9} {'median':>9} {'p95':>9} {'max':>9}")
@@ -184,30 +257,239 @@ def _sweep(args: argparse.Namespace) -> int:
         st = summary["metrics"][key]
         if st:
             print(f"  {key:<24} {st['min']:9.4g} {st['median']:9.4g} {st['p95']:9.4g} {st['max']:9.4g}")
-    print(f"  results in {out}")
+    print(f"  results in {folder.path}")
+    if stop.is_set():
+        return EXIT_INTERRUPTED
     return 0 if summary["completed"] == summary["runs"] else EXIT_STOPPED
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from coopctl.errors import InputError
-    from coopctl.plots import comparison_figures, run_figures
-    from coopctl.results import SUMMARY, TRAJECTORY, read_results
+    from coopctl.model_format.errors import InputError
+    from coopctl.output_folder import OutputFolder, is_results_folder
+    from coopctl.results import read_results
 
     folder = Path(args.results)
-    if (folder / "comparison.json").exists():
-        comparison = json.loads((folder / "comparison.json").read_text())
-        written = comparison_figures(read_results(Path(comparison["adaptive"]))[0],
-                                     read_results(Path(comparison["non_adaptive"]))[0],
-                                     comparison["scenario"], folder)
+    if not folder.is_dir():
+        raise InputError(folder, None, "not a results folder: no such folder")
+    if is_results_folder(folder, ("plants",)):
+        return _plot_plants(folder)
+    if not is_results_folder(folder, ("run", "compare")):
+        raise InputError(folder, None, "not a results folder written by `coopctl run` or "
+                                       "`coopctl compare`")
+    if is_results_folder(folder, ("compare",)):
+        path = folder / "comparison.json"
+        try:
+            comparison = json.loads(path.read_text())
+            runs = [folder / comparison[key] for key in ("adaptive", "non_adaptive")]
+            name = str(comparison["scenario"])
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            raise InputError(path, None, f"unreadable comparison ({error})") from None
+        arrays = [read_results(run)[0] for run in runs]
+        comparison_figures = _figures("comparison_figures", required=True)
+        written = OutputFolder(folder, "compare", None).update(
+            lambda tmp: comparison_figures(arrays[0], arrays[1], name, tmp))
     else:
-        for name in (TRAJECTORY, SUMMARY):
-            if not (folder / name).exists():
-                raise InputError(folder, None, f"not a results directory: no {name}")
         arrays, data = read_results(folder)
-        written = run_figures(arrays, data, folder)
+        run_figures = _figures("run_figures", required=True)
+        written = OutputFolder(folder, "run", None).update(lambda tmp: run_figures(arrays, data, tmp))
     for path in written:
         print(path)
     return 0
+
+
+PLANTS = ("model", "mujoco")
+MUJOCO_HINT = "the MuJoCo plant needs the mujoco package: `pip install 'coopctl[mujoco]'` (or mujoco)"
+
+
+def _mujoco(module: str):
+    """``coopctl.mujoco.<module>``, or a one-line error when mujoco is not installed."""
+    import importlib
+
+    try:
+        return importlib.import_module(f"coopctl.mujoco.{module}")
+    except ModuleNotFoundError as error:
+        if not (error.name or "").startswith("mujoco"):
+            raise
+        raise CoopctlError(MUJOCO_HINT) from None
+
+
+def _plant_force(plant: str, force: str | None) -> str:
+    """Where the controller's λ_I comes from: the model plant's is always the model's."""
+    from coopctl.model_format.errors import InputError
+
+    if plant == "model" and force not in (None, "model"):
+        raise InputError("option --force", None, "the model plant has no force sensors: "
+                                                 f"--force {force} needs --plant mujoco")
+    return force or "model"
+
+
+def _plant_simulation(scenario, args: argparse.Namespace):
+    """The run function of ``args.plant`` with its force source, after the checks that need
+    no set-up (so that a refusal costs no compilation)."""
+    from functools import partial
+
+    plant = getattr(args, "plant", "model")
+    force = _plant_force(plant, getattr(args, "force", None))
+    if plant == "model":
+        from coopctl.simulate import require_model_plant_law, simulate
+
+        require_model_plant_law(scenario)
+        return simulate
+    if scenario.force_law.law == "integral" and force != "measured":
+        from coopctl.model_format.errors import InputError
+
+        raise InputError(scenario.source, "controller.force_law", 'force_law = "integral" is a law '
+                         "for measured internal forces: run it with --force measured")
+    return partial(_mujoco("simulate").simulate_mujoco, force=force)
+
+
+def _plant_suffix(plant: str, force: str | None) -> str:
+    return "" if plant == "model" else f"-{plant}" + ("" if _plant_force(plant, force) == "model" else f"-{force}")
+
+
+def _run_name(scenario, plant: str, force: str | None) -> str:
+    """The default results folder's name: ``<scenario>[-noadapt][-mujoco[-measured]]``."""
+    return f"{scenario.name}{'' if scenario.adaptive else '-noadapt'}{_plant_suffix(plant, force)}"
+
+
+def _plant_rows(data: dict) -> list[tuple[str, object]]:
+    """The summary rows of what only a plant other than the model measures."""
+    if data.get("plant", "model") == "model":
+        return []
+    return [("max lateral slip [m/s]", data["max_lateral_slip"]),
+            ("max platform tilt [rad]", data["max_tilt"]),
+            ("max ‖e_I‖ after 1 s, sensors [N]", data["max_e_I_measured_after_1s"])]
+
+
+def _plants_label(data: dict) -> str:
+    return data["plant"] if data["plant"] == "model" else f"{data['plant']}, λ_I {data['force']}"
+
+
+def _compare_plants(args: argparse.Namespace) -> int:
+    """``compare --plants A,B``: the scenario on each plant, and one figure of them all."""
+    from coopctl.model_format.errors import InputError
+    from coopctl.results import read_results
+    from coopctl.rollout import sigint_stops
+
+    if not args.plants:
+        raise InputError("option --no-adapt", None, "compare runs the adaptive and the non-adaptive "
+                                                    "controller already; --no-adapt goes with --plants")
+    started = time.perf_counter()
+    scenario = _load(args)
+    root = Path(args.out) if args.out else RESULTS_DIR
+    forces = {plant: _plant_force(plant, args.force if plant != "model" else None) for plant in args.plants}
+    for plant in args.plants:
+        _plant_simulation(scenario, argparse.Namespace(plant=plant, force=forces[plant]))
+    folders = {plant: _folder(root / _run_name(scenario, plant, forces[plant]), "run", bool(args.out))
+               for plant in args.plants}
+    compare_folder = _folder(root / f"{_run_name(scenario, 'model', None)}-plants", "plants", bool(args.out))
+    runs: dict[str, dict] = {}
+    with sigint_stops() as stop:
+        for plant in args.plants:
+            if stop.is_set():
+                break
+            run_args = argparse.Namespace(**{**vars(args), "plant": plant, "force": forces[plant]})
+            data, _ = _run_one(scenario, folders[plant], started, run_args, stop)
+            _print_summary(data, folders[plant].path)
+            runs[plant] = data
+    if len(runs) < len(args.plants):
+        return _exit_status(list(runs.values()))
+    first = args.plants[0]
+    keys = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_closure_residual")
+    comparison = {
+        "scenario": scenario.name, "kind": "plants",
+        "plants": {plant: os.path.relpath(folders[plant].path, compare_folder.path) for plant in args.plants},
+        f"ratio_to_{first}": {plant: {key: (runs[plant][key] / runs[first][key]
+                                            if runs[plant][key] is not None and runs[first][key] else None)
+                                      for key in keys} for plant in args.plants[1:]},
+        "summaries": runs}
+    plants_figure = _figures("plants_figure")
+
+    def write(folder: Path) -> None:
+        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
+        if plants_figure is not None:
+            plants_figure({_plants_label(runs[p]): read_results(folders[p].path)[0] for p in args.plants},
+                          scenario.name, folder)
+
+    compare_folder.write(write)
+
+    def fmt(v):
+        return "—" if v is None else f"{v:.4g}"
+    w0, w1 = runs[first]["window_s"]
+    print(f"{scenario.name} on " + ", ".join(_plants_label(runs[p]) for p in args.plants)
+          + f": max ‖e_o‖ over [{w0:g}, {w1:g}] s " + " / ".join(fmt(runs[p]["max_e_o_window"]) for p in args.plants)
+          + ", max ‖e_I‖ after 1 s " + " / ".join(fmt(runs[p]["max_e_I_after_1s"]) for p in args.plants)
+          + f"; figure in {compare_folder.path}")
+    return _exit_status(list(runs.values()))
+
+
+def _plot_plants(folder: Path) -> int:
+    """Redraw a comparison of plants from the runs it names (paths relative to it)."""
+    from coopctl.model_format.errors import InputError
+    from coopctl.output_folder import OutputFolder
+    from coopctl.results import read_results
+
+    path = folder / "comparison.json"
+    try:
+        comparison = json.loads(path.read_text())
+        runs = {plant: folder / relative for plant, relative in comparison["plants"].items()}
+        labels = {plant: _plants_label(comparison["summaries"][plant]) for plant in runs}
+        name = str(comparison["scenario"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise InputError(path, None, f"unreadable comparison ({error})") from None
+    arrays = {labels[plant]: read_results(run)[0] for plant, run in runs.items()}
+    plants_figure = _figures("plants_figure", required=True)
+    for written in OutputFolder(folder, "plants", None).update(lambda tmp: plants_figure(arrays, name, tmp)):
+        print(written)
+    return 0
+
+
+def _mjcf(args: argparse.Namespace) -> int:
+    """``coopctl mjcf SCENARIO [--out FILE]``: the scenario's MuJoCo scene at t = 0."""
+    from coopctl.model_format.build import write_atomically
+    from coopctl.model_format.errors import InputError
+    from coopctl.mujoco.mjcf import MJCF_HEADER
+    from coopctl.setup import setup
+
+    scenario = _load(args)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        if not out.parent.is_dir():
+            raise InputError("option --out", None, f"the folder {out.parent} does not exist")
+        if out.is_dir():
+            raise InputError("option --out", None, f"{out} is a folder; give a file name")
+        if out.exists() and MJCF_HEADER.encode() not in out.read_bytes()[:len(MJCF_HEADER) + 8]:
+            raise InputError("option --out", None, f"{out} exists and was not written by `coopctl mjcf` "
+                                                   "(it does not start with its header); it is not replaced")
+    from coopctl.mujoco.from_scenario import scenario_scene
+
+    scene = scenario_scene(setup(scenario))
+    if out is None:
+        sys.stdout.write(scene.xml)
+        return 0
+    write_atomically(out, scene.xml.encode())
+    print(f"wrote {out}: {scene.robots} robots and the object of {scenario.name}, at the initial closure")
+    for change in scene.changes:
+        print(f"  changed for MuJoCo: {change}")
+    return 0
+
+
+def _plants(text: str) -> list[str]:
+    """An argparse type: distinct plants, comma-separated (at least two)."""
+    plants = [p.strip() for p in text.split(",") if p.strip()]
+    unknown = [p for p in plants if p not in PLANTS]
+    if unknown or len(plants) < 2 or len(set(plants)) != len(plants):
+        raise argparse.ArgumentTypeError(f"expected two or more distinct plants of {', '.join(PLANTS)}, "
+                                         f"comma-separated (e.g. model,mujoco), got {text!r}")
+    return plants
+
+
+def _plant_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--plant", choices=PLANTS, default="model",
+                        help="what the controller drives: the model (default) or MuJoCo")
+    parser.add_argument("--force", choices=("model", "measured"),
+                        help="MuJoCo: the controller's internal force from the model at the measured "
+                             "state (default) or from the wrist sensors (the grasp constraint forces)")
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -215,17 +497,17 @@ def _info(args: argparse.Namespace) -> int:
 
     rob = load_robot(args.robot)
     print(f"{rob.name}: {rob.manifest['description']}")
-    print(f"  model {rob.directory}, library {rob.library.name}")
-    print(f"  quasi-velocities {rob.quasi_velocities}: zeta_dot = "
-          f"[{', '.join(rob.manifest['quasi_velocities']['zeta_dot'])}]")
+    print(f"  model {rob.directory}, library {rob.library}")
+    print(f"  quasi-velocities {rob.quasi_velocities}: zeta_dot = [{', '.join(rob.zeta_dot_names)}]")
     print("  geometry: " + ", ".join(f"{k} = {v:g}" for k, v in rob.geometry.items()))
-    print(f"  {len(rob.physical_names)} standard parameters -> {len(rob.base_names)} base parameters "
+    print(f"  {rob.dims.standard} standard parameters -> {rob.dims.base} base parameters "
           "(value for the robot file's inertials):")
-    base = rob.to_base(rob.physical_defaults())
+    base = rob.to_base(rob.standard_defaults())
     for (name, definition), value in zip(rob.base_definitions.items(), base):
         print(f"    {name:<20} = {value:10.4g}   {definition}")
     rng = np.random.default_rng(0)
-    q, zd, p = rng.normal(size=5), rng.normal(size=4), rob.physical_defaults()
+    q, zd = rng.normal(size=rob.dims.coordinates), rng.normal(size=rob.dims.quasi_velocities)
+    p = rob.standard_defaults()
     print("  per-call time from Python (median of 5 x 2000 calls):")
     for name, call in (("M1", lambda: rob.M1(q, p)), ("C1", lambda: rob.C1(q, zd, p)),
                        ("Y", lambda: rob.Y(q, zd, zd, zd)), ("J_e", lambda: rob.J_e(q))):
@@ -240,46 +522,93 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _number(kind: type, minimum: float | None = None, strict: bool = False, below: float | None = None):
+    """An argparse type: a finite number of ``kind`` above ``minimum`` (and below ``below``)."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, "
+                                             f"got {text!r}") from None
+        if not np.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+        if minimum is not None and (value <= minimum if strict else value < minimum):
+            raise argparse.ArgumentTypeError(f"must be {'>' if strict else '≥'} {minimum:g}, got {text}")
+        if below is not None and value >= below:
+            raise argparse.ArgumentTypeError(f"must be < {below:g}, got {text}")
+        return value
+    return parse
+
+
 def _scenario_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="a name under coopctl/scenarios/ or a path to a TOML file")
-    parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
-    parser.add_argument("--dt", type=float, help="RK4 step [s] (default: the scenario's)")
-    parser.add_argument("--gamma", type=float, help="adaptation gain Γ (× I on the coupled base set)")
+    parser.add_argument("--duration", type=_number(float, 0.0, strict=True),
+                        help="simulated seconds (default: the scenario's)")
+    parser.add_argument("--dt", type=_number(float, 0.0, strict=True),
+                        help="RK4 step [s] (default: the scenario's)")
+    parser.add_argument("--window", type=_number(float, 0.0), nargs=2, metavar=("START", "END"),
+                        help="window of the max/RMS ‖e_o‖ metrics [s] (default: the scenario's)")
+    parser.add_argument("--gamma", type=_number(float, 0.0),
+                        help="adaptation gain Γ (× I on the coupled base set)")
     parser.add_argument("--kappa", choices=("paper", "off", "model"), help="internal-force feed-forward")
-    parser.add_argument("--out", help="output directory")
+    parser.add_argument("--out", help="output folder (new, empty, or written by coopctl before)")
+
+
+def _record_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--record-every", type=_number(int, 1), default=1, metavar="N",
+                        help="keep every N-th step in trajectory.npz (default 1; metrics count every step)")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="coopctl", description=__doc__)
+    parser = argparse.ArgumentParser(prog="coopctl", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="simulate a scenario, write results and figures")
     _scenario_options(run)
+    _record_option(run)
     run.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
+    _plant_options(run)
     run.set_defaults(run=_run)
     compare = commands.add_parser("compare", help="adaptive vs non-adaptive on the same plant")
     _scenario_options(compare)
+    _record_option(compare)
+    _plant_options(compare)
+    compare.add_argument("--plants", type=_plants, metavar="A,B",
+                         help="instead: the scenario on each of these plants (e.g. model,mujoco), one figure")
+    compare.add_argument("--no-adapt", action="store_true", help="with --plants: the non-adaptive baseline")
     compare.set_defaults(run=_compare)
     sweep = commands.add_parser("sweep", help="many runs with randomly perturbed true parameters")
     _scenario_options(sweep)
-    sweep.add_argument("--n", type=int, default=256, help="number of runs (default 256)")
-    sweep.add_argument("--spread", type=float, default=0.3, help="relative perturbation (default 0.3)")
-    sweep.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    sweep.add_argument("--threads", type=int, default=2, help="threads (default 2)")
+    sweep.add_argument("--n", type=_number(int, 1), default=256, help="number of runs (default 256)")
+    sweep.add_argument("--spread", type=_number(float, 0.0, below=1.0), default=0.3,
+                       help="relative perturbation, 0 ≤ S < 1 (default 0.3)")
+    sweep.add_argument("--seed", type=_number(int, 0), default=0, help="random seed ≥ 0 (default 0)")
+    sweep.add_argument("--threads", type=_number(int, 1), default=2, help="threads (default 2)")
     sweep.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
     sweep.set_defaults(run=_sweep)
-    plot = commands.add_parser("plot", help="redraw the figures of a results directory")
-    plot.add_argument("results", help="a results directory (of run or of compare)")
+    plot = commands.add_parser("plot", help="redraw the figures of a results folder")
+    plot.add_argument("results", help="a results folder (of run or of compare)")
     plot.set_defaults(run=_plot)
     info = commands.add_parser("info", help="describe a generated robot model")
     info.add_argument("robot", nargs="?", default="paper",
-                      help="a model name under generated/ or a model directory (default paper)")
+                      help="a model name under generated/ or a model folder (default paper)")
     info.set_defaults(run=_info)
+    mjcf = commands.add_parser("mjcf", help="write a scenario's MuJoCo scene (MJCF) at t = 0")
+    mjcf.add_argument("scenario", help="a name under coopctl/scenarios/ or a path to a TOML file")
+    mjcf.add_argument("--out", help="output file (default: standard output)")
+    mjcf.set_defaults(run=_mjcf)
     args = parser.parse_args(argv)
     try:
         return args.run(args)
     except CoopctlError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_INPUT
+    except OSError as error:
+        print(f"error: {error.filename or ''}: {error.strerror}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("error: interrupted; nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -1,9 +1,10 @@
 """The paper's figures and ours, from a run's arrays (``trajectory.npz``).
 
 Figures of one run: internal force (Fig. 2), joint positions and torques of each robot
-(Figs. 3–6), tracking error, parameter estimates, top view of the paths. Of a comparison:
-joint velocities of robot 1 with and without adaptation (Figs. 7–8) and the tracking
-errors side by side.
+(Figs. 3–6), tracking error, parameter estimates, top view of the paths; of a run on MuJoCo
+also the platforms' lateral slip and the grasp wrenches. Of a comparison: joint velocities of
+robot 1 with and without adaptation (Figs. 7–8) and the tracking errors side by side; of a
+comparison of plants, the tracking error and the internal force on each.
 """
 from __future__ import annotations
 
@@ -50,7 +51,7 @@ def run_figures(arrays: dict[str, np.ndarray], summary: dict, folder: Path) -> l
     """Every figure of one run into ``folder``; returns their paths."""
     folder = Path(folder)
     t = arrays["t"]
-    title = f"{summary['scenario']} ({'adaptive' if summary['adaptive'] else 'non-adaptive'})"
+    title = f"{summary['scenario']} ({'adaptive' if summary['adaptive'] else 'non-adaptive'}{_plant(summary)})"
     written = []
 
     def path(name: str) -> Path:
@@ -107,14 +108,80 @@ def run_figures(arrays: dict[str, np.ndarray], summary: dict, folder: Path) -> l
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _save(fig, path("top_view.png"))
+    if "lateral_slip" in arrays:
+        lateral_slip_figure(arrays, title, path("lateral_slip.png"))
+        grasp_wrench_figure(arrays, title, path("grasp_wrenches.png"))
     return written
+
+
+def _plant(summary: dict) -> str:
+    """The plant and the force source in a figure's title, for runs on another plant."""
+    plant = summary.get("plant", "model")
+    return "" if plant == "model" else f", {plant}, λ_I {summary.get('force', 'model')}"
+
+
+def lateral_slip_figure(arrays: dict[str, np.ndarray], title: str, path: Path) -> None:
+    """|ẋ sin θ − ẏ cos θ| of each platform [mm/s]: the no-slip constraint the model assumes,
+    as a plant with compliant wheel contacts keeps it."""
+    fig, ax = plt.subplots(figsize=(7, 2.8))
+    slip = np.abs(np.asarray(arrays["lateral_slip"])) * 1e3
+    for i in range(slip.shape[1]):
+        ax.plot(arrays["t"], slip[:, i], lw=0.8, label=f"robot {i + 1}")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("lateral slip [mm/s]")
+    ax.set_title(f"Platforms' lateral slip (max {slip.max():.2f} mm/s), {title}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    _save(fig, path)
+
+
+def grasp_wrench_figure(arrays: dict[str, np.ndarray], title: str, path: Path) -> None:
+    """The grasp constraints' wrenches F_e = [f_x, f_y, f_z, τ_β] on each gripper (world axes)."""
+    F = np.asarray(arrays["F_e"])
+    labels = ["f_x [N]", "f_y [N]", "f_z [N]", "τ_β [N m]"]
+    fig, axes = plt.subplots(4, 1, figsize=(7, 7), sharex=True)
+    for k, ax in enumerate(axes):
+        for i in range(F.shape[1]):
+            ax.plot(arrays["t"], F[:, i, k], lw=0.8, label=f"robot {i + 1}")
+        ax.set_ylabel(labels[k])
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"Grasp wrenches F_e (the grasp constraints), {title}", fontsize=9)
+    axes[-1].set_xlabel("t [s]")
+    _save(fig, path)
+
+
+def plants_figure(runs: dict[str, dict[str, np.ndarray]], name: str, folder: Path) -> list[Path]:
+    """‖e_o‖ and each internal-force component of one scenario on several plants
+    (``{"model": arrays, "mujoco, λ_I measured": arrays, …}``), side by side."""
+    first = next(iter(runs.values()))
+    n_lambda = np.asarray(first["lambda_I"]).shape[1]
+    labels = _lambda_labels(n_lambda)
+    fig, axes = plt.subplots(1 + n_lambda, 1, figsize=(7, 1.7 * (1 + n_lambda) + 0.6), sharex=True)
+    for label, arrays in runs.items():
+        axes[0].plot(arrays["t"], np.linalg.norm(arrays["e_o"], axis=1), lw=0.9, label=label)
+        for k in range(n_lambda):
+            axes[1 + k].plot(arrays["t"], np.asarray(arrays["lambda_I"])[:, k], lw=0.9, label=label)
+    axes[0].set_ylabel("‖e_o‖")
+    for k in range(n_lambda):
+        axes[1 + k].plot(first["t"], np.asarray(first["lambda_Id"])[:, k], "k--", lw=0.7, label="λ_Id")
+        axes[1 + k].set_ylabel(labels[k])
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"{name} on each plant: tracking error and internal force")
+    axes[-1].set_xlabel("t [s]")
+    path = Path(folder) / "plants_comparison.png"
+    _save(fig, path)
+    return [path]
 
 
 def comparison_figures(adaptive: dict[str, np.ndarray], baseline: dict[str, np.ndarray],
                        name: str, folder: Path) -> list[Path]:
     """Figs. 7–8 (joint velocities of robot 1, with and without adaptation) and ‖e_o‖."""
     folder = Path(folder)
-    labels = [str(n) for n in adaptive["zeta_dot_names"]]
+    names = adaptive["zeta_dot_names"]
+    labels = [str(n) for n in (names[0] if names.ndim == 2 else names)]     # robot 1's
     written = []
     for number, arrays, kind in ((7, adaptive, "adaptive"), (8, baseline, "non-adaptive")):
         written.append(folder / f"fig{number}_joint_velocities_robot1_{kind.replace('-', '')}.png")

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coopctl.kernels import RobotKernels, load_robot
+from coopctl.kernels import RobotModel, load_robot
 
 PROJECT = Path(__file__).resolve().parent.parent
 ROBOTS = PROJECT / "modelgen" / "robots"
@@ -31,12 +31,12 @@ def generated_long_arm(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def paper() -> RobotKernels:
+def paper() -> RobotModel:
     return load_robot("paper")
 
 
 @pytest.fixture(scope="session", params=["paper", "long_arm"])
-def robot(request, generated_long_arm) -> RobotKernels:
+def robot(request, generated_long_arm) -> RobotModel:
     """Both robots: the paper's (unicycle quasi-velocities) and one with other geometry and
     the paper's quasi-velocities."""
     return load_robot("paper" if request.param == "paper" else generated_long_arm)
@@ -65,11 +65,11 @@ def random_inertials(rng: np.random.Generator) -> dict[str, dict]:
     return out
 
 
-def random_parameters(rob: RobotKernels, rng: np.random.Generator) -> np.ndarray:
-    return rob.physical_from_inertials(random_inertials(rng))
+def random_parameters(rob: RobotModel, rng: np.random.Generator) -> np.ndarray:
+    return rob.standard_from_inertials(random_inertials(rng))
 
 
-def random_q(rob: RobotKernels, rng: np.random.Generator) -> np.ndarray:
+def random_q(rob: RobotModel, rng: np.random.Generator) -> np.ndarray:
     """A random configuration; for the paper's quasi-velocities |sin θ| ≥ 0.3 (its H is
     singular at sin θ = 0)."""
     q = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi, 3)])
@@ -97,6 +97,28 @@ def derivative(f, x: np.ndarray, direction: np.ndarray, h: float = 2e-4) -> np.n
     return norm * (4 * central(h / 2) - central(h)) / 3
 
 
+
+def free_robot_rollout(rob: RobotModel, p: np.ndarray, q0: np.ndarray, zeta0: np.ndarray, tau,
+                       d: np.ndarray, duration: float, dt: float = 1e-3) -> np.ndarray:
+    """RK4 of a free robot's reduced dynamics M¹ζ̈ + C¹ζ̇ + G¹ + d¹ = B¹τ(t) (compiled
+    kernels), with the work ∫ ζ̇ᵀ(u − d¹) dt as an extra state: the end state [q, ζ̇, work]."""
+    def rhs(t, s):
+        q, zeta_dot = s[:5], s[5:9]
+        H = rob.H_bar(q)
+        u, d1 = rob.B1(q) @ tau(t), H.T @ d
+        zeta_ddot = np.linalg.solve(rob.M1(q, p),
+                                    u - rob.C1(q, zeta_dot, p) @ zeta_dot - rob.G1(q, p) - d1)
+        return np.concatenate([H @ zeta_dot, zeta_ddot, [zeta_dot @ (u - d1)]])
+
+    s, t = np.concatenate([q0, zeta0, [0.0]]), 0.0
+    for _ in range(int(round(duration / dt))):
+        k1 = rhs(t, s)
+        k2 = rhs(t + dt / 2, s + dt / 2 * k1)
+        k3 = rhs(t + dt / 2, s + dt / 2 * k2)
+        k4 = rhs(t + dt, s + dt * k3)
+        s, t = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
+    return s
+
 SCENARIOS = PROJECT / "coopctl" / "scenarios"
 PAPER_SCENARIO = (SCENARIOS / "paper.toml").read_text()
 
@@ -104,12 +126,21 @@ PAPER_SCENARIO = (SCENARIOS / "paper.toml").read_text()
 def scenario_text(*edits: tuple[str, str], base: str = PAPER_SCENARIO) -> str:
     """The paper scenario with text replacements (each must apply), robot file made absolute
     so that the file can live anywhere."""
-    text = base.replace('robot_file = "../../modelgen/robots/paper.toml"',
-                        f'robot_file = "{ROBOTS / "paper.toml"}"')
+    text = base
+    for robot in ROBOTS.glob("*.toml"):
+        text = text.replace(f'robot_file = "../../modelgen/robots/{robot.name}"', f'robot_file = "{robot}"')
     for old, new in edits:
         assert old in text, old
         text = text.replace(old, new, 1)
     return text
+
+
+THREE_ROBOTS = """
+[[robot]]
+grasp = [0.0, 0.4, 0.0, -1.5707963267948966]
+heading = 0.0
+"""
+"""A third robot for the paper scenario, grasping the object's side."""
 
 
 def write_scenario(folder: Path, text: str, name: str = "variant") -> Path:

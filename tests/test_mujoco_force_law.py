@@ -1,18 +1,26 @@
-"""The controller on the MuJoCo plant: λ_I from the model, the paper's force law and the
-integral law with measured forces."""
+"""The internal-force law for measured forces (``force_law = "integral"``) and the online
+estimate of the robots for its feed-forward, on the rigid model plant's loop and on MuJoCo."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from coopctl.mujoco.closed_loop import run_mujoco, sensor_map
-from coopctl.mujoco.force_estimator import EstimatorSettings, InternalForceParameterEstimator
-from coopctl.mujoco.force_law import IntegralForceSettings, on_model_plant
-from coopctl.scenario import load_scenario
+from conftest import random_parameters
+from coopctl.coupled import random_coupled_state
+from coopctl.mujoco.force_estimator import InternalForceParameterEstimator
+from coopctl.mujoco.force_law import on_model_plant
+from coopctl.mujoco.from_scenario import sensor_map
+from coopctl.mujoco.simulate import simulate_mujoco
+from coopctl.scenario import ForceLaw, load_scenario
+from coopctl.setup import setup
 from coopctl.simulate import simulate
 
 
-@pytest.fixture(scope="module")
-def short_paper():
-    return load_scenario("paper", {"duration": 1.5})
+def _short(name: str, duration: float, **controller):
+    over = {"duration": duration, "metrics": {"window": [0.0, duration]}}
+    if controller:
+        over["controller"] = controller
+    return setup(load_scenario(name, over))
 
 
 @pytest.mark.parametrize("K_fp", [0.0, 0.5])
@@ -21,72 +29,57 @@ def test_on_model_plant_solves_the_rigid_force_loop(K_fp):
     dt, K_I = 1e-3, 40.0
     v = np.array([3.0, -1.0, 0.5, 2.0])
     t = np.arange(2000) * dt
-    e = on_model_plant(np.tile(v, (len(t), 1)), dt, IntegralForceSettings(K_fi=K_I, K_fp=K_fp))
+    law = ForceLaw(law="integral", K_fi=K_I * np.eye(4), K_fp=K_fp * np.eye(4))
+    e = on_model_plant(np.tile(v, (len(t), 1)), dt, law)
     exact = v / (1 + K_fp) * np.exp(-K_I * t / (1 + K_fp))[:, None]
     # the trapezoidal rule is second order: error ≈ (K_I dt)² / 12 of the signal
     assert np.abs(e - exact).max() < (K_I * dt) ** 2 / 12 * np.abs(v).max()
 
 
-def test_model_force_feed_reproduces_the_model_plant(short_paper):
-    """λ_I fed from the model (the model plant's exact force loop) at MuJoCo's state: the
-    object tracks as on the model plant, to the compliance of contacts and grasps."""
-    sc = short_paper.with_changes(duration=1.0)
-    mj, model = run_mujoco(sc, force="model"), simulate(sc)
-    assert mj.completed
-    scale = np.linalg.norm(model.outputs["e_o"], axis=1).max()
-    assert np.abs(mj.records["e_o"] - model.outputs["e_o"]).max() < 0.02 * scale
-    assert np.abs(mj.records["lateral_slip"]).max() < 5e-3          # m/s: rolls without slipping
-
-
-def test_paper_force_law_diverges_on_measured_forces(short_paper, tmp_path, monkeypatch):
-    """K_f = 5000 around the measured λ_I of a compliant chain: unstable within milliseconds,
-    reported as such (and MuJoCo's warning kept, not logged into the working directory)."""
-    monkeypatch.chdir(tmp_path)
-    run = run_mujoco(short_paper.with_changes(duration=0.05), force="measured", force_law="paper")
-    assert not run.completed and "unstable" in run.message
-    assert run.t[-1] < 0.02
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_integral_law_on_mujoco_is_the_law_on_the_model_plant(short_paper):
-    """With measured forces the integral law runs, and once the start transient has settled
-    its internal-force error is the one it has on the rigid model plant (where λ_I = λ_I⁰ + U_b
-    holds at once): MuJoCo's force response is the rigid one at the law's bandwidth. The
-    motion is the model plant's."""
-    settings = IntegralForceSettings(K_fi=40.0)
-    mj = run_mujoco(short_paper, force="measured", force_law="integral", law_settings=settings)
+def test_integral_law_on_mujoco_is_the_law_on_the_model_plant():
+    """With measured forces and the nominal feed-forward the integral law runs, and once the
+    start transient has settled its internal-force error is the one it has on the rigid
+    model plant (where λ_I = λ_I⁰ + U_b holds at once): MuJoCo's force response is the rigid
+    one at the law's bandwidth. The motion is the model plant's."""
+    prepared = _short("paper_measured_forces", 1.0, force_estimator=False)
+    mj = simulate_mujoco(prepared, force="measured")
     assert mj.completed, mj.message
-    model = simulate(short_paper.with_changes(kappa="model"))
+    model = simulate(_short("paper", 1.0, kappa="model"))
+    sc = prepared.scenario
+    # on the model plant with κ model, e_I = (I + K_f)⁻¹ (λ_I⁰ + F)
     e_paper = model.outputs["lambda_I"] - model.outputs["lambda_Id"]
-    e_model = on_model_plant(e_paper @ (np.eye(4) + short_paper.gains.K_f).T, short_paper.dt, settings)
-    e_mujoco = mj.records["lambda_I"] - short_paper.gains.lambda_Id
+    e_model = on_model_plant(e_paper @ (np.eye(4) + sc.gains.K_f).T, sc.dt, sc.force_law)
+    e_mujoco = mj.outputs["lambda_I"] - sc.gains.lambda_Id
     settled = mj.t >= 0.3
     assert np.abs(e_model[settled]).max() > 1.0                       # the comparison has teeth
     assert np.abs(e_mujoco[settled] - e_model[settled]).max() < 0.05 * np.abs(e_model[settled]).max()
     scale = np.linalg.norm(model.outputs["e_o"], axis=1).max()
-    assert np.abs(mj.records["e_o"] - model.outputs["e_o"]).max() < 0.02 * scale
+    assert np.abs(mj.outputs["e_o"] - model.outputs["e_o"]).max() < 0.02 * scale
 
 
-def test_estimator_recovers_the_internal_force_model(paper):
-    """Fed exact measurements y = Φ π_b at random closed-chain states and accelerations (π_b of
-    a random physical robot), the estimate is the regularised least-squares solution
+@pytest.mark.parametrize("team", ["paper", "mixed_team"])
+def test_estimator_recovers_the_internal_force_model(team):
+    """Fed exact measurements y = Φ π_b at random closed-chain states and accelerations (π_b
+    of random physical robots), the estimate is the regularised least-squares solution
     argmin Σ w dt/n_k² |y_k − Φ_k π|² + |π − π_nominal|²/p0 (normalised recursive least
     squares, unfiltered, n_k² = 1 + w τ_e tr(Φ_k P_{k−1} Φ_kᵀ)), and it predicts the internal
-    force of fresh states a hundred times better than the nominal."""
-    from conftest import random_parameters
-    from coopctl.coupled import random_coupled_state
-    sc = load_scenario("paper")
-    grasps = [np.asarray(r.grasp, float) for r in sc.robots]
+    force of fresh states a hundred times better than the nominal. For a team of different
+    robots each model has its own columns of Φ."""
+    prepared = setup(load_scenario(team))
+    sc, robots = prepared.scenario, prepared.team
+    grasps = [r.grasp for r in sc.robots]
     rng = np.random.default_rng(5)
-    b_true = paper.to_base(random_parameters(paper, rng))
-    b_nominal = paper.to_base(sc.nominal_parameters)
-    settings = EstimatorSettings(estimator_filter=0.0)
+    b_true = robots.full_parameters([random_parameters(rob, rng) for rob in robots.robots], np.zeros(0), [])
+    b_nominal = robots.full_parameters([r.nominal_parameters for r in sc.robots], np.zeros(0), [])
+    settings = replace(sc.force_law, estimator_filter=0.0)
     dt = 1e-3
-    estimator = InternalForceParameterEstimator(paper, sensor_map(sc), b_nominal, dt, settings)
+    estimator = InternalForceParameterEstimator(robots, sensor_map(prepared),
+                                                [r.nominal_parameters for r in sc.robots], dt, settings)
+    assert np.array_equal(estimator.b, b_nominal)
 
     def sample():
-        x_o, qs = random_coupled_state(paper, grasps, rng)
-        return x_o, np.array(qs), rng.normal(size=(2, 4)), rng.normal(size=(2, 4))
+        x_o, qs = random_coupled_state(robots, grasps, rng)
+        return x_o, np.array(qs), rng.normal(size=(sc.m, 4)), rng.normal(size=(sc.m, 4))
     w = settings.estimator_weight * dt
     information = np.eye(len(b_true)) / settings.estimator_prior
     target = b_nominal / settings.estimator_prior
@@ -106,20 +99,41 @@ def test_estimator_recovers_the_internal_force_model(paper):
                 < 1e-2 * np.abs(Phi @ (b_nominal - b_true)).max())
 
 
-def test_integral_law_with_estimated_robots_meets_one_newton(short_paper):
+def test_estimator_regressor_is_the_internal_force_of_the_robots_dynamics():
+    """Φ(x_o, q, ζ̇, ζ̈) π_b is −(WᵀW)⁻¹Wᵀ J_e⁻ᵀ(M¹ζ̈ + C¹ζ̇ + G¹) of the robots' kernels (no
+    disturbance), for robots of different models: each robot's base parameters enter
+    through its own model's columns."""
+    prepared = setup(load_scenario("mixed_team"))
+    team, sc = prepared.team, prepared.scenario
+    rng = np.random.default_rng(2)
+    p = [random_parameters(rob, rng) for rob in team.robots]
+    estimator = InternalForceParameterEstimator(team, sensor_map(prepared), p, 1e-3, sc.force_law)
+    for _ in range(20):
+        x_o, qs = random_coupled_state(team, [r.grasp for r in sc.robots], rng)
+        zd, zdd = rng.normal(size=(2, 4)), rng.normal(size=(2, 4))
+        F_e = np.concatenate([rob.J_e_inv(q).T @ (rob.M1(q, pi) @ a + rob.C1(q, v, pi) @ v + rob.G1(q, pi))
+                              for rob, q, pi, v, a in zip(team.robots, qs, p, zd, zdd)])
+        W = team.robots[0].object.W(x_o, np.array([0.5, 0.5]))
+        expected = -np.linalg.solve(W.T @ W, W.T @ F_e)
+        got = estimator.regressor(x_o, np.array(qs), zd, zdd) @ estimator.b
+        assert np.allclose(got, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+
+
+def test_integral_law_with_estimated_robots_meets_one_newton():
     """The paper run with measured forces, the integral law and the feed-forward of the
     estimated robots: tracking as on the model plant, ‖e_I‖ ≤ 1 N once past the start, and
     the estimate of the dominant parameter (the platforms' yaw-inertia group) within a tenth
-    of the nominal's error of the plant's after 1.5 s (it converges over τ_e-scaled steps)."""
-    rob = short_paper.robot
-    run = run_mujoco(short_paper, force="measured", force_law="integral", estimator=EstimatorSettings())
+    of the nominal's error of the plant's after 1.5 s."""
+    prepared = _short("paper_measured_forces", 1.5)
+    sc, rob = prepared.scenario, prepared.team.robots[0]
+    run = simulate_mujoco(prepared, force="measured")
     assert run.completed, run.message
-    e_I = np.linalg.norm(run.records["lambda_I"] - short_paper.gains.lambda_Id, axis=1)
+    e_I = np.linalg.norm(run.outputs["lambda_I"] - sc.gains.lambda_Id, axis=1)
     assert e_I[run.t >= 1.0].max() <= 1.0
-    model = simulate(short_paper)
+    assert run.metrics["max_e_I_after_1s"] == pytest.approx(e_I[run.t >= 1.0].max())
+    model = simulate(_short("paper", 1.5))
     scale = np.linalg.norm(model.outputs["e_o"], axis=1).max()
-    assert np.abs(run.records["e_o"] - model.outputs["e_o"]).max() < 0.02 * scale
+    assert np.abs(run.outputs["e_o"] - model.outputs["e_o"]).max() < 0.02 * scale
     yaw = rob.base_names.index("beta.platform.Izz")
-    true, nominal = (rob.to_base(p)[yaw] for p in (short_paper.robots[0].true_parameters,
-                                                   short_paper.nominal_parameters))
-    assert abs(run.records["robot_base_estimate"][-1, yaw] - true) < 0.1 * abs(nominal - true)
+    true, nominal = (rob.to_base(p)[yaw] for p in (sc.robots[0].true_parameters, sc.robots[0].nominal_parameters))
+    assert abs(run.outputs["robot_base_estimate"][-1, yaw] - true) < 0.1 * abs(nominal - true)

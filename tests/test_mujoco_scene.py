@@ -1,61 +1,73 @@
-"""The MJCF scene against the symbolic model: frames, one robot's dynamics (M¹, C¹, G¹, B¹,
-the disturbance mapping), the grasp wrench read-out."""
+"""The MJCF scene against the symbolic model: what MuJoCo needed changed, the initial closure,
+frames, one robot's dynamics (M¹, C¹, G¹, B¹, the disturbance mapping), the grasp wrench
+read-out — for the paper's team, a team of different robots and three robots."""
 import mujoco
 import numpy as np
 import pytest
 
 from conftest import random_inertials, random_q
-from coopctl.inertial import parse_inertial
-from coopctl.mujoco.closed_loop import sensor_map
+from coopctl.kernels import load_robot
+from coopctl.model_format.inertial import parse_inertial
 from coopctl.mujoco.from_scenario import robot_inertials, scenario_plant, scenario_scene
-from coopctl.mujoco.mjcf import RobotSpec, scene_mjcf
-from coopctl.mujoco.plant import Disturbances, MujocoPlant, internal_force_reading
+from coopctl.mujoco.mjcf import MJCF_HEADER, SceneRobot, scene_mjcf
+from coopctl.mujoco.plant import Disturbances, MujocoPlant
 from coopctl.scenario import load_scenario
-from mujoco_support import rigid_solution
+from coopctl.setup import setup
+from mujoco_support import internal_force_reading, rigid_solution, three_robot_scenario
 
 
 @pytest.fixture(scope="module")
-def paper_scenario():
-    return load_scenario("paper")
+def teams(tmp_path_factory):
+    """Set-ups of the paper scenario, the team of different robots and three robots."""
+    folder = tmp_path_factory.mktemp("three")
+    return {"paper": setup(load_scenario("paper")), "mixed_team": setup(load_scenario("mixed_team")),
+            "three robots": setup(load_scenario(three_robot_scenario(folder)))}
 
 
-def test_scene_is_deterministic_and_lists_what_mujoco_needed_changed(paper_scenario):
-    scene = scenario_scene(paper_scenario)
-    assert scene.xml == scenario_scene(paper_scenario).xml
-    # the paper's wheels are massless without spin inertia, link 2 is slender (I_xx = 0)
-    changed = {c.split(":")[0] for c in scene.changes}
-    assert changed == {f"robot[{i}].{what}" for i in range(2)
-                       for what in ("wheel.mass", "wheel.inertia", "link2.inertia")}
-    for change in scene.changes:
-        assert change in scene.xml             # and the file says so
+@pytest.mark.parametrize("team", ["paper", "mixed_team", "three robots"])
+def test_scene_lists_what_mujoco_needed_changed_and_closes_the_grasps(teams, team):
+    """The scene is a pure function of the set-up; every value MuJoCo would refuse (a zero
+    mass, a zero principal moment) is raised, listed and written into the file's header; at
+    the written configuration (every joint's reference) all grasp rows are at rest: the
+    connect points coincide and the yaw tendons have their rest lengths."""
+    prepared = teams[team]
+    scene = scenario_scene(prepared)
+    assert scene.xml == scenario_scene(prepared).xml and scene.xml.startswith(MJCF_HEADER)
+    m = prepared.scenario.m
+    expected = set()
+    for i, (rob, spec) in enumerate(zip(prepared.team.robots, prepared.scenario.robots)):
+        for body, inertial in robot_inertials(rob, spec.true_parameters).items():
+            if inertial.mass < 1e-3:
+                expected.add(f"robot[{i}].{body}.mass")
+            if np.linalg.eigvalsh(inertial.tensor()).min() < 1e-4:
+                expected.add(f"robot[{i}].{body}.inertia")
+    assert expected and {c.split(":")[0] for c in scene.changes} == expected
+    header = scene.xml[:scene.xml.index("-->")]
+    assert all(change in header for change in scene.changes)
     model = mujoco.MjModel.from_xml_string(scene.xml)
-    assert model.nu == 8 and model.neq == 4
-
-
-def test_initial_configuration_closes_the_grasps(paper_scenario):
-    """qpos0 is the scenario's closure: at the written configuration every grasp row is at
-    rest (connect points coincide, the yaw tendon has its rest length)."""
-    model = mujoco.MjModel.from_xml_string(scenario_scene(paper_scenario).xml)
     data = mujoco.MjData(model)
+    assert model.nu == 4 * m and model.neq == 2 * m
     mujoco.mj_forward(model, data)
     equality = data.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
-    assert equality.sum() == 8
+    assert equality.sum() == 4 * m
     assert np.abs(data.efc_pos[equality]).max() < 1e-12
 
 
-def test_frames_agree_with_the_model(paper):
-    """At random configurations MuJoCo's gripper site is the model's fk and link 2's axis
-    has the model's gripper yaw β_e = θ + θ1."""
+@pytest.mark.parametrize("name", ["paper", "tall"])
+def test_frames_agree_with_the_model(name):
+    """At random configurations MuJoCo's gripper site is the model's fk, link 2's axis has
+    the model's gripper yaw β_e, and the read-out gives back q."""
+    rob = load_robot(name)
     rng = np.random.default_rng(7)
-    spec = RobotSpec(geometry=paper.geometry, inertials=robot_inertials(paper, paper.physical_defaults()),
-                     q0=[0, 0, 0, 0, 1.5 * np.pi])
+    spec = SceneRobot(geometry=rob.geometry, inertials=robot_inertials(rob, rob.standard_defaults()),
+                      q0=[0, 0, 0, 0, 1.5 * np.pi])
     plant = MujocoPlant(scene_mjcf([spec]), 0.001)
     tip = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_SITE, "r0_tip")
     link2 = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, "r0_link2")
     for _ in range(50):
-        q = random_q(paper, rng)
+        q = random_q(rob, rng)
         plant.reset(q)
-        fk = paper.fk(q)
+        fk = rob.fk(q)
         assert np.allclose(plant.data.site_xpos[tip] - [0, 0, -1e-6], fk[:3], atol=1e-12)
         x_axis = plant.data.xmat[link2].reshape(3, 3)[:, 0]
         assert abs(np.sin(np.arctan2(x_axis[1], x_axis[0]) - fk[3])) < 1e-9
@@ -70,44 +82,46 @@ def zeta_ddot_from_qacc(plant: MujocoPlant, q: np.ndarray, qacc: np.ndarray) -> 
     return np.array([c * qacc[i[0]] + s * qacc[i[1]], qacc[i[5]], qacc[i[6]], qacc[i[7]]])
 
 
-def test_single_robot_response_to_torques_is_the_models(paper):
+@pytest.mark.parametrize("name", ["paper", "tall"])
+def test_single_robot_response_to_torques_is_the_models(name):
     """One robot without grasp at random states, inertials, torques and disturbances:
     MuJoCo's rigid constraint solution (its M, bias forces, contact Jacobians) gives the
     model's ζ̈ = M¹⁻¹(B¹τ − C¹ζ̇ − G¹ − H̄ᵀd)."""
+    rob = load_robot(name)
     rng = np.random.default_rng(11)
     checked = 0
     while checked < 12:
-        inertials = {body: parse_inertial(table, None, body)
-                     for body, table in random_inertials(rng).items()}
-        p = paper.physical_from_inertials({b: {"mass": i.mass, "com": list(i.com), "inertia": [list(r) for r in i.inertia]}
-                                           for b, i in inertials.items()})
-        q = random_q(paper, rng)
-        spec = RobotSpec(geometry=paper.geometry, inertials=inertials, q0=q)
-        scene = scene_mjcf([spec])
+        tables = random_inertials(rng)
+        inertials = {body: parse_inertial(table, None, body) for body, table in tables.items()}
+        p = rob.standard_from_inertials(tables)
+        q = random_q(rob, rng)
+        scene = scene_mjcf([SceneRobot(geometry=rob.geometry, inertials=inertials, q0=q)])
         if scene.changes:                 # the model must see exactly MuJoCo's inertials
             continue
         d = rng.normal(size=5)
         plant = MujocoPlant(scene, 0.001, disturbances=Disturbances(d[None], np.zeros((1, 5)),
-                                                                      np.ones(1), np.zeros(1)))
+                                                                    np.ones(1), np.zeros(1)))
         zeta_dot = rng.normal(size=4)
         tau = rng.normal(scale=5.0, size=4)
         plant.reset(q, zeta_dot=zeta_dot[None])
         plant.data.ctrl[:] = tau
         plant.apply_disturbances(0.0)
         qacc, _ = rigid_solution(plant)
-        model = np.linalg.solve(paper.M1(q, p), paper.B1(q) @ tau - paper.C1(q, zeta_dot, p) @ zeta_dot
-                                - paper.G1(q, p) - paper.H_bar(q).T @ d)
-        mujoco_zeta_ddot = zeta_ddot_from_qacc(plant, q, qacc)
-        assert np.allclose(mujoco_zeta_ddot, model, rtol=1e-6, atol=1e-6 * np.abs(model).max())
+        model = np.linalg.solve(rob.M1(q, p), rob.B1(q) @ tau - rob.C1(q, zeta_dot, p) @ zeta_dot
+                                - rob.G1(q, p) - rob.H_bar(q).T @ d)
+        assert np.allclose(zeta_ddot_from_qacc(plant, q, qacc), model, rtol=1e-6,
+                           atol=1e-6 * np.abs(model).max())
         checked += 1
 
 
-def test_grasp_wrench_readout_is_the_constraint_force_on_the_robots(paper_scenario):
+def test_grasp_wrench_readout_is_the_constraint_force_on_the_robots(teams):
     """F_e read from the grasp rows, applied at the tip through MuJoCo's own site Jacobian
     (force) and link 2's angular Jacobian about the vertical (τ_β), is the generalized force
-    the grasp rows exert on each robot's dofs; λ_I from the plant is −(WᵀW)⁻¹WᵀF_e."""
-    S0 = sensor_map(paper_scenario)
-    plant = scenario_plant(paper_scenario, None, S0)
+    the grasp rows exert on each robot's dofs; the plant's λ_I is −(WᵀW)⁻¹WᵀF_e with the
+    object model's W."""
+    prepared = teams["paper"]
+    plant = scenario_plant(prepared)
+    rob = prepared.team.robots[0]
     rng = np.random.default_rng(3)
     mdl, d = plant.model, plant.data
     for k in range(60):
@@ -124,9 +138,9 @@ def test_grasp_wrench_readout_is_the_constraint_force_on_the_robots(paper_scenar
             jacp, jacr = np.zeros((3, mdl.nv)), np.zeros((3, mdl.nv))
             site = mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_SITE, f"r{i}_tip")
             mujoco.mj_jacSite(mdl, d, jacp, jacr, site)
-            dofs = np.flatnonzero(mdl.dof_bodyid > 0)
-            robot = [j for j in dofs if mdl.body_rootid[mdl.dof_bodyid[j]]
-                     == mdl.body_rootid[mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_BODY, f"r{i}_platform")]]
+            platform = mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_BODY, f"r{i}_platform")
+            robot = [j for j in np.flatnonzero(mdl.dof_bodyid > 0)
+                     if mdl.body_rootid[mdl.dof_bodyid[j]] == mdl.body_rootid[platform]]
             # what F_e leaves out by design: the yaw tendon's moment about horizontal axes,
             # non-zero only while the platform tilts (by micro-radians here)
             A, B = (d.site_xpos[mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_SITE, n)]
@@ -137,5 +151,5 @@ def test_grasp_wrench_readout_is_the_constraint_force_on_the_robots(paper_scenar
                         + jacr[:2, robot].T @ horizontal)
             assert np.abs(horizontal).max() < 1e-4 * np.abs(F_e[i]).max()
             assert np.allclose(generalized[robot], expected, atol=1e-8 * max(1.0, np.abs(expected).max()))
-        W = paper_scenario.robot.object.W(plant.read().x_o, np.array([0.5, 0.5]))
+        W = rob.object.W(plant.read().x_o, np.array([0.5, 0.5]))
         assert np.allclose(plant.read().lambda_I, internal_force_reading(F_e, W), atol=1e-9)

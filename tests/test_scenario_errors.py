@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT, scenario_text, write_scenario
-from coopctl.errors import InputError
+from coopctl.model_format.errors import InputError
 from coopctl.scenario import load_scenario
+from coopctl.setup import setup
 
 CASES = {
     "unknown key": ((("dt = 0.001", "dt = 0.001\nintegrator = 'euler'"),), "integrator", "unknown key"),
@@ -36,17 +37,50 @@ CASES = {
     "bad inertial": ((("link2 = { mass = 2.0", "link2 = { mass = -2.0"),), "nominal_inertials.link2.mass", "non-negative"),
     "unknown body": ((("link2 = { mass = 2.0", "arm = { mass = 2.0"),), "nominal_inertials.arm", "unknown body"),
     "wrong kappa": ((('kappa = "paper"', 'kappa = "big"'),), "controller.kappa", "expected one of"),
+    "empty name": ((('name = "paper"', 'name = ""'),), "name", "identifier"),
+    "name that leaves results/": ((('name = "paper"', 'name = "../x"'),), "name", "identifier"),
+    "name two levels up": ((('name = "paper"', 'name = "../../y"'),), "name", "identifier"),
+    "long name": ((('name = "paper"', f'name = "{"a" * 300}"'),), "name", "at most 64"),
+    "tiny dt": ((("dt = 0.001", "dt = 1e-300"),), "dt", "below"),
+    "duration off the step grid": ((("duration = 10.0", "duration = 10.0005"),), "duration",
+                                   "whole number of steps"),
+    "robot file is a folder": (((str(PROJECT / "modelgen" / "robots" / "paper.toml"), str(PROJECT / "modelgen" / "robots")),),
+                               "robot_file", "is a folder"),
+    "force gain too large": ((("K_f = 5000.0", "K_f = 1e300"),), "controller.K_f", "cannot be solved accurately"),
+    "force loop ill-conditioned": ((("K_f = 5000.0", "K_f = [1e-9, 1e-9, 1e-9, 1e9]"),), "controller.K_f",
+                                   "cannot be solved accurately"),
+    "coinciding grasps": ((("grasp = [0.5, 0.0, 0.0, 3.141592653589793]", "grasp = [-0.5, 0.0, 0.0, 3.141592653589793]"),),
+                          "robot[1].grasp", "same point"),
+    "window after the run": ((("duration = 10.0", "duration = 4.0"),), "metrics.window", "starts after the run ends"),
 }
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_refused_with_file_and_key(case, tmp_path):
+    """Refused on load, or — for what needs the compiled kernels (inverse kinematics, the
+    coupled base set) — by the set-up step, before any run."""
     edits, key, reason = CASES[case]
     path = write_scenario(tmp_path, scenario_text(*edits))
     with pytest.raises(InputError) as error:
-        load_scenario(path)
+        setup(load_scenario(path))
     message = str(error.value)
     assert str(path) in message and f"[{key}]" in message and reason in message, message
+
+
+def test_a_scenario_is_plain_data_loaded_without_compiling(monkeypatch):
+    """Loading validates and reads manifests only: with every compiler call failing it
+    still loads, and the result pickles (it can be shipped to worker processes)."""
+    import pickle
+    import coopctl.model_format.build as build
+
+    def no_compiling(*args, **kwargs):
+        raise AssertionError("load_scenario compiled something")
+    monkeypatch.setattr(build, "compile_library", no_compiling)
+    monkeypatch.setattr(build, "load_functions", no_compiling)
+    scenario = load_scenario("paper")
+    copy = pickle.loads(pickle.dumps(scenario))
+    assert copy.name == scenario.name and np.array_equal(copy.robots[1].grasp, scenario.robots[1].grasp)
+    assert all(spec.q0 is None and spec.heading is not None for spec in scenario.robots)
 
 
 def test_syntax_error_names_the_line(tmp_path):
@@ -69,7 +103,7 @@ def test_command_line_prints_no_traceback(case, tmp_path):
 def test_a_run_that_goes_singular_stops_and_keeps_its_results(tmp_path):
     """The desired motion lifts the object out of the arms' reach: θ2 → π, J_e singular."""
     text = scenario_text(('type = "paper"', 'type = "line"\nvelocity = [0.0, 0.0, 0.3, 0.0]'),
-                         ("duration = 10.0", "duration = 3.0"))
+                         ("duration = 10.0", "duration = 3.0"), ("window = [5.0, 10.0]", "window = [1.0, 3.0]"))
     path = write_scenario(tmp_path, text)
     out = tmp_path / "out"
     result = subprocess.run([sys.executable, "-m", "coopctl", "run", str(path), "--out", str(out)],

@@ -2,12 +2,14 @@
 internal-force feed-forward (``force_estimator = true`` with ``force_law = "integral"``).
 
 The internal force the robots' own dynamics cause is linear in their base parameters
-(SPEC §5's corrected (24), through the robots' equations; identical robots share π_b):
+(MODEL §5's corrected (24), through the robots' equations; robots of one model share π_b,
+π_b stacks the base parameters of each distinct model of the team):
 
     λ_I⁰ = −(WᵀW)⁻¹ Wᵀ J_e⁻ᵀ (M ζ̈ + C ζ̇ + G + D) = Φ(x_o, q, ζ̇, ζ̈) π_b + (disturbances)
-    Φ = S0 R̄(φ)ᵀ [J_1e⁻ᵀ Y_1(q_1, ζ̇_1, ζ̇_1, ζ̈_1); J_2e⁻ᵀ Y_2(q_2, …); …]
+    Φ π_b = S(x_o) [J_1e⁻ᵀ Y_1(q_1, ζ̇_1, ζ̇_1, ζ̈_1) π_b,k(1); J_2e⁻ᵀ Y_2(q_2, …) π_b,k(2); …]
 
-with Y_i the robot regressor (``rob.Y``) and S0 R̄(φ)ᵀ = −(WᵀW)⁻¹Wᵀ. What the chain carries is
+with Y_i robot i's regressor (``rob.Y``), k(i) its model and S(x_o) = −(WᵀW)⁻¹Wᵀ the wrist
+sensors' map. What the chain carries is
 λ_I = λ_I⁰ + U_b (at its static gain), so y = λ_I − U_b, with U_b the command of the period
 the measurement covers, is a linear measurement of π_b. Recursive least squares, per control
 step k:
@@ -33,49 +35,43 @@ parameters stay (they do not enter λ_I⁰ except through the motion).
 """
 from __future__ import annotations
 
-import hashlib
-from dataclasses import dataclass
+from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
 
 from coopctl.compiled import compile_functions
+from coopctl.coupled import N_OBJECT, Team
 from coopctl.kernels import Kernel
 from coopctl.linalg import cholesky_solve, symmetric_triple_product
+from coopctl.scenario import ForceLaw
 
 
-@dataclass(frozen=True)
-class EstimatorSettings:
-    """``estimator_weight`` w [1/s], ``estimator_prior`` p0, ``estimator_filter`` T_e [s],
-    ``estimator_time`` τ_e [s] (no step moves the estimate faster than dt/τ_e of its error)."""
-
-    estimator_weight: float = 1000.0
-    estimator_prior: float = 10.0
-    estimator_filter: float = 0.01
-    estimator_time: float = 0.001
-
-
-def _regressor_sx(rob, S0: np.ndarray, x_o, qs, zeta_dots, zeta_ddots) -> ca.SX:
-    c, s = ca.cos(x_o[3]), ca.sin(x_o[3])
-    R = ca.SX.eye(4)
-    R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, s, -s, c
-    k = rob.symbolic
-    blocks = [ca.mtimes([R, k["J_e_inv"](q).T, k["Y"](q, zd, zd, zdd)])
-              for q, zd, zdd in zip(qs, zeta_dots, zeta_ddots)]
-    return ca.mtimes(ca.DM(S0), ca.vertcat(*blocks))
+def _regressor_sx(team: Team, S: ca.SX, qs, zeta_dots, zeta_ddots) -> ca.SX:
+    """Φ: per robot S_i J_ie⁻ᵀ Y_i on the columns of its model's base parameters."""
+    offsets = team.base_offsets
+    Phi = ca.SX.zeros(S.shape[0], offsets[-1])
+    for i, (rob, q, zd, zdd) in enumerate(zip(team.robots, qs, zeta_dots, zeta_ddots)):
+        k = team.group[i]
+        block = ca.mtimes([S[:, N_OBJECT * i:N_OBJECT * (i + 1)], rob.symbolic["J_e_inv"](q).T,
+                           rob.symbolic["Y"](q, zd, zd, zdd)])
+        Phi[:, offsets[k]:offsets[k + 1]] += block
+    return Phi
 
 
-def estimator_functions(rob, S0: np.ndarray, m: int) -> list[ca.Function]:
+def estimator_functions(team: Team, sensor_map: ca.Function) -> list[ca.Function]:
     """``internal_force_regressor`` (x_o, q, ζ̇, ζ̈) → Φ and ``estimator_step`` (x_o, q, ζ̇,
-    ζ̈, y, π̂, P, Φ_f, y_f, α, w dt) → (π̂, P, Φ_f, y_f): one step of the filtered recursive
-    least squares of the module docstring, as CasADi functions (q, ζ̇, ζ̈ stacked robot by
-    robot; P and Φ_f column-major)."""
-    n_b, n_l = len(rob.base_names), S0.shape[0]
-    x_o = ca.SX.sym("x_o", 4)
-    q, zd, zdd = ca.SX.sym("q", 5 * m), ca.SX.sym("zeta_dot", 4 * m), ca.SX.sym("zeta_ddot", 4 * m)
-    split5 = [q[5 * i:5 * i + 5] for i in range(m)]
-    split4 = [(zd[4 * i:4 * i + 4], zdd[4 * i:4 * i + 4]) for i in range(m)]
-    Phi = _regressor_sx(rob, S0, x_o, split5, [a for a, _ in split4], [b for _, b in split4])
+    ζ̈, y, π̂, P, Φ_f, y_f, α, w dt, τ_e/dt) → (π̂, P, Φ_f, y_f): one step of the filtered
+    recursive least squares of the module docstring, as CasADi functions (q, ζ̇, ζ̈ stacked
+    robot by robot; P and Φ_f column-major); ``sensor_map`` x_o → S."""
+    n_b, n_l = team.base_offsets[-1], sensor_map.size1_out(0)
+    n_q, n_z = team.dims.coordinates, team.dims.quasi_velocities
+    m = team.m
+    x_o = ca.SX.sym("x_o", N_OBJECT)
+    q, zd, zdd = ca.SX.sym("q", n_q * m), ca.SX.sym("zeta_dot", n_z * m), ca.SX.sym("zeta_ddot", n_z * m)
+    Phi = _regressor_sx(team, sensor_map(x_o), [q[n_q * i:n_q * (i + 1)] for i in range(m)],
+                        [zd[n_z * i:n_z * (i + 1)] for i in range(m)],
+                        [zdd[n_z * i:n_z * (i + 1)] for i in range(m)])
     regressor = ca.Function("internal_force_regressor", [x_o, q, zd, zdd], [Phi],
                             ["x_o", "q", "zeta_dot", "zeta_ddot"], ["Phi"], {"cse": True})
     y, b = ca.SX.sym("y", n_l), ca.SX.sym("b", n_b)
@@ -102,13 +98,14 @@ def estimator_functions(rob, S0: np.ndarray, m: int) -> list[ca.Function]:
 
 class InternalForceParameterEstimator:
     """The estimator of the module docstring with its state (π̂, P, Φ_f, y_f), stepped by
-    one compiled function (cached under the project's build folder)."""
+    one compiled function (cached in the user cache)."""
 
-    def __init__(self, rob, S0: np.ndarray, b_nominal: np.ndarray, dt: float,
-                 settings: EstimatorSettings | None = None, m: int = 2):
-        settings = settings or EstimatorSettings()
-        self.rob, self.S0, self.dt, self.m = rob, S0, dt, m
-        self.b = np.array(b_nominal, dtype=float)
+    def __init__(self, team: Team, sensor_map: ca.Function, nominal: Sequence[np.ndarray],
+                 dt: float, settings: ForceLaw):
+        """``nominal``: each robot's nominal standard parameters (π̂(0) is each model's base
+        parameters of its first robot's)."""
+        self.team, self.dt = team, dt
+        self.b = team.full_parameters(nominal, np.zeros(0), [])
         self.P = settings.estimator_prior * np.eye(len(self.b))
         self.blend = dt / (settings.estimator_filter + dt)
         self.weight = settings.estimator_weight * dt
@@ -116,12 +113,22 @@ class InternalForceParameterEstimator:
         self.previous_zeta_dot: np.ndarray | None = None
         # the filters start at zero: the first samples, while the chain takes up the first
         # command, then weigh little
-        self.y_f = np.zeros(S0.shape[0])
-        self.Phi_f = np.zeros((S0.shape[0], len(self.b)))
-        digest = hashlib.sha256(S0.tobytes()).hexdigest()[:8]
-        compiled = compile_functions(f"estimator_{rob.name}_m{m}_{digest}", estimator_functions(rob, S0, m))
+        n_l = sensor_map.size1_out(0)
+        self.y_f = np.zeros(n_l)
+        self.Phi_f = np.zeros((n_l, len(self.b)))
+        stem = f"estimator_{'_'.join(rob.name for rob in team.models)}_m{team.m}"
+        compiled = compile_functions(stem, estimator_functions(team, sensor_map))
         self._regressor = Kernel(compiled["internal_force_regressor"])
         self._step = Kernel(compiled["estimator_step"])
+
+    def standard_parameters(self, b: np.ndarray | None = None) -> np.ndarray:
+        """Per robot (columns) standard parameters with the dynamics of the estimate ``b``
+        (default the current one): each model's base parameters on the standard parameters
+        that lead them."""
+        b = self.b if b is None else b
+        offsets, team = self.team.base_offsets, self.team
+        return np.column_stack([team.models[k].from_base(b[offsets[k]:offsets[k + 1]])
+                                for k in team.group])
 
     def regressor(self, x_o, q, zeta_dot, zeta_ddot) -> np.ndarray:
         """Φ (n_λ × n_b) at the measured state and accelerations (q: m × 5, ζ̇, ζ̈: m × 4)."""

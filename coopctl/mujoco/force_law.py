@@ -31,11 +31,11 @@ The law keeps the structure (feed-forward plus feedback) and gives each part wha
 - an optional proportional part K_P (dimensionless; keep it below 1: the high-frequency loop
   gain).
 
-Scenario keys (``[controller]``): ``force_law = "paper" | "integral"``; ``K_fi`` (K_I, 1/s,
-default 40) and ``K_fp`` (K_P, default 0), each a number (× I), a list (diagonal) or an
-n_λ × n_λ matrix; ``force_estimator`` (default true) with ``estimator_weight``,
-``estimator_prior``, ``estimator_filter`` (see the estimator); ``kappa = "model"`` is implied
-(K_f is not used by this law).
+Scenario keys (``[controller]``, :class:`coopctl.scenario.ForceLaw`): ``force_law = "paper" |
+"integral"``; ``K_fi`` (K_I, 1/s, default 40) and ``K_fp`` (K_P, default 0), each a number
+(× I), a list (diagonal) or an n_λ × n_λ matrix; ``force_estimator`` (default true) with
+``estimator_weight``, ``estimator_prior``, ``estimator_filter``, ``estimator_time`` (see the
+estimator); ``kappa = "model"`` is implied (K_f is not used by this law).
 
 On the rigid model plant (λ_I = λ_I⁰ + U_b at once) the closed loop gains the state z, with
 e_I = (I + K_P)⁻¹(λ_I⁰ + F(π̂) − K_I z), ż = e_I, and the estimator's states fed with
@@ -52,32 +52,18 @@ measured forces under this law, with or without the estimator.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-FORCE_LAWS = ("paper", "integral")
-
-
-@dataclass(frozen=True)
-class IntegralForceSettings:
-    """``K_fi`` [1/s] and ``K_fp`` [–]: scalars (× I) or n_λ × n_λ matrices."""
-
-    K_fi: float | np.ndarray = 40.0
-    K_fp: float | np.ndarray = 0.0
-
-
-def _gain(value: float | np.ndarray, n: int) -> np.ndarray:
-    value = np.asarray(value, dtype=float)
-    return value * np.eye(n) if value.ndim == 0 else value
+from coopctl.scenario import ForceLaw
 
 
 class IntegralForceLaw:
     """The law at the control period dt with the measured λ_I: z advanced by backward Euler,
     so that each step's correction already contains that step's measurement."""
 
-    def __init__(self, settings: IntegralForceSettings, n_lambda: int, dt: float):
-        self.K_I, self.K_P = _gain(settings.K_fi, n_lambda), _gain(settings.K_fp, n_lambda)
+    def __init__(self, settings: ForceLaw, dt: float):
+        self.K_I, self.K_P = np.asarray(settings.K_fi, dtype=float), np.asarray(settings.K_fp, dtype=float)
+        n_lambda = len(self.K_I)
         self.dt = dt
         self.integral = np.zeros(n_lambda)
         # [K_P  K_I] acting on [e_I; z] in one product
@@ -92,12 +78,12 @@ class IntegralForceLaw:
         return self._gains @ self._stacked
 
 
-def on_model_plant(lambda_0_plus_F: np.ndarray, dt: float, settings: IntegralForceSettings) -> np.ndarray:
+def on_model_plant(lambda_0_plus_F: np.ndarray, dt: float, settings: ForceLaw) -> np.ndarray:
     """e_I(t) of the law on the rigid model plant, where λ_I = λ_I⁰ + U_b holds at once, from
     the samples of λ_I⁰ + F along a run (the motion does not depend on U_b): the exact loop
     e_I = (I + K_P)⁻¹(λ_I⁰ + F − K_I z), ż = e_I, z integrated by the trapezoidal rule."""
     n = lambda_0_plus_F.shape[1]
-    K_I, K_P = _gain(settings.K_fi, n), _gain(settings.K_fp, n)
+    K_I, K_P = np.asarray(settings.K_fi, dtype=float), np.asarray(settings.K_fp, dtype=float)
     A = np.linalg.inv(np.eye(n) + K_P)
     # z_{k+1} = z_k + dt/2 (e_k + e_{k+1}), e = A (v − K_I z): solve for z_{k+1}
     step = np.linalg.inv(np.eye(n) + dt / 2 * A @ K_I)

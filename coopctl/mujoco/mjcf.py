@@ -43,15 +43,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from coopctl.inertial import Inertial
+from coopctl.model_format.inertial import Inertial
 
 BODIES = ("platform", "wheel", "link1", "link2")
 ACTUATORS = ("tau_left", "tau_right", "tau_1", "tau_2")
 """Actuator name suffixes, in the order of the model's τ_i = [τ_l, τ_r, τ_1, τ_2]."""
 
 
+MJCF_HEADER = "<!-- written by coopctl"
+"""How every scene file starts: ``coopctl mjcf --out`` replaces only files that start so."""
+
+
 @dataclass(frozen=True)
-class RobotSpec:
+class SceneRobot:
     """One robot: geometry (``l, r, l_1, l_2, d, d_c``, as in the generated manifest),
     inertials per body (``platform, wheel, link1, link2``: mass, centre of mass, inertia
     about it, body frame), initial configuration q0 = [x, y, θ, θ1, θ2] and the grasp
@@ -65,7 +69,7 @@ class RobotSpec:
 
 
 @dataclass(frozen=True)
-class ObjectSpec:
+class SceneObject:
     """The carried object: mass m_o, yaw inertia I_o and initial pose x_o = [x, y, z, φ]."""
 
     mass: float
@@ -148,7 +152,7 @@ def _inertial_xml(inertial: Inertial) -> str:
             f'fullinertia="{_f(I[0][0], I[1][1], I[2][2], I[0][1], I[0][2], I[1][2])}"/>')
 
 
-def _robot_xml(i: int, spec: RobotSpec, options: SceneOptions,
+def _robot_xml(i: int, spec: SceneRobot, options: SceneOptions,
                changes: list[str]) -> tuple[str, str]:
     """The robot's body tree and its actuators."""
     g = spec.geometry
@@ -213,7 +217,7 @@ def object_body_inertia(inertia: float, min_inertia: float) -> tuple[float, floa
     return (izz / 2, izz / 2, izz)
 
 
-def _object_xml(obj: ObjectSpec, robots: Sequence[RobotSpec], options: SceneOptions,
+def _object_xml(obj: SceneObject, robots: Sequence[SceneRobot], options: SceneOptions,
                 changes: list[str]) -> str:
     x, y, z, phi = (float(v) for v in obj.x0)
     mass = float(obj.mass)
@@ -247,10 +251,11 @@ def _object_xml(obj: ObjectSpec, robots: Sequence[RobotSpec], options: SceneOpti
     </body>"""
 
 
-def scene_mjcf(robots: Sequence[RobotSpec], obj: ObjectSpec | None = None,
-               options: SceneOptions | None = None) -> Scene:
+def scene_mjcf(robots: Sequence[SceneRobot], obj: SceneObject | None = None,
+               options: SceneOptions | None = None, title: str = "") -> Scene:
     """The MJCF of robots on the ground and, when given, the object they grasp (every robot
-    then needs a grasp). Pure: the same inputs give the same text."""
+    then needs a grasp); ``title`` names the source in the header comment. Pure: the same
+    inputs give the same text."""
     options = options or SceneOptions()
     if obj is not None and any(r.grasp is None for r in robots):
         raise ValueError("with an object every robot needs a grasp")
@@ -268,9 +273,9 @@ def scene_mjcf(robots: Sequence[RobotSpec], obj: ObjectSpec | None = None,
             f'\n    <connect name="r{i}_grasp" site1="r{i}_tip" site2="object_grasp{i}" {solref} {solimp}/>'
             f'\n    <tendon name="r{i}_grasp_yaw" tendon1="r{i}_grasp_yaw" {solref} {solimp}/>'
             for i in range(len(robots))) + "\n  </equality>"
-    header = ("<!-- written by coopctl from the robot file and the scenario; values changed "
-              "for MuJoCo:" + "".join(f"\n     {c}" for c in changes) + " -->\n"
-              if changes else "<!-- written by coopctl from the robot file and the scenario -->\n")
+    header = (f"{MJCF_HEADER} from the robot files and the scenario{f' {title}' if title else ''}; "
+              + ("values changed for MuJoCo:" + "".join(f"\n     {c}" for c in changes)
+                 if changes else "no value changed for MuJoCo") + " -->\n")
     xml = f"""{header}<mujoco model="coopctl_scene">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
   <option timestep="{_f(options.timestep)}" integrator="{options.integrator}" cone="elliptic"

@@ -5,7 +5,7 @@ Coordinates: the model's q_i = [x, y, θ, θ1, θ2] are the platform's free join
 midpoint x, y; heading θ, the yaw of its x axis, unwrapped continuously), and the hinges θ1,
 θ2; x_o = [x, y, z, φ] are the object's three slides and its yaw hinge.
 
-Disturbances d_i (SPEC §6) are generalized forces in q coordinates entering the model as
+Disturbances d_i (MODEL §6) are generalized forces in q coordinates entering the model as
 ``M q̈ + C q̇ + G + d = B τ + …``, so MuJoCo receives −d_i as ``qfrc_applied``: on the free
 joint's world-frame translational dofs −(d_x, d_y) (the free joint's linear velocity is the
 frame origin's, the axle midpoint), on its rotational dofs, whose velocity is the angular
@@ -14,7 +14,7 @@ with R the platform's rotation (θ̇ = R[2, :] ω_body), and −d_θ1, −d_θ2 
 
 Disturbances are held over each control period at their value at its midpoint.
 
-Grasp wrenches F_e,i = [f_x, f_y, f_z, τ_β] (SPEC §2: the force the object exerts on the
+Grasp wrenches F_e,i = [f_x, f_y, f_z, τ_β] (MODEL §2: the force the object exerts on the
 gripper, at the tip, and the moment about the vertical) come from the grasp rows' constraint
 forces of the last MuJoCo step: the ``connect`` force f_c on the tip and the yaw tendon's
 tension T along n = (A − B)/|A − B| at its gripper site A, so f = f_c + T n and
@@ -31,8 +31,6 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from coopctl.kernels import Kernel
-
 from coopctl.mujoco.mjcf import ACTUATORS, Scene, object_body_inertia
 
 WARNINGS: deque[str] = deque(maxlen=20)
@@ -46,6 +44,28 @@ if mujoco.get_mju_user_warning() is None:
 RESET_PENETRATION = 1e-6
 """Depth [m] the wheels and supports are pressed into the ground at a reset: MuJoCo leaves a
 contact at exactly zero distance inactive."""
+
+
+class BoundFunction:
+    """A compiled CasADi function evaluated in place on arrays bound to it once — MuJoCo's
+    own (``qpos``, ``qvel``, ``site_xpos``, ``qfrc_applied`` stay where ``mj_makeData`` put
+    them) or the caller's — so that a call copies nothing: ``evaluate()``."""
+
+    def __init__(self, function: ca.Function, inputs: Sequence[np.ndarray], outputs: Sequence[np.ndarray]):
+        self._buffer, self.evaluate = function.buffer()
+        self.arrays = (*inputs, *outputs)           # kept alive with the buffer
+        for i, array in enumerate(inputs):
+            self._bind(array, function.nnz_in(i), function.name_in(i))
+            self._buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate(outputs):
+            self._bind(array, function.nnz_out(i), function.name_out(i))
+            self._buffer.set_res(i, memoryview(array))
+
+    @staticmethod
+    def _bind(array: np.ndarray, size: int, name: str) -> None:
+        if array.dtype != np.float64 or not array.flags.c_contiguous or array.size != size:
+            raise ValueError(f"{name}: cannot bind an array of {array.size} {array.dtype} "
+                             f"(contiguous: {array.flags.c_contiguous}) to {size} float64 entries")
 
 
 @dataclass(frozen=True)
@@ -74,7 +94,7 @@ class Measurement:
     F_e: np.ndarray           # (m, 4) grasp wrenches [f_x, f_y, f_z, τ_β], last substep
     lateral_slip: np.ndarray  # (m,) platform's sideways speed [m/s], signed (left positive)
     tilt: np.ndarray          # (m,) platform's angle from level [rad] (the model has 0)
-    lambda_I: np.ndarray | None = None   # −(WᵀW)⁻¹WᵀF_e, with an internal-force map
+    lambda_I: np.ndarray | None = None   # −(WᵀW)⁻¹WᵀF_e, with a sensor map
 
 
 class MujocoPlant:
@@ -82,12 +102,14 @@ class MujocoPlant:
     ``control_period`` (an integer number of the scene's timesteps) with torques held over
     the period and disturbances evaluated at each substep."""
 
-    def __init__(self, scene: Scene, control_period: float, quasi_velocities: str = "unicycle",
+    def __init__(self, scene: Scene, control_period: float,
+                 quasi_velocities: Sequence[str] | None = None,
                  disturbances: Disturbances | None = None,
-                 internal_force_map: np.ndarray | None = None):
-        """``internal_force_map`` S0 = −(W₀ᵀW₀)⁻¹W₀ᵀ at object yaw 0, for an internal-force
-        basis that turns with the object (W(φ) = R̄(φ)W₀): then :meth:`read` also gives
-        λ_I = S0 R̄(φ)ᵀ F_e, the wrist sensors' internal force (SPEC §2)."""
+                 sensor_map: ca.Function | None = None):
+        """``quasi_velocities``: each robot's (``unicycle``, the default, or ``paper``).
+        ``sensor_map``: x_o → −(WᵀW)⁻¹Wᵀ (n_λ × 4m, W the internal-force basis at the
+        object's pose, MODEL §2) as a CasADi function; then :meth:`read` also gives
+        λ_I = −(WᵀW)⁻¹Wᵀ F_e, what wrist force/torque sensors give."""
         self.scene = scene
         self.model = mujoco.MjModel.from_xml_string(scene.xml)
         self.data = mujoco.MjData(self.model)
@@ -97,11 +119,13 @@ class MujocoPlant:
             raise ValueError(f"control period {control_period} is not a multiple of the "
                              f"timestep {h}")
         self.substeps, self.control_period, self.timestep = substeps, control_period, h
-        if quasi_velocities not in ("unicycle", "paper"):
-            raise ValueError(f"unknown quasi-velocities {quasi_velocities!r}")
+        self.m = m = scene.robots
+        quasi_velocities = tuple(quasi_velocities or ("unicycle",) * m)
+        if len(quasi_velocities) != m or not set(quasi_velocities) <= {"unicycle", "paper"}:
+            raise ValueError(f"expected the quasi-velocities (unicycle or paper) of {m} robots, "
+                             f"got {quasi_velocities!r}")
         self.quasi_velocities = quasi_velocities
         self.disturbances = disturbances
-        self.m = m = scene.robots
         mdl = self.model
 
         def jid(name):
@@ -121,7 +145,9 @@ class MujocoPlant:
         self._qvel_index = np.column_stack([base_v[:, None] + np.arange(6), arm_v])
         self._wheel_v = wheel_v
         self._force_index = np.column_stack([base_v[:, None] + np.array([0, 1, 3, 4, 5]), arm_v])
-        self._disturbance_forces = Kernel(self._disturbance_function()) if disturbances else None
+        self._now = np.zeros(1)
+        self._disturbance_forces = (BoundFunction(self._disturbance_function(), [self._now, self.data.qpos],
+                                                  [self.data.qfrc_applied]) if disturbances else None)
         wheels = [mdl.body_pos[mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_BODY, f"r{i}_wheel_left")]
                   for i in range(m)]
         self.half_axle = np.array([w[1] for w in wheels])        # l
@@ -135,6 +161,9 @@ class MujocoPlant:
             obj = [jid(f"object_{n}") for n in ("x", "y", "z", "yaw")]
             self._object_q = np.array([mdl.jnt_qposadr[j] for j in obj])
             self._object_v = np.array([mdl.jnt_dofadr[j] for j in obj])
+            if not np.array_equal(self._object_v, self._object_v[0] + np.arange(4)):
+                raise ValueError("the object's dofs are not consecutive")
+            self._object_dofs = slice(int(self._object_v[0]), int(self._object_v[0]) + 4)
             self._object_body = mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_BODY, "object")
             self._tip = np.array([sid(f"r{i}_tip") for i in range(m)])
             self._yaw_gripper = np.array([sid(f"r{i}_yaw") for i in range(m)])
@@ -145,13 +174,18 @@ class MujocoPlant:
             if mdl.neq != 2 * m or eq_types != expected:
                 raise ValueError("scene equalities are not connect, tendon per robot")
         self._heading = np.zeros(m)
-        self._no_rows = np.zeros(4 * m)
-        self.internal_force_map = internal_force_map
-        self._sensors = Kernel(self._sensor_function())
+        self._rows = np.zeros(4 * m)
+        self.sensor_map = sensor_map
+        self.object_acceleration = np.zeros(4)
+        """ẍ_o at the start of the last period (the state and the torques the period began
+        with): MuJoCo's qacc of its first substep."""
+        # views of MuJoCo's arrays, made once (each attribute access makes a new one)
+        self._ctrl = self.data.ctrl
+        self._object_qacc = self.data.qacc[self._object_dofs] if self.has_object else np.zeros(4)
         shapes = {"x_o": (4,), "xdot_o": (4,), "q": (m, 5), "qdot": (m, 5), "zeta_dot": (m, 4),
                   "F_e": (m, 4), "lateral_slip": (m,), "tilt": (m,)}
-        if internal_force_map is not None:
-            shapes["lambda_I"] = (internal_force_map.shape[0],)
+        if sensor_map is not None:
+            shapes["lambda_I"] = (sensor_map.size1_out(0),)
         self._layout, offset = {}, 0
         for name, shape in shapes.items():
             size = int(np.prod(shape))
@@ -160,9 +194,12 @@ class MujocoPlant:
         self._slices = {name: sl for name, (sl, _) in self._layout.items()}
         self.t = 0.0
         self.sensor_vector = np.zeros(offset)
+        self._sensors = BoundFunction(self._sensor_function(), [
+            self.data.qpos, self.data.qvel, self._rows, self.data.site_xpos.reshape(-1), self._heading],
+            [self.sensor_vector])
         self.measurement = Measurement(t=0.0, **{name: self.sensor_vector[sl].reshape(shape)
                                                  for name, (sl, shape) in self._layout.items()})
-        self._headings_in_vector = np.arange(self._slices["q"].start + 2, self._slices["q"].stop, 5)
+        self._headings_in_vector = self.sensor_vector[self._slices["q"]][2::5]     # a view
 
     # ---- state ---------------------------------------------------------------------
     def set_object_inertials(self, mass: float, inertia: float) -> None:
@@ -172,14 +209,14 @@ class MujocoPlant:
         self.model.body_inertia[self._object_body] = object_body_inertia(inertia, opts.min_inertia)
 
     def qdot_from_zeta_dot(self, q: np.ndarray, zeta_dot: np.ndarray) -> np.ndarray:
-        """q̇_i = H̄(q_i) ζ̇_i for the scene's quasi-velocities (SPEC §1)."""
+        """q̇_i = H̄(q_i) ζ̇_i for each robot's quasi-velocities (MODEL §1)."""
         q, zeta_dot = np.atleast_2d(q), np.atleast_2d(zeta_dot)
         c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        paper = np.array([k == "paper" for k in self.quasi_velocities])
         qdot = np.zeros_like(q)
-        if self.quasi_velocities == "unicycle":
-            qdot[:, 0], qdot[:, 1], qdot[:, 2] = c * zeta_dot[:, 0], s * zeta_dot[:, 0], zeta_dot[:, 1]
-        else:
-            qdot[:, 0], qdot[:, 1], qdot[:, 2] = c / s * zeta_dot[:, 0], zeta_dot[:, 0], zeta_dot[:, 1]
+        qdot[:, 0] = np.where(paper, c / np.where(paper, s, 1.0), c) * zeta_dot[:, 0]
+        qdot[:, 1] = np.where(paper, 1.0, s) * zeta_dot[:, 0]
+        qdot[:, 2] = zeta_dot[:, 1]
         qdot[:, 3:] = zeta_dot[:, 2:]
         return qdot
 
@@ -235,14 +272,28 @@ class MujocoPlant:
         (its substeps); the disturbances are evaluated at the period's midpoint, which is
         second-order accurate for their impulse over the period. False when MuJoCo found the
         simulation unstable (see :attr:`unstable`) and reset its data."""
-        d = self.data
-        d.ctrl[:] = np.ravel(tau)
+        self._ctrl[:] = np.ravel(tau)
         if self._disturbance_forces is not None:
-            self.apply_disturbances(self.t + self.control_period / 2)
-        mujoco.mj_step(self.model, d, self.substeps)
+            self._now[0] = self.t + self.control_period / 2
+            self._disturbance_forces.evaluate()
+        mujoco.mj_step(self.model, self.data)
+        self.object_acceleration[:] = self._object_qacc
+        if self.substeps > 1:
+            mujoco.mj_step(self.model, self.data, self.substeps - 1)
         self.t += self.control_period
         # MuJoCo's reset after a bad acceleration sets its clock back to zero
-        return abs(d.time - self.t) < 0.5 * self.timestep
+        return abs(self.data.time - self.t) < 0.5 * self.timestep
+
+    def accelerate(self, tau: np.ndarray) -> np.ndarray:
+        """ẍ_o now under the torques τ and the disturbances (MuJoCo's forward dynamics,
+        without stepping): what :attr:`object_acceleration` holds after a step, for a state
+        that is not stepped from (a run's last)."""
+        self._ctrl[:] = np.ravel(tau)
+        if self._disturbance_forces is not None:
+            self.apply_disturbances(self.t)
+        mujoco.mj_forward(self.model, self.data)
+        self.object_acceleration[:] = self._object_qacc
+        return self.object_acceleration
 
     @property
     def unstable(self) -> str | None:
@@ -256,22 +307,25 @@ class MujocoPlant:
 
     def apply_disturbances(self, t: float) -> None:
         """Set −d_i(t) as MuJoCo's applied generalized forces (see the module docstring)."""
-        (force,) = self._disturbance_forces.views(t, self.data.qpos)
-        self.data.qfrc_applied[self._force_index] = force.reshape(self.m, 7)
+        self._now[0] = t
+        self._disturbance_forces.evaluate()
 
     def _disturbance_function(self) -> ca.Function:
-        """(t, qpos) → −d_i(t) on the dofs [v_x, v_y, ω_x, ω_y, ω_z, θ̇1, θ̇2] of each robot:
-        the moment −d_θ about the world vertical is −d_θ R[2, :] in body axes."""
+        """(t, qpos) → qfrc_applied: −d_i(t) on the dofs [v_x, v_y, ω_x, ω_y, ω_z, θ̇1, θ̇2] of
+        each robot (the moment −d_θ about the world vertical is −d_θ R[2, :] in body axes),
+        zero on the wheels and the object."""
         dist = self.disturbances
         t, qpos = ca.SX.sym("t"), ca.SX.sym("qpos", self.model.nq)
-        out = []
+        out = [ca.SX(0)] * self.model.nv
         for i in range(self.m):
             d_i = ca.DM(dist.bias[i]) + ca.DM(dist.amplitude[i]) * ca.sin(float(dist.frequency[i]) * t
                                                                    + float(dist.phase[i]))
             w, x, y, z = (qpos[int(j)] for j in self._qpos_index[i, 3:7])
             row = [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]
-            out += [-d_i[0], -d_i[1], *(-d_i[2] * r for r in row), -d_i[3], -d_i[4]]
-        return ca.Function("disturbance_forces", [t, qpos], [ca.vertcat(*out)], {"cse": True})
+            for dof, force in zip(self._force_index[i], [-d_i[0], -d_i[1], *(-d_i[2] * r for r in row),
+                                                         -d_i[3], -d_i[4]]):
+                out[int(dof)] = force
+        return ca.Function("disturbance_forces", [t, qpos], [ca.densify(ca.vertcat(*out))], {"cse": True})
 
     # ---- read-out -------------------------------------------------------------------
     def _sensor_function(self) -> ca.Function:
@@ -294,7 +348,7 @@ class MujocoPlant:
             c, s = ca.cos(heading), ca.sin(heading)
             q += [pos[0], pos[1], heading, pos[7], pos[8]]
             qdot += [vel[0], vel[1], yaw_rate, vel[6], vel[7]]
-            first = vel[1] if self.quasi_velocities == "paper" else c * vel[0] + s * vel[1]
+            first = vel[1] if self.quasi_velocities[i] == "paper" else c * vel[0] + s * vel[1]
             zeta_dot += [first, yaw_rate, vel[6], vel[7]]
             slip.append(-s * vel[0] + c * vel[1])
             # cos(tilt) = R[2, 2]; asin of the horizontal part keeps small angles accurate
@@ -315,26 +369,19 @@ class MujocoPlant:
             x_o = xdot_o = [0.0] * 4
             wrench = [0.0] * (4 * m)
         out = [*x_o, *xdot_o, *q, *qdot, *zeta_dot, *wrench, *slip, *tilt]
-        if self.internal_force_map is not None:
-            phi = x_o[3]
-            c, s = ca.cos(phi), ca.sin(phi)
-            local = []
-            for i in range(m):
-                fx, fy, fz, tz = wrench[4 * i:4 * i + 4]
-                local += [c * fx + s * fy, -s * fx + c * fy, fz, tz]
-            out += ca.vertsplit(ca.mtimes(ca.DM(self.internal_force_map), ca.vertcat(*local)))
+        if self.sensor_map is not None:
+            out += ca.vertsplit(ca.mtimes(self.sensor_map(ca.vertcat(*x_o)), ca.vertcat(*wrench)))
         return ca.Function("sensors", [qpos, qvel, rows, sites, previous], [ca.vertcat(*out)],
                            {"cse": True})
 
     def read(self) -> Measurement:
         """Object and robot states now, grasp wrenches of the last substep, lateral slip,
-        tilt (and λ_I when the plant has an internal-force map): :attr:`measurement`, whose
+        tilt (and λ_I when the plant has a sensor map): :attr:`measurement`, whose
         arrays are views of :attr:`sensor_vector`, refreshed in place by every read."""
-        d = self.data
-        rows = d.efc_force[:self._grasp_rows] if self.has_object else self._no_rows
-        (y,) = self._sensors.views(d.qpos, d.qvel, rows, d.site_xpos.ravel(), self._heading)
-        self.sensor_vector[:] = y
-        self._heading[:] = y[self._headings_in_vector]
+        if self.has_object:
+            self._rows[:] = self.data.efc_force[:self._grasp_rows]
+        self._sensors.evaluate()
+        self._heading[:] = self._headings_in_vector
         self.measurement.t = self.t
         return self.measurement
 
@@ -342,9 +389,4 @@ class MujocoPlant:
     def sensor_layout(self) -> dict[str, tuple[slice, tuple[int, ...]]]:
         """Where each reading sits in :attr:`sensor_vector`: name → (slice, shape)."""
         return dict(self._layout)
-
-
-def internal_force_reading(F_e: np.ndarray, W: np.ndarray) -> np.ndarray:
-    """λ_I = −(WᵀW)⁻¹ Wᵀ F_e (SPEC §2): what wrist force/torque sensors give."""
-    return -np.linalg.solve(W.T @ W, W.T @ np.ravel(F_e))
 

@@ -2,7 +2,7 @@
 
 An inertial is (mass, centre of mass, inertia tensor about the centre of mass), all in the
 body frame. The dynamics are linear in the body's 10 *standard parameters* about its frame
-origin (SPEC §1): ``m, m·c_x, m·c_y, m·c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz``, the inertia
+origin (MODEL §1): ``m, m·c_x, m·c_y, m·c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz``, the inertia
 moved to the origin by the parallel-axis theorem. Both the generator (robot files) and the
 runtime (scenario files) read inertials, so the validation lives here, in one place.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coopctl.errors import InputError
+from coopctl.model_format.errors import InputError
 
 STANDARD_PARAMETERS = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
 """The 10 standard parameters of a rigid body about its frame origin, in this order."""
@@ -25,6 +25,11 @@ AXISYMMETRIC_Y_PARAMETERS = ("m", "Iyy", "Izz")
 _URDF_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _INERTIAL_KEYS = ("mass", "com", "inertia")
 _RELATIVE_TOLERANCE = 1e-9
+MAX_MASS = 1e6
+"""kg; with MAX_MOMENT (kg m²) and MAX_OFFSET (m) the bounds of a body a simulation can run
+with (beyond them the generated code's products overflow or lose their digits)."""
+MAX_MOMENT = 1e6
+MAX_OFFSET = 1e2
 
 
 @dataclass(frozen=True)
@@ -86,7 +91,16 @@ def check_physical(inertial: Inertial, source: str | Path | None, key: str) -> N
     triangle inequality (no rigid body has them)."""
     if inertial.mass < 0.0:
         raise InputError(source, f"{key}.mass", f"mass must be non-negative, got {inertial.mass}")
+    if inertial.mass > MAX_MASS:
+        raise InputError(source, f"{key}.mass", f"{inertial.mass:g} kg is beyond the {MAX_MASS:g} kg "
+                                                "a simulation of this robot can run with")
+    if max(abs(c) for c in inertial.com) > MAX_OFFSET:
+        raise InputError(source, f"{key}.com", f"a centre of mass {max(abs(c) for c in inertial.com):g} m "
+                                               f"from the body frame is beyond {MAX_OFFSET:g} m")
     tensor = inertial.tensor()
+    if np.abs(tensor).max() > MAX_MOMENT:
+        raise InputError(source, f"{key}.inertia", f"entries up to {np.abs(tensor).max():g} kg m² are "
+                                                   f"beyond the {MAX_MOMENT:g} kg m² a simulation can run with")
     moments = np.linalg.eigvalsh(tensor)
     tolerance = _RELATIVE_TOLERANCE * max(1.0, float(np.abs(moments).max()))
     if moments[0] < -tolerance:
@@ -120,7 +134,7 @@ def parse_inertial(table: object, source: str | Path | None, key: str) -> Inerti
 
 
 def standard_parameters(inertial: Inertial) -> dict[str, float]:
-    """The 10 standard parameters about the frame origin (parallel-axis theorem, SPEC §1)."""
+    """The 10 standard parameters about the frame origin (parallel-axis theorem, MODEL §1)."""
     m = inertial.mass
     c = np.array(inertial.com)
     about_origin = inertial.tensor() + m * (c @ c * np.eye(3) - np.outer(c, c))

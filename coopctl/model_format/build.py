@@ -1,0 +1,145 @@
+"""Compile generated C into shared libraries in the user's cache, verify them, load them.
+
+Libraries live in the cache folder (:func:`cache_dir`: ``COOPCTL_CACHE``, else the
+platform's user cache, e.g. ``~/.cache/coopctl``), never beside the package. A library's
+file name carries a hash of its source and of the compiler and flags, so a library is
+never stale: a changed source or flag set is a different file, built on first use. The
+build writes to a temporary file and renames it into place, so concurrent builds and
+interrupted ones leave no half-written library behind, and it records the SHA-256 of the
+library beside it: a cached library is used only when its bytes still hash to that.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import casadi as ca
+
+from coopctl.model_format.errors import CoopctlError, notice
+
+COMPILER = os.environ.get("CC", "gcc")
+# -fno-semantic-interposition lets gcc inline CasADi's small helpers (casadi_sq, …) inside
+# a shared object: 10–17 % faster, bit-identical. -O1 and -O2 run within 5 % of each
+# other; kernels are small, so -O2; large closed-loop functions pass -O1.
+KERNEL_FLAGS = ("-O2", "-fPIC", "-shared", "-fno-semantic-interposition")
+
+
+class BuildError(CoopctlError):
+    """The C compiler is missing or refused the generated code."""
+
+
+def cache_dir() -> Path:
+    """Where compiled libraries are kept: ``COOPCTL_CACHE``, else the user cache folder."""
+    configured = os.environ.get("COOPCTL_CACHE")
+    if configured:
+        return Path(configured).expanduser()
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("coopctl", appauthor=False))
+
+
+def generate_c(stem: str, functions: Sequence[ca.Function]) -> bytes:
+    """The C of ``functions`` (one ``casadi.CodeGenerator``, file ``<stem>.c``) as bytes."""
+    with tempfile.TemporaryDirectory() as tmp:
+        generator = ca.CodeGenerator(f"{stem}.c", {"with_header": False})
+        for f in functions:
+            generator.add(f)
+        generator.generate(tmp + os.sep)
+        return Path(tmp, f"{stem}.c").read_bytes()
+
+
+def write_atomically(path: Path, data: bytes, mode: int = 0o644) -> None:
+    """Write through a temporary file in the same folder and rename it into place."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "wb") as handle:
+        handle.write(data)
+    os.chmod(tmp, mode)
+    os.replace(tmp, path)
+
+
+def library_path(source: Path, flags: tuple[str, ...], build_dir: Path | None = None) -> Path:
+    """Where the library of ``source`` built with ``flags`` lives (content-addressed; by
+    default in the cache's ``kernels`` folder)."""
+    digest = hashlib.sha256(source.read_bytes() + "\0".join((COMPILER, *flags)).encode())
+    folder = build_dir if build_dir is not None else cache_dir() / "kernels"
+    return folder / f"{source.stem}.{digest.hexdigest()[:16]}.so"
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _digest_file(library: Path) -> Path:
+    """The file beside a library that records the hash of the library as it was built."""
+    return library.with_name(library.name + ".sha256")
+
+
+def _verified(library: Path) -> bool:
+    """A cached library is used only when its bytes hash to what its build recorded."""
+    record = _digest_file(library)
+    try:
+        return library.exists() and record.read_text().strip() == _sha256(library)
+    except OSError:
+        return False
+
+
+def compile_library(source: Path, flags: tuple[str, ...] = KERNEL_FLAGS,
+                    build_dir: Path | None = None) -> Path:
+    """Build ``source`` into its shared library unless that library exists already and
+    hashes to what its build recorded; a library that does not is rebuilt, with a notice."""
+    target = library_path(source, flags, build_dir)
+    if _verified(target):
+        return target
+    if target.exists():
+        notice(f"{target} has no recorded hash or does not match it; rebuilding it")
+    if shutil.which(COMPILER) is None:
+        raise BuildError(f"C compiler {COMPILER!r} not found: install gcc (or set CC) "
+                         f"to build {source}")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, partial = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    os.close(fd)
+    try:
+        result = subprocess.run([COMPILER, *flags, "-o", partial, str(source), "-lm"],
+                                capture_output=True, text=True)
+        if result.returncode != 0:
+            raise BuildError(f"{COMPILER} failed on {source}:\n{result.stderr.strip()[:2000]}")
+        os.chmod(partial, 0o755)
+        write_atomically(_digest_file(target), _sha256(Path(partial)).encode() + b"\n")
+        os.replace(partial, target)
+    finally:
+        if os.path.exists(partial):
+            os.unlink(partial)
+    return target
+
+
+def load_functions(source: Path, names: Sequence[str], flags: tuple[str, ...] = KERNEL_FLAGS,
+                   build_dir: Path | None = None) -> tuple[dict[str, ca.Function], Path]:
+    """The functions ``names`` of the (verified, built if needed) library of ``source``,
+    as ``casadi.external`` functions. A library that fails to load is rebuilt once; if the
+    rebuilt one fails too, the error names the file to delete."""
+    for attempt in range(2):
+        library = compile_library(source, flags, build_dir)
+        try:
+            return {name: ca.external(name, str(library)) for name in names}, library
+        except RuntimeError as error:
+            if attempt:
+                raise BuildError(f"cannot load the compiled library {library} "
+                                 f"({str(error).splitlines()[-1][:200]}); delete it and "
+                                 f"{_digest_file(library).name} and try again") from None
+            notice(f"{library} fails to load; rebuilding it")
+            library.unlink(missing_ok=True)          # ours: named by the hash of its source
+            _digest_file(library).unlink(missing_ok=True)
+    raise AssertionError("unreachable")
+
+
+def compiler_version() -> str:
+    try:
+        out = subprocess.run([COMPILER, "--version"], capture_output=True, text=True)
+    except OSError:
+        return "unavailable"
+    return out.stdout.splitlines()[0] if out.stdout else "unknown"

@@ -1,0 +1,317 @@
+"""The MuJoCo plant as a chunk source of the one rollout driver (:mod:`coopctl.rollout`): the
+step-API controller closes the loop on MuJoCo at the scenario's dt, and each chunk of control
+steps comes back as records in the model plant's layouts, followed by what only MuJoCo
+measures.
+
+Per control step k (t_k = k·dt): read the plant (object and robots, grasp wrenches, the wrist
+sensors' λ_I, slip, tilt), form the λ_I the controller is given, call the controller
+(:meth:`coopctl.controller.Controller.step`), hold its torques over the period (MuJoCo's
+substeps) and advance ϑ̂ by explicit Euler, as a digital controller does. The controller is
+given
+
+- ``force="model"``: the model plant's λ_I at the measured state, λ_Id + (I + K_f)⁻¹(λ_I⁰ + F)
+  with the true parameters and disturbances — the rigid force loop closed exactly, as on the
+  model plant (MODEL §5): one call of the model plant's compiled outputs function per step;
+- ``force="measured"``: the wrist sensors' λ_I = −(WᵀW)⁻¹WᵀF_e from MuJoCo's grasp
+  constraint forces, with the paper's law; or, with ``force_law = "integral"``, the integral
+  law's correction through the step API's force input: λ_in = λ_Id − K_f⁻¹(−K_fp e_I − K_fi z)
+  makes the controller's U_b = λ_Id + F − K_fp e_I − K_fi z exactly, and the feed-forward F
+  (κ ``model``) is evaluated with the robots estimated online, written into the controller's
+  nominal robot parameters each step (:mod:`coopctl.mujoco.force_law`,
+  :mod:`coopctl.mujoco.force_estimator`).
+
+Records. The state record is the model plant's [x_o, ẋ_o, q (MuJoCo's), ϑ̂ (the
+controller's), x_od, ∫rᵀK_p r]; x_od is integrated by Simpson's rule on ẋ_od, which is what
+the model plant's RK4 step does with it, and ∫rᵀK_p r by the trapezoidal rule. The output
+record is the model plant's outputs function at the measured state (ẋ_od, ẍ_od, e_o, r, the
+closure residual, cond J_e, κ, rᵀℳr), with what MuJoCo measured or the controller applied in
+place of the model's: ζ̇ (measured), ẍ_o (MuJoCo's acceleration at t_k under τ_k), λ_I (the
+one the controller was given with ``force="model"``, the sensors' with ``"measured"``) and τ
+(applied); then :data:`MUJOCO_RECORDS`. With ``"measured"`` the outputs of a chunk are one
+mapped call after the chunk, so the per-step work is the plant, the read-out and the controller.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+
+from coopctl.closed_loop import CHUNK, ClosedLoopStructure
+from coopctl.controller import Controller
+from coopctl.coupled import N_OBJECT
+from coopctl.kernels import Kernel
+from coopctl.layout import Layout
+from coopctl.model_format.errors import InputError
+from coopctl.mujoco.force_estimator import InternalForceParameterEstimator
+from coopctl.mujoco.force_law import IntegralForceLaw
+from coopctl.mujoco.from_scenario import scenario_plant, sensor_map
+from coopctl.mujoco.mjcf import SceneOptions
+from coopctl.setup import Setup
+
+FORCE_SOURCES = ("model", "measured")
+MUJOCO_RECORDS = {
+    "lambda_I_measured": "the wrist sensors' internal force −(WᵀW)⁻¹WᵀF_e",
+    "F_e": "grasp wrenches [f_x, f_y, f_z, τ_β] per robot (world axes; the grasp constraints' forces)",
+    "lateral_slip": "each platform's sideways speed [m/s] (the model has 0)",
+    "tilt": "each platform's angle from level [rad] (the model has 0)",
+    "U_b": "the controller's internal-force input",
+    "robot_base_estimate": "the force estimator's robot base parameters (force_law integral)",
+}
+"""The output records of the MuJoCo plant beyond the model plant's."""
+
+
+def mujoco_output_layout(structure: ClosedLoopStructure, estimates: int = 0) -> Layout:
+    """The model plant's output layout (same blocks, same offsets: the monitor and the
+    metrics read it unchanged) followed by :data:`MUJOCO_RECORDS` (``estimates`` entries of
+    ``robot_base_estimate``, none without the estimator)."""
+    layout = Layout("y_mujoco")
+    for block, (_, (rows, cols)) in structure.output_layout.blocks.items():
+        layout.add(block, rows, cols)
+    m, n_lambda = structure.m, structure.n_lambda
+    layout.add("lambda_I_measured", n_lambda).add("F_e", N_OBJECT, m).add("lateral_slip", m)
+    layout.add("tilt", m).add("U_b", n_lambda)
+    if estimates:
+        layout.add("robot_base_estimate", estimates)
+    return layout
+
+
+def check_force(setup: Setup, force: str) -> None:
+    """Refuse a force source the scenario's force law cannot use."""
+    if force not in FORCE_SOURCES:
+        raise InputError("option --force", None, f"expected one of {', '.join(FORCE_SOURCES)}, got {force!r}")
+    if setup.scenario.force_law.law == "integral" and force != "measured":
+        raise InputError(setup.scenario.source, "controller.force_law",
+                         'force_law = "integral" is a law for measured internal forces: run it '
+                         "with --force measured")
+
+
+class MujocoLoop:
+    """The chunk source (see the module docstring): one run, CHUNK control steps a chunk.
+    ``controller``: any object with the step API (``theta_hat0``, ``step``), default the
+    set-up's. After each chunk, :attr:`failure` is (record within the chunk, cause) when
+    MuJoCo found the simulation unstable there (its records from there on are NaN)."""
+
+    def __init__(self, setup: Setup, force: str = "model", options: SceneOptions | None = None,
+                 controller=None):
+        check_force(setup, force)
+        sc, structure = setup.scenario, setup.structure
+        self.setup, self.force, self.structure = setup, force, structure
+        self.steps, self.dt = sc.steps, sc.dt
+        self.runs, self.chunk = 1, CHUNK
+        self.plant = plant = scenario_plant(setup, options)
+        # the controller's own parameter vector: the estimator writes its nominal robots
+        self.controller = controller or Controller(replace(setup, parameters=setup.parameters.copy()))
+        self.theta_hat = np.array(self.controller.theta_hat0, dtype=float)
+        law = sc.force_law
+        self.estimator = None
+        self.integral = None
+        if law.law == "integral":
+            self.integral = IntegralForceLaw(law, sc.dt)
+            self._K_f_inv = np.linalg.inv(sc.gains.K_f)
+            if law.estimator:
+                self.estimator = InternalForceParameterEstimator(
+                    setup.team, sensor_map(setup), [r.nominal_parameters for r in sc.robots], sc.dt, law)
+                self._nominal = structure.parameter_layout.slice("robot_nominal")
+        self.layout = mujoco_output_layout(structure, 0 if self.estimator is None else len(self.estimator.b))
+        self.widths = (structure.state_layout.size, self.layout.size)
+        self.failure: tuple[int, str] | None = None
+
+        s, y, sensors = structure.state_layout, self.layout, plant.sensor_layout
+        # the sensors' x_o, ẋ_o, q lead like the state's: one copy fills them
+        self._lead = s.slice("q").stop
+        if sensors["q"][0].stop != self._lead or s.slice("x_o").start != 0:
+            raise AssertionError("sensor and state layouts disagree")
+        self._theta, self._x_od, self._dissipation = (s.slice(b) for b in ("theta_hat", "x_od", "dissipation"))
+        self._sensed = {block: sensors[name][0] for block, name in (
+            ("zeta_dot", "zeta_dot"), ("lambda_I_measured", "lambda_I"), ("F_e", "F_e"),
+            ("lateral_slip", "lateral_slip"), ("tilt", "tilt"))}
+        self._sensor_lambda = sensors["lambda_I"][0]
+        self._y = {b: y.slice(b) for b in ("xddot_o", "lambda_I", "tau", "r", "U_b", "robot_base_estimate")
+                   if b in y.blocks}
+        self._model_width = structure.output_layout.size
+        self._K_p = sc.gains.K_p
+        self._lambda_Id = np.array(sc.gains.lambda_Id, dtype=float)
+        self._P = setup.parameters
+
+        n_s, n_theta = s.size, self._theta.stop - self._theta.start
+        n = CHUNK
+        self._rows = np.zeros((n, plant.sensor_vector.size))
+        self._thetas = np.zeros((n, n_theta))
+        self._taus = np.zeros((n, 4 * sc.m))
+        self._fed = np.zeros((n, structure.n_lambda))
+        self._U_b = np.zeros((n, structure.n_lambda))
+        self._accelerations = np.zeros((n, N_OBJECT))
+        self._estimates = np.zeros((n, len(self.estimator.b))) if self.estimator is not None else None
+        self._model_outputs = np.zeros((n, self._model_width))
+        self._states = np.zeros((n, n_s))
+        self._previous_U_b = self._lambda_Id.copy()
+
+        if force == "model":
+            self._outputs_now = Kernel(structure.compiled["outputs"])
+            self._outputs_now.inputs[3][:] = self._P
+        else:
+            self._outputs_chunk = structure.outputs_over_steps(CHUNK)
+        t, p = ca.SX.sym("t"), ca.DM(sc.desired.vector())
+        xdot_od, _ = sc.desired.symbolic(t, p)
+        # ẋ_od at every half step of a chunk and the next chunk's start: Simpson's rule
+        self._desired_velocity = Kernel(ca.Function("xdot_od", [t], [ca.densify(xdot_od)])
+                                        .map(2 * CHUNK + 1))
+        self._x_od_start = np.array(sc.desired.x0, dtype=float)
+        self._object = sc.object_true.at(0.0)
+        plant.set_object_inertials(*self._object)
+        self._dissipated, self._last_power = 0.0, None
+        self._broken: str | None = None
+
+    # ---- one chunk -------------------------------------------------------------------
+    def _desired_positions(self, begin: int) -> np.ndarray:
+        """x_od at records begin … begin+CHUNK (Simpson's rule from the previous chunk's end)."""
+        t0 = begin * self.dt
+        (v,) = self._desired_velocity.views(t0 + np.arange(2 * CHUNK + 1) * (self.dt / 2))
+        v = v.reshape(N_OBJECT, 2 * CHUNK + 1, order="F")
+        increments = self.dt / 6 * (v[:, 0:-1:2] + 4 * v[:, 1::2] + v[:, 2::2])
+        x = np.empty((CHUNK + 1, N_OBJECT))
+        x[0] = self._x_od_start
+        np.cumsum(increments.T, axis=0, out=x[1:])
+        x[1:] += self._x_od_start
+        return x
+
+    def records(self, begin: int) -> tuple[np.ndarray, np.ndarray]:
+        sc = self.setup.scenario
+        x_od = self._desired_positions(begin)
+        objects = sc.object_true.at((begin + np.arange(CHUNK)) * self.dt)
+        switches = set(np.flatnonzero(np.any(objects != np.vstack([self._object, objects[:-1]]), axis=1)).tolist())
+        count = min(CHUNK, self.steps + 1 - begin)
+        self.failure = None
+        if self._broken is not None:           # an earlier chunk ended in MuJoCo's reset
+            self.failure = (0, self._broken)
+            nan = np.full((1, CHUNK, 1), np.nan)
+            return nan * np.ones(self.widths[0]), nan * np.ones(self.widths[1])
+        done = self._steps(begin, count, x_od, objects, switches)
+        states, outputs = self._assemble(begin, done, x_od, objects)
+        if done < count:                       # MuJoCo reset its data: nothing after is the run
+            states[done:], outputs[done:] = np.nan, np.nan
+        elif done < CHUNK:                     # past the run's end: the last record again
+            states[done:], outputs[done:] = states[done - 1], outputs[done - 1]
+        self._x_od_start = x_od[CHUNK]
+        return states[None], outputs[None]
+
+    def _steps(self, begin: int, count: int, x_od: np.ndarray, objects: np.ndarray,
+               switches: set[int]) -> int:
+        """Run the control steps of records begin … begin+count−1; returns how many records
+        are good (count, or fewer when MuJoCo found the simulation unstable)."""
+        plant, controller, dt, last = self.plant, self.controller, self.dt, self.steps
+        meas, sensed = plant.measurement, plant.sensor_vector
+        x_o, xdot_o, q = meas.x_o, meas.xdot_o, meas.q
+        rows, fed, thetas, taus, U_b = self._rows, self._fed, self._thetas, self._taus, self._U_b
+        accelerations, acceleration = self._accelerations, plant.object_acceleration
+        measured = sensed[self._sensor_lambda]
+        model = self.force == "model"
+        if model:
+            now = self._outputs_now
+            t_in, s_in, u_in = now.inputs[0], now.inputs[1], now.inputs[2]
+            y_now = now.outputs[0]
+            lead, theta_in, x_od_in = self._lead, self._theta, self._x_od
+            modelled = self._model_outputs
+            model_lambda = y_now[self.structure.output_layout.slice("lambda_I")]
+        theta = self.theta_hat
+        for j in range(count):
+            k = begin + j
+            t = k * dt
+            if j in switches:
+                self._object = objects[j]
+                plant.set_object_inertials(*self._object)
+            plant.read()
+            rows[j] = sensed
+            if model:
+                t_in[0] = t
+                s_in[:lead] = sensed[:lead]
+                s_in[theta_in] = theta
+                s_in[x_od_in] = x_od[j]
+                u_in[:] = self._object
+                now.evaluate()
+                modelled[j] = y_now
+                lam = model_lambda
+            elif self.integral is not None:
+                lam = self._integral_law(j, measured)
+            else:
+                lam = measured
+            fed[j] = lam
+            out = controller.step(t, x_o, xdot_o, q, theta, lam)
+            thetas[j] = theta
+            taus[j] = out.tau.ravel()
+            U_b[j] = out.U_b
+            if k == last:                      # the last record: nothing is stepped from it
+                accelerations[j] = plant.accelerate(out.tau)
+                break
+            stepped = plant.step(out.tau)
+            accelerations[j] = acceleration
+            if not stepped:
+                self._broken = plant.unstable or "MuJoCo found the simulation unstable and reset it"
+                self.theta_hat = theta
+                if j + 1 < count:
+                    self.failure = (j + 1, self._broken)
+                return j + 1
+            theta = theta + dt * out.theta_hat_dot
+        self.theta_hat = theta
+        return count
+
+    def _integral_law(self, j: int, measured: np.ndarray) -> np.ndarray:
+        """The force input that makes the controller's U_b the integral law's (module
+        docstring), the estimator stepped and its robots written into the controller."""
+        correction = self.integral.correction(measured - self._lambda_Id)
+        if self.estimator is not None:
+            meas = self.plant.measurement
+            b = self.estimator.update(meas.x_o, meas.q, meas.zeta_dot, measured, self._U_b_applied(j))
+            self._estimates[j] = b
+            self.controller.parameters[self._nominal] = self.estimator.standard_parameters(b).ravel(order="F")
+        return self._lambda_Id - self._K_f_inv @ correction
+
+    def _U_b_applied(self, j: int) -> np.ndarray:
+        """The internal-force input of the period the measurement covers (the previous step's)."""
+        return self._U_b[j - 1] if j else self._previous_U_b
+
+    def _assemble(self, begin: int, done: int, x_od: np.ndarray, objects: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """State and output records of the chunk's first ``done`` records (see the module
+        docstring)."""
+        states = self._states
+        rows = self._rows
+        states[:, :self._lead] = rows[:, :self._lead]
+        states[:, self._theta] = self._thetas
+        states[:, self._x_od] = x_od[:CHUNK]
+        states[:, self._dissipation] = 0.0
+        outputs = np.empty((CHUNK, self.layout.size))
+        if self.force == "model":
+            outputs[:, :self._model_width] = self._model_outputs
+        else:
+            t = (begin + np.arange(CHUNK)) * self.dt
+            (Y,) = self._outputs_chunk.views(t, states.T, objects.T, self._P)
+            outputs[:, :self._model_width] = Y.T
+        y = self._y
+        for block, columns in self._sensed.items():
+            outputs[:, self.layout.slice(block)] = rows[:, columns]
+        outputs[:, y["xddot_o"]] = self._accelerations
+        outputs[:, y["lambda_I"]] = (self._fed if self.force == "model" or self.integral is None
+                                     else rows[:, self._sensor_lambda])
+        outputs[:, y["tau"]] = self._taus
+        outputs[:, y["U_b"]] = self._U_b
+        if self._estimates is not None:
+            outputs[:, y["robot_base_estimate"]] = self._estimates
+        # ∫ rᵀK_p r by the trapezoidal rule over the records
+        r = outputs[:done, y["r"]]
+        power = np.einsum("ki,ij,kj->k", r, self._K_p, r)
+        if done:
+            # the first record of the run has D = 0: its "previous" power is its own, and
+            # D(0) = 0 takes back that first half-interval pair
+            first = self._last_power is None
+            previous = power[0] if first else self._last_power
+            steps = np.concatenate([[previous], power])
+            dissipated = self._dissipated + np.cumsum(self.dt / 2 * (steps[:-1] + steps[1:]))
+            if first:
+                dissipated -= self.dt * power[0]
+            states[:done, self._dissipation] = dissipated[:, None]
+        if done:
+            self._dissipated, self._last_power = float(dissipated[-1]), float(power[-1])
+            self._previous_U_b = self._U_b[done - 1].copy()
+        return states.copy(), outputs
