@@ -60,6 +60,7 @@ class RunResult:
     message: str
     wall_time_s: float
     record_every: int = 1
+    stop_latency_s: float | None = None
     plant: Mapping[str, object] = field(default_factory=lambda: dict(MODEL_PLANT))
     """What closed the loop, for the summary: ``plant`` and ``force`` (where the controller's
     λ_I came from), and whatever else that plant reports."""
@@ -129,4 +130,4 @@ def simulate(setup: Setup, progress: Callable[[float, float], None] | None = Non
                      schedule=schedule[0][:, index].T, metrics=rollout.metrics.summary(0),
                      completed=bool(rollout.completed[0]), interrupted=rollout.interrupted,
                      message=rollout.messages[0], wall_time_s=rollout.wall_time_s,
-                     record_every=record_every)
+                     record_every=record_every, stop_latency_s=rollout.stop_latency_s)

@@ -2,7 +2,7 @@
 bare ``mj_step`` loop of the exported paper scene along a run's torques, the plant's step
 and read-out, the controller's step, and the closed loop through the rollout driver per
 control step — with the controller, and around a controller that costs nothing (a run's
-outputs replayed), for λ_I from the model and measured. Medians (and minima) of repeats,
+torques replayed), for λ_I from the model and measured. Medians (and minima) of repeats,
 interleaved so that a loaded machine slows every figure alike. Nothing here asserts."""
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from bench import python_call_time, stats  # noqa: E402
-from coopctl.controller import Controller, ControlOutput  # noqa: E402
+from coopctl.controller import ControlInput, Controller, ControlOutput  # noqa: E402
 from coopctl.mujoco.from_scenario import scenario_plant  # noqa: E402
 from coopctl.mujoco.simulate import simulate_mujoco  # noqa: E402
 from coopctl.scenario import load_scenario  # noqa: E402
@@ -28,25 +28,26 @@ DURATION = 2.0
 REPEATS = 5
 TARGET = 3.0
 """The closed loop may cost at most this many times the bare mj_step loop."""
-STEP_API_TARGET_S = 15e-6
-"""Controller.step's cost once the step API's desired motion is compiled (being done)."""
 
 
 class Replay:
-    """A stand-in controller that costs (almost) nothing: a run's outputs, step by step."""
+    """A stand-in controller that costs (almost) nothing: a run's torques, step by step,
+    through the controller's allocation-free protocol (input, evaluate, output)."""
 
     def __init__(self, run, theta_hat0: np.ndarray):
-        self.theta_hat0 = theta_hat0
         y = run.outputs
-        rate = np.zeros_like(theta_hat0)
-        self.outputs = [ControlOutput(tau=y["tau"][k].T.copy(), theta_hat_dot=rate, U_a=None,
-                                      U_b=y["U_b"][k], e_o=None, r=None, kappa=0.0)
-                        for k in range(len(run.t))]
+        self.theta_hat0 = theta_hat0
+        self.taus, self.U_b = y["tau"].transpose(0, 2, 1).copy(), y["U_b"]
+        m, n_lambda = self.taus.shape[1], self.U_b.shape[1]
+        self.input = ControlInput(x_o=np.zeros(4), xdot_o=np.zeros(4), q=np.zeros((m, 5)),
+                                  theta_hat=np.zeros_like(theta_hat0), lambda_I=np.zeros(n_lambda))
+        self.output = ControlOutput(tau=np.zeros((m, 4)), theta_hat_dot=np.zeros_like(theta_hat0), U_a=None,
+                                    U_b=np.zeros(n_lambda), e_o=None, r=None, kappa=0.0)
         self.k = 0
 
-    def step(self, t, x_o, xdot_o, q, theta_hat, lambda_I) -> ControlOutput:
+    def evaluate(self, t: float) -> None:
+        self.output.tau[:], self.output.U_b[:] = self.taus[self.k], self.U_b[self.k]
         self.k += 1
-        return self.outputs[self.k - 1]
 
 
 def _prepared(name: str, **controller):
@@ -98,21 +99,20 @@ def bench_mujoco() -> dict:
     controller = Controller(paper)
     meas = plant.read()
     lam = paper.scenario.gains.lambda_Id
-    clock = iter(np.arange(10 ** 6) * paper.scenario.dt)
+    clock = iter(np.arange(10 ** 7) * paper.scenario.dt)
+    given = controller.input
+    given.x_o[:], given.xdot_o[:], given.q[:] = meas.x_o, meas.xdot_o, meas.q
+    given.theta_hat[:], given.lambda_I[:] = controller.theta_hat0, lam
     parts = {"plant.step (torques, disturbances, substeps)": python_call_time(lambda: plant.step(taus[-1]), 300),
              "plant.read (every sensor, λ_I)": python_call_time(plant.read, 5000),
              "Controller.step": python_call_time(lambda: controller.step(next(clock), meas.x_o, meas.xdot_o,
-                                                                         meas.q, controller.theta_hat0, lam), 300)}
+                                                                         meas.q, controller.theta_hat0, lam), 2000),
+             "Controller.evaluate (the loop's path)": python_call_time(lambda: controller.evaluate(next(clock)), 2000)}
     bare_s = per_step["bare mj_step"]["median"]
     ratios = {label: s["median"] / bare_s for label, s in per_step.items() if label != "bare mj_step"}
-    step_api = parts["Controller.step"]["median"]
-    projected = {label: (per_step[label]["median"] + STEP_API_TARGET_S) / bare_s
-                 for label in ("force model, replayed controller", "measured, replayed controller")}
     return {"mujoco_version": mujoco.__version__, "timestep_s": float(model.opt.timestep),
             "substeps_per_control_step": plant.substeps, "control_period_s": paper.scenario.dt,
-            "steps": steps, "per_control_step_s": per_step, "parts_s": parts,
-            "ratio_to_bare": ratios, "ratio_with_a_15us_controller": projected,
-            "controller_step_s": step_api}
+            "steps": steps, "per_control_step_s": per_step, "parts_s": parts, "ratio_to_bare": ratios}
 
 
 def print_mujoco(r: dict) -> None:
@@ -120,19 +120,16 @@ def print_mujoco(r: dict) -> None:
     print(f"\n== 6. MuJoCo plant ({r['mujoco_version']}, {r['substeps_per_control_step']} substeps of "
           f"{r['timestep_s'] * 1e3:g} ms per {r['control_period_s'] * 1e3:g} ms control step; "
           f"{r['steps']} steps; median / min) ==")
-    for label, s in r["per_control_step_s"].items():
-        ratio = r["ratio_to_bare"].get(label)
-        note = "" if ratio is None else f" = {ratio:.2f}× bare"
-        print(f"  {label:<42} {s['median'] * us:8.1f} / {s['min'] * us:7.1f} µs per step{note}")
+    bare = r["per_control_step_s"]["bare mj_step"]
+    print(f"  {'bare mj_step loop along the run’s torques':<53} {bare['median'] * us:7.1f} / "
+          f"{bare['min'] * us:6.1f} µs per step")
+    for label, ratio in r["ratio_to_bare"].items():
+        s = r["per_control_step_s"][label]
+        target = "" if "replayed" in label else f"   [{'ok ' if ratio <= TARGET else 'MISS'}] target ≤ {TARGET:g}×"
+        print(f"  closed loop, {label:<40} {s['median'] * us:7.1f} / {s['min'] * us:6.1f} µs per step "
+              f"= {ratio:.2f}× bare{target}")
     for label, s in r["parts_s"].items():
-        print(f"  {label:<42} {s['median'] * us:8.1f} / {s['min'] * us:7.1f} µs per call")
-    for label, ratio in r["ratio_with_a_15us_controller"].items():
-        mark = "ok " if ratio <= TARGET else "MISS"
-        print(f"  {label} + a {STEP_API_TARGET_S * us:.0f} µs Controller.step: {ratio:.2f}× bare   "
-              f"[{mark}] target ≤ {TARGET:g}×")
-    worst = max(r["ratio_to_bare"][k] for k in ("force model", "measured, integral law, estimated robots"))
-    print(f"  with today's Controller.step ({r['controller_step_s'] * us:.0f} µs): up to {worst:.1f}× bare   "
-          f"[{'ok ' if worst <= TARGET else 'MISS'}] target ≤ {TARGET:g}×")
+        print(f"  {label:<53} {s['median'] * us:7.1f} / {s['min'] * us:6.1f} µs per call")
 
 
 def main() -> int:

@@ -102,12 +102,17 @@ def test_estimator_recovers_the_internal_force_model(team):
 def test_estimator_regressor_is_the_internal_force_of_the_robots_dynamics():
     """Φ(x_o, q, ζ̇, ζ̈) π_b is −(WᵀW)⁻¹Wᵀ J_e⁻ᵀ(M¹ζ̈ + C¹ζ̇ + G¹) of the robots' kernels (no
     disturbance), for robots of different models: each robot's base parameters enter
-    through its own model's columns."""
+    through its own model's columns; the standard parameters written for the controller
+    have the estimate's base parameters, robot by robot."""
     prepared = setup(load_scenario("mixed_team"))
     team, sc = prepared.team, prepared.scenario
     rng = np.random.default_rng(2)
     p = [random_parameters(rob, rng) for rob in team.robots]
     estimator = InternalForceParameterEstimator(team, sensor_map(prepared), p, 1e-3, sc.force_law)
+    written = np.full(team.dims.standard * team.m, np.nan)
+    estimator.write_standard_parameters(written)
+    for rob, column, p_i in zip(team.robots, written.reshape(team.m, -1), p):
+        assert np.allclose(rob.to_base(column), rob.to_base(p_i), rtol=1e-12, atol=1e-12)
     for _ in range(20):
         x_o, qs = random_coupled_state(team, [r.grasp for r in sc.robots], rng)
         zd, zdd = rng.normal(size=(2, 4)), rng.normal(size=(2, 4))

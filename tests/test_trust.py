@@ -54,10 +54,9 @@ def test_a_file_is_refused_and_kept(tmp_path, capsys):
 def test_a_path_below_a_file_is_refused_before_the_run(tmp_path, capsys):
     notes = tmp_path / "notes.txt"
     notes.write_text("keep me")
-    start = time.perf_counter()
     status, out, err = _run(capsys, "run", "paper", "--out", str(notes / "sub"))
     assert status == 2 and "below" in err and str(notes) in err
-    assert "results in" not in out and time.perf_counter() - start < 2.0
+    assert not out                                  # nothing ran: no summary printed
     assert notes.read_text() == "keep me"
 
 
@@ -136,11 +135,10 @@ def test_a_gamma_list_of_the_wrong_length_is_refused(tmp_path, capsys):
 
 
 def test_a_run_whose_records_do_not_fit_is_refused_with_the_fix(tmp_path, capsys):
-    start = time.perf_counter()
-    status, _, err = _run(capsys, "run", "paper", "--duration", "1e9", "--window", "0", "10",
-                          "--out", str(tmp_path / "o"))
+    status, out, err = _run(capsys, "run", "paper", "--duration", "1e9", "--window", "0", "10",
+                            "--out", str(tmp_path / "o"))
     assert status == 2 and "GiB" in err and "--record-every" in err and "[duration]" in err
-    assert time.perf_counter() - start < 5 and not (tmp_path / "o").exists()
+    assert not out and not (tmp_path / "o").exists()      # refused before the run
 
 
 def test_record_every_keeps_every_nth_step_and_the_metrics_of_every_step(tmp_path, capsys):
@@ -271,15 +269,13 @@ def test_cached_code_is_verified_before_use(tmp_path):
 
 # ---- Ctrl-C ------------------------------------------------------------------------------
 
-def _interrupt_after(process: subprocess.Popen, marker: str, timeout: float = 60) -> float:
-    """Send SIGINT once ``marker`` appears on the process's stderr; the time it was sent."""
+def _interrupt_after(process: subprocess.Popen, marker: str, timeout: float = 60) -> None:
+    """Send SIGINT once ``marker`` appears on the process's stderr."""
     seen = ""
     deadline = time.monotonic() + timeout
     while marker not in seen and time.monotonic() < deadline:
         seen += os.read(process.stderr.fileno(), 4096).decode(errors="replace")
-    sent = time.monotonic()
     process.send_signal(signal.SIGINT)
-    return sent
 
 
 def test_ctrl_c_keeps_the_partial_run(tmp_path):
@@ -287,13 +283,13 @@ def test_ctrl_c_keeps_the_partial_run(tmp_path):
     process = subprocess.Popen([sys.executable, "-m", "coopctl", "run", "paper", "--duration", "3000",
                                 "--window", "0", "3000", "--record-every", "100", "--out", str(out)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=PROJECT)
-    sent = _interrupt_after(process, "simulated")          # the progress bar is up
-    stdout, stderr = process.communicate(timeout=30)
-    stopped = time.monotonic() - sent
+    _interrupt_after(process, "simulated")                 # the progress bar is up
+    stdout, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr
-    assert b"Traceback" not in stderr and stopped < 5.0       # stops within a second, then writes
+    assert b"Traceback" not in stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["completed"] is False and summary["interrupted"] is True
+    assert 0 <= summary["stop_latency_s"] < 1.0             # the rollout stopped within a second
     assert summary["message"].startswith("interrupted at t = ")
     with np.load(out / "trajectory.npz") as npz:
         assert npz["t"][-1] > 1.0 and np.isclose(npz["t"][-1], float(summary["message"].split("= ")[1].split()[0]))
@@ -316,10 +312,10 @@ def test_ctrl_c_ends_a_sweep_with_the_runs_that_finished(tmp_path):
 
 
 def test_without_matplotlib_runs_write_everything_but_the_figures(tmp_path, capsys, monkeypatch):
-    import coopctl
-    monkeypatch.setitem(sys.modules, "matplotlib", None)          # import matplotlib fails
+    for name in [n for n in sys.modules if n == "matplotlib" or n.startswith("matplotlib.")]:
+        monkeypatch.setitem(sys.modules, name, None)               # importing them fails
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
     monkeypatch.delitem(sys.modules, "coopctl.plots", raising=False)
-    monkeypatch.delattr(coopctl, "plots", raising=False)         # `from coopctl import plots` too
     out = tmp_path / "run"
     status, _, err = _run(capsys, "run", "paper", *QUICK, "--out", str(out))
     assert status == 0 and "figures not drawn" in err and "coopctl[plots]" in err

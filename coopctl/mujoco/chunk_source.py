@@ -4,10 +4,12 @@ steps comes back as records in the model plant's layouts, followed by what only 
 measures.
 
 Per control step k (t_k = k·dt): read the plant (object and robots, grasp wrenches, the wrist
-sensors' λ_I, slip, tilt), form the λ_I the controller is given, call the controller
-(:meth:`coopctl.controller.Controller.step`), hold its torques over the period (MuJoCo's
-substeps) and advance ϑ̂ by explicit Euler, as a digital controller does. The controller is
-given
+sensors' λ_I, slip, tilt), form the λ_I the controller is given, run the controller's
+compiled step (:class:`coopctl.controller.Controller`, its allocation-free path: the
+measurements written into its bound :attr:`~coopctl.controller.Controller.input`,
+:meth:`~coopctl.controller.Controller.evaluate`, its :attr:`~coopctl.controller.Controller.output`
+read), hold its torques over the period (MuJoCo's substeps) and advance ϑ̂ by explicit Euler,
+as a digital controller does. The controller is given
 
 - ``force="model"``: the model plant's λ_I at the measured state, λ_Id + (I + K_f)⁻¹(λ_I⁰ + F)
   with the true parameters and disturbances — the rigid force loop closed exactly, as on the
@@ -16,9 +18,9 @@ given
   constraint forces, with the paper's law; or, with ``force_law = "integral"``, the integral
   law's correction through the step API's force input: λ_in = λ_Id − K_f⁻¹(−K_fp e_I − K_fi z)
   makes the controller's U_b = λ_Id + F − K_fp e_I − K_fi z exactly, and the feed-forward F
-  (κ ``model``) is evaluated with the robots estimated online, written into the controller's
-  nominal robot parameters each step (:mod:`coopctl.mujoco.force_law`,
-  :mod:`coopctl.mujoco.force_estimator`).
+  (κ ``model``) is evaluated with the robots estimated online, written into the nominal
+  robot parameters of the controller's parameter vector each step
+  (:mod:`coopctl.mujoco.force_law`, :mod:`coopctl.mujoco.force_estimator`).
 
 Records. The state record is the model plant's [x_o, ẋ_o, q (MuJoCo's), ϑ̂ (the
 controller's), x_od, ∫rᵀK_p r]; x_od is integrated by Simpson's rule on ẋ_od, which is what
@@ -32,13 +34,11 @@ mapped call after the chunk, so the per-step work is the plant, the read-out and
 """
 from __future__ import annotations
 
-from dataclasses import replace
-
 import casadi as ca
 import numpy as np
 
 from coopctl.closed_loop import CHUNK, ClosedLoopStructure
-from coopctl.controller import Controller
+from coopctl.controller import STEP_INPUTS, Controller
 from coopctl.coupled import N_OBJECT
 from coopctl.kernels import Kernel
 from coopctl.layout import Layout
@@ -86,11 +86,18 @@ def check_force(setup: Setup, force: str) -> None:
                          "with --force measured")
 
 
+def controller_parameters(controller: Controller) -> np.ndarray:
+    """The parameter vector P bound to the controller's compiled step, to write the force
+    estimator's robots into (the step API has no input of its own for them yet)."""
+    return controller._step.inputs[STEP_INPUTS.index("P")]
+
+
 class MujocoLoop:
     """The chunk source (see the module docstring): one run, CHUNK control steps a chunk.
-    ``controller``: any object with the step API (``theta_hat0``, ``step``), default the
-    set-up's. After each chunk, :attr:`failure` is (record within the chunk, cause) when
-    MuJoCo found the simulation unstable there (its records from there on are NaN)."""
+    ``controller``: any object with the controller's allocation-free step (``theta_hat0``,
+    ``input``, ``evaluate(t)``, ``output``), default the set-up's. After each chunk,
+    :attr:`failure` is (record within the chunk, cause) when MuJoCo found the simulation
+    unstable there (its records from there on are NaN)."""
 
     def __init__(self, setup: Setup, force: str = "model", options: SceneOptions | None = None,
                  controller=None):
@@ -100,8 +107,7 @@ class MujocoLoop:
         self.steps, self.dt = sc.steps, sc.dt
         self.runs, self.chunk = 1, CHUNK
         self.plant = plant = scenario_plant(setup, options)
-        # the controller's own parameter vector: the estimator writes its nominal robots
-        self.controller = controller or Controller(replace(setup, parameters=setup.parameters.copy()))
+        self.controller = controller or Controller(setup)
         self.theta_hat = np.array(self.controller.theta_hat0, dtype=float)
         law = sc.force_law
         self.estimator = None
@@ -112,7 +118,8 @@ class MujocoLoop:
             if law.estimator:
                 self.estimator = InternalForceParameterEstimator(
                     setup.team, sensor_map(setup), [r.nominal_parameters for r in sc.robots], sc.dt, law)
-                self._nominal = structure.parameter_layout.slice("robot_nominal")
+                self._nominal = controller_parameters(self.controller)[
+                    structure.parameter_layout.slice("robot_nominal")]
         self.layout = mujoco_output_layout(structure, 0 if self.estimator is None else len(self.estimator.b))
         self.widths = (structure.state_layout.size, self.layout.size)
         self.failure: tuple[int, str] | None = None
@@ -203,6 +210,7 @@ class MujocoLoop:
         plant, controller, dt, last = self.plant, self.controller, self.dt, self.steps
         meas, sensed = plant.measurement, plant.sensor_vector
         x_o, xdot_o, q = meas.x_o, meas.xdot_o, meas.q
+        given, told = controller.input, controller.output
         rows, fed, thetas, taus, U_b = self._rows, self._fed, self._thetas, self._taus, self._U_b
         accelerations, acceleration = self._accelerations, plant.object_acceleration
         measured = sensed[self._sensor_lambda]
@@ -237,14 +245,16 @@ class MujocoLoop:
             else:
                 lam = measured
             fed[j] = lam
-            out = controller.step(t, x_o, xdot_o, q, theta, lam)
+            given.x_o[:], given.xdot_o[:], given.q[:] = x_o, xdot_o, q
+            given.theta_hat[:], given.lambda_I[:] = theta, lam
+            controller.evaluate(t)
             thetas[j] = theta
-            taus[j] = out.tau.ravel()
-            U_b[j] = out.U_b
+            taus[j] = told.tau.ravel()
+            U_b[j] = told.U_b
             if k == last:                      # the last record: nothing is stepped from it
-                accelerations[j] = plant.accelerate(out.tau)
+                accelerations[j] = plant.accelerate(told.tau)
                 break
-            stepped = plant.step(out.tau)
+            stepped = plant.step(told.tau)
             accelerations[j] = acceleration
             if not stepped:
                 self._broken = plant.unstable or "MuJoCo found the simulation unstable and reset it"
@@ -252,7 +262,7 @@ class MujocoLoop:
                 if j + 1 < count:
                     self.failure = (j + 1, self._broken)
                 return j + 1
-            theta = theta + dt * out.theta_hat_dot
+            theta = theta + dt * told.theta_hat_dot
         self.theta_hat = theta
         return count
 
@@ -264,7 +274,7 @@ class MujocoLoop:
             meas = self.plant.measurement
             b = self.estimator.update(meas.x_o, meas.q, meas.zeta_dot, measured, self._U_b_applied(j))
             self._estimates[j] = b
-            self.controller.parameters[self._nominal] = self.estimator.standard_parameters(b).ravel(order="F")
+            self.estimator.write_standard_parameters(self._nominal)
         return self._lambda_Id - self._K_f_inv @ correction
 
     def _U_b_applied(self, j: int) -> np.ndarray:

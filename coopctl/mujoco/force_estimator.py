@@ -98,37 +98,58 @@ def estimator_functions(team: Team, sensor_map: ca.Function) -> list[ca.Function
 
 class InternalForceParameterEstimator:
     """The estimator of the module docstring with its state (π̂, P, Φ_f, y_f), stepped by
-    one compiled function (cached in the user cache)."""
+    one compiled function (cached in the user cache) whose buffers hold the state: a step
+    writes the measurements in, runs the code and copies the next state over the current."""
 
     def __init__(self, team: Team, sensor_map: ca.Function, nominal: Sequence[np.ndarray],
                  dt: float, settings: ForceLaw):
         """``nominal``: each robot's nominal standard parameters (π̂(0) is each model's base
         parameters of its first robot's)."""
         self.team, self.dt = team, dt
-        self.b = team.full_parameters(nominal, np.zeros(0), [])
-        self.P = settings.estimator_prior * np.eye(len(self.b))
-        self.blend = dt / (settings.estimator_filter + dt)
-        self.weight = settings.estimator_weight * dt
-        self.steps = settings.estimator_time / dt
-        self.previous_zeta_dot: np.ndarray | None = None
-        # the filters start at zero: the first samples, while the chain takes up the first
-        # command, then weigh little
-        n_l = sensor_map.size1_out(0)
-        self.y_f = np.zeros(n_l)
-        self.Phi_f = np.zeros((n_l, len(self.b)))
         stem = f"estimator_{'_'.join(rob.name for rob in team.models)}_m{team.m}"
         compiled = compile_functions(stem, estimator_functions(team, sensor_map))
         self._regressor = Kernel(compiled["internal_force_regressor"])
         self._step = Kernel(compiled["estimator_step"])
+        (self._x_o, self._q, self._zeta_dot, self._zeta_ddot, self._y, self._b, self._P, self._Phi_f,
+         self._y_f, alpha, weight, steps) = self._step.inputs
+        self._next = self._step.outputs                     # π̂, P, Φ_f, y_f after the step
+        b = team.full_parameters(nominal, np.zeros(0), [])
+        self._b[:] = b
+        self._P[:] = (settings.estimator_prior * np.eye(len(b))).ravel(order="F")
+        # the filters start at zero: the first samples, while the chain takes up the first
+        # command, then weigh little
+        self._Phi_f[:], self._y_f[:] = 0.0, 0.0
+        alpha[0] = dt / (settings.estimator_filter + dt)
+        weight[0] = settings.estimator_weight * dt
+        steps[0] = self.steps = settings.estimator_time / dt
+        self._started = False
+        # where write_standard_parameters puts which base parameter: robot i's standard
+        # parameters in column i, each base parameter of its model on the one leading it
+        n_standard, offsets = team.dims.standard, team.base_offsets
+        positions, sources = [], []
+        for i, k in enumerate(team.group):
+            rob = team.models[k]
+            marked = rob.from_base(np.arange(1, rob.dims.base + 1))       # j + 1 where b_j goes
+            where = np.flatnonzero(marked)
+            positions.append(i * n_standard + where)
+            sources.append(offsets[k] + marked[where].astype(int) - 1)
+        self._positions, self._sources = np.concatenate(positions), np.concatenate(sources)
 
-    def standard_parameters(self, b: np.ndarray | None = None) -> np.ndarray:
-        """Per robot (columns) standard parameters with the dynamics of the estimate ``b``
-        (default the current one): each model's base parameters on the standard parameters
-        that lead them."""
-        b = self.b if b is None else b
-        offsets, team = self.team.base_offsets, self.team
-        return np.column_stack([team.models[k].from_base(b[offsets[k]:offsets[k + 1]])
-                                for k in team.group])
+    @property
+    def b(self) -> np.ndarray:
+        """π̂_b now (a view, updated by every step)."""
+        return self._b
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._P.reshape(len(self._b), len(self._b), order="F")
+
+    def write_standard_parameters(self, target: np.ndarray) -> None:
+        """Each robot's standard parameters with the dynamics of the estimate, into ``target``
+        (standard × m, column-major flat, as the closed loop's ``robot_nominal`` block):
+        the base parameters on the standard ones that lead them, the rest zero."""
+        target[:] = 0.0
+        target[self._positions] = self._b[self._sources]
 
     def regressor(self, x_o, q, zeta_dot, zeta_ddot) -> np.ndarray:
         """Φ (n_λ × n_b) at the measured state and accelerations (q: m × 5, ζ̇, ζ̈: m × 4)."""
@@ -136,17 +157,21 @@ class InternalForceParameterEstimator:
 
     def update(self, x_o, q, zeta_dot, lambda_I, U_b_applied,
                zeta_ddot: np.ndarray | None = None) -> np.ndarray:
-        """One control step with its measurements; returns π̂_b. ``zeta_ddot``: the
-        accelerations where a plant knows them (the model plant), else the difference
-        quotient of ζ̇."""
+        """One control step with its measurements; returns π̂_b (:attr:`b`). ``zeta_ddot``:
+        the accelerations where a plant knows them (the model plant), else the difference
+        quotient of ζ̇ (the first call only records ζ̇)."""
         if zeta_ddot is None:
-            if self.previous_zeta_dot is None:
-                self.previous_zeta_dot = np.array(zeta_dot, dtype=float)
-                return self.b
-            zeta_ddot = (zeta_dot - self.previous_zeta_dot) / self.dt
-            self.previous_zeta_dot = np.array(zeta_dot, dtype=float)
-        y = lambda_I - U_b_applied
-        self.b, self.P, self.Phi_f, self.y_f = self._step(
-            x_o, np.ravel(q), np.ravel(zeta_dot), np.ravel(zeta_ddot), y, self.b, self.P,
-            self.Phi_f, self.y_f, self.blend, self.weight, self.steps)
-        return self.b
+            if not self._started:
+                self._started = True
+                self._zeta_dot[:] = np.ravel(zeta_dot)
+                return self._b
+            np.subtract(np.ravel(zeta_dot), self._zeta_dot, out=self._zeta_ddot)
+            self._zeta_ddot /= self.dt
+        else:
+            self._zeta_ddot[:] = np.ravel(zeta_ddot)
+        self._x_o[:], self._q[:], self._zeta_dot[:] = x_o, np.ravel(q), np.ravel(zeta_dot)
+        np.subtract(lambda_I, U_b_applied, out=self._y)
+        self._step.evaluate()
+        for state, following in zip((self._b, self._P, self._Phi_f, self._y_f), self._next):
+            state[:] = following
+        return self._b
