@@ -378,11 +378,9 @@ def _plant_simulation(scenario, args: argparse.Namespace):
 
         require_model_plant_law(scenario)
         return simulate
-    if scenario.force_law.law == "integral" and force != "measured":
-        from coopctl.model_format.errors import InputError
+    from coopctl.mujoco.chunk_source import check_force
 
-        raise InputError(scenario.source, "controller.force_law", 'force_law = "integral" is a law '
-                         "for measured internal forces: run it with --force measured")
+    check_force(scenario, force)
     return partial(_mujoco("simulate").simulate_mujoco, force=force)
 
 

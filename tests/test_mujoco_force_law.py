@@ -142,3 +142,40 @@ def test_integral_law_with_estimated_robots_meets_one_newton():
     yaw = rob.base_names.index("beta.platform.Izz")
     true, nominal = (rob.to_base(p)[yaw] for p in (sc.robots[0].true_parameters, sc.robots[0].nominal_parameters))
     assert abs(run.outputs["robot_base_estimate"][-1, yaw] - true) < 0.1 * abs(nominal - true)
+
+
+@pytest.mark.parametrize("controller, key, reason", [
+    ({"force_law": "pid"}, "controller.force_law", "expected one of paper, integral"),
+    ({"K_fi": 40.0}, "controller.K_fi", 'belongs to force_law = "integral"'),
+    ({"force_estimator": False}, "controller.force_estimator", 'belongs to force_law = "integral"'),
+    ({"force_law": "integral", "kappa": "paper"}, "controller.kappa", 'kappa = "model"'),
+    ({"force_law": "integral", "kappa": "model", "K_fi": -1.0}, "controller.K_fi", "positive definite"),
+    ({"force_law": "integral", "kappa": "model", "K_fi": [40.0, 40.0]}, "controller.K_fi", "wrong shape"),
+    ({"force_law": "integral", "kappa": "model", "K_fp": [0.0, -0.1, 0.0, 0.0]}, "controller.K_fp",
+     "positive semi-definite"),
+    ({"force_law": "integral", "kappa": "model", "estimator_weight": 0.0}, "controller.estimator_weight",
+     "must be positive"),
+    ({"force_law": "integral", "kappa": "model", "estimator_filter": -0.01}, "controller.estimator_filter",
+     "at least 0"),
+    ({"force_law": "integral", "kappa": "model", "force_estimator": 1}, "controller.force_estimator",
+     "true or false"),
+])
+def test_force_law_keys_are_checked(controller, key, reason):
+    """Each force-law key is refused with the file and the key when its value cannot be used,
+    or when it belongs to the other law."""
+    from coopctl.model_format.errors import InputError
+    with pytest.raises(InputError) as refused:
+        load_scenario("paper", {"controller": controller})
+    assert refused.value.key == key and reason in refused.value.reason
+    assert refused.value.source.endswith("paper.toml")
+
+
+def test_force_law_keys_reach_the_law():
+    """The integral law's defaults (κ model implied) and given values, as matrices."""
+    default = load_scenario("paper", {"controller": {"force_law": "integral", "kappa": "model"}}).force_law
+    assert np.array_equal(default.K_fi, 40.0 * np.eye(4)) and np.array_equal(default.K_fp, np.zeros((4, 4)))
+    assert default.estimator and default.estimator_time == 1e-3
+    given = load_scenario("paper_measured_forces", {"controller": {"K_fi": [10.0, 20.0, 30.0, 40.0],
+                                                                   "estimator_prior": 3.0}})
+    assert given.kappa == "model" and np.array_equal(np.diag(given.force_law.K_fi), [10, 20, 30, 40])
+    assert given.force_law.estimator_prior == 3.0

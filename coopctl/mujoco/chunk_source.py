@@ -47,6 +47,7 @@ from coopctl.mujoco.force_estimator import InternalForceParameterEstimator
 from coopctl.mujoco.force_law import IntegralForceLaw
 from coopctl.mujoco.from_scenario import scenario_plant, sensor_map
 from coopctl.mujoco.mjcf import SceneOptions
+from coopctl.scenario import Scenario
 from coopctl.setup import Setup
 
 FORCE_SOURCES = ("model", "measured")
@@ -76,12 +77,12 @@ def mujoco_output_layout(structure: ClosedLoopStructure, estimates: int = 0) -> 
     return layout
 
 
-def check_force(setup: Setup, force: str) -> None:
+def check_force(scenario: Scenario, force: str) -> None:
     """Refuse a force source the scenario's force law cannot use."""
     if force not in FORCE_SOURCES:
         raise InputError("option --force", None, f"expected one of {', '.join(FORCE_SOURCES)}, got {force!r}")
-    if setup.scenario.force_law.law == "integral" and force != "measured":
-        raise InputError(setup.scenario.source, "controller.force_law",
+    if scenario.force_law.law == "integral" and force != "measured":
+        raise InputError(scenario.source, "controller.force_law",
                          'force_law = "integral" is a law for measured internal forces: run it '
                          "with --force measured")
 
@@ -101,7 +102,7 @@ class MujocoLoop:
 
     def __init__(self, setup: Setup, force: str = "model", options: SceneOptions | None = None,
                  controller=None):
-        check_force(setup, force)
+        check_force(setup.scenario, force)
         sc, structure = setup.scenario, setup.structure
         self.setup, self.force, self.structure = setup, force, structure
         self.steps, self.dt = sc.steps, sc.dt

@@ -26,8 +26,8 @@ The law keeps the structure (feed-forward plus feedback) and gives each part wha
   (disturbances, the object's nominal parameters in the predicted motion), slowly enough
   that at its crossover (≈ K_I rad/s) the chain's force response is still its static gain,
   1 (at rest the chain carries exactly λ_I⁰ + U_b). At the slowest channel's mode the loop
-  gain is K_I/(2ζω_n): K_I = 40 s⁻¹ makes it ≈ 0.4 (on MuJoCo the loop is stable up to
-  K_I ≈ 100 and diverges at 150, as that estimate puts the limit);
+  gain is K_I/(2ζω_n): K_I = 40 s⁻¹ makes it ≈ 0.4 (on MuJoCo the paper run still runs at
+  K_I = 80 and diverges at 100, near where that estimate puts the limit);
 - an optional proportional part K_P (dimensionless; keep it below 1: the high-frequency loop
   gain).
 
@@ -41,14 +41,16 @@ On the rigid model plant (λ_I = λ_I⁰ + U_b at once) the closed loop gains th
 e_I = (I + K_P)⁻¹(λ_I⁰ + F(π̂) − K_I z), ż = e_I, and the estimator's states fed with
 y = λ_I − U_b = λ_I⁰ and the model's ζ̈. With K_P = 0 there is no algebraic loop.
 
-Measured (paper scenario, 10 s, max ‖e_I‖ after 1 s): without the estimator (nominal
-feed-forward) the error is (d/dt)(λ_I⁰ + F)/K_I, ≈ 7 N adaptive and 5 N non-adaptive, the
-same on the rigid model plant as on MuJoCo, because the nominal platform and wheel yaw
-inertia is 16 kg m² instead of 31. With the estimator it is 0.48 N adaptive (0.63 N on the
-model plant) and 1.3 N non-adaptive (2.2 N). In the non-adaptive run the feed-forward's
-predicted motion, built from the nominal object and without disturbances, is what remains
-wrong. ``paper_mass_switch`` (a 10 kg object from t = 0) diverges on MuJoCo at 0.4–0.5 s with
-measured forces under this law, with or without the estimator.
+Measured on MuJoCo (paper scenario, 10 s, max ‖e_I‖ after 1 s): without the estimator
+(nominal feed-forward) the error is (d/dt)(λ_I⁰ + F)/K_I, 6.9 N adaptive and 5.1 N
+non-adaptive, because the nominal platform and wheel yaw inertia is 16 kg m² instead of 31
+(the rigid model plant's loop, :func:`on_model_plant`, gives the same to 5 %: tested). With
+the estimator it is 0.48 N adaptive and 1.3 N non-adaptive. In the non-adaptive run the
+feed-forward's predicted motion, built from the nominal object and without disturbances, is
+what remains wrong. ``paper_mass_switch`` (a 10 kg object from t = 0) does not run with
+measured forces under this law: the grippers leave their grasp points (closure residual
+beyond 1e-4) within 0.07 s, with or without the estimator; with the closure bound lifted
+the run diverges within 0.3 s.
 """
 from __future__ import annotations
 

@@ -92,8 +92,9 @@ def simulate_mujoco(setup: Setup, force: str = "model", options: SceneOptions | 
                     stop: threading.Event | None = None, controller=None) -> RunResult:
     """Run a set-up scenario on MuJoCo (see the module docstring); ``force`` says where the
     controller's λ_I comes from (``model`` or ``measured``, :mod:`coopctl.mujoco.chunk_source`);
-    ``controller``: any object with the step API, default the set-up's. Records, metrics,
-    interruption and partial results as :func:`coopctl.simulate.simulate`'s."""
+    ``controller``: any object with the controller's allocation-free step, default the
+    set-up's. Records, metrics, interruption and partial results as
+    :func:`coopctl.simulate.simulate`'s."""
     sc, structure = setup.scenario, setup.structure
     check_record_memory(sc, structure, record_every)
     source = MujocoLoop(setup, force, options, controller)
@@ -109,7 +110,7 @@ def simulate_mujoco(setup: Setup, force: str = "model", options: SceneOptions | 
         outputs=source.layout.unpack(rollout.outputs), schedule=sc.object_true.at(index * sc.dt),
         metrics=rollout.metrics.summary(0), completed=bool(rollout.completed[0]),
         interrupted=rollout.interrupted, message=rollout.messages[0], wall_time_s=rollout.wall_time_s,
-        record_every=record_every,
+        record_every=record_every, stop_latency_s=rollout.stop_latency_s,
         plant={"plant": "mujoco", "force": force,
                "mujoco": {"version": mujoco.__version__, "timestep_s": plant.timestep,
                           "substeps": plant.substeps, "scene_changes": list(plant.scene.changes)}})
