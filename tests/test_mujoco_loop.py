@@ -74,3 +74,21 @@ def test_kept_records_and_metrics_do_not_depend_on_record_every():
     for name in ("tau", "lambda_I", "F_e", "lateral_slip"):
         assert np.array_equal(sparse.outputs[name], full.outputs[name][kept]), name
     assert sparse.metrics == full.metrics
+
+
+def test_mujocos_instability_stops_the_run_with_its_diagnosis(tmp_path, monkeypatch):
+    """With the model plant's bounds lifted, the paper's law on measured forces drives MuJoCo
+    to a non-finite acceleration within milliseconds: the run stops at the record MuJoCo
+    spoiled, with MuJoCo's own message and why the law fails, keeps the good records before
+    it, and MuJoCo's warning is kept in memory, never logged into the working folder."""
+    from coopctl.mujoco import plant
+    monkeypatch.chdir(tmp_path)
+    prepared = setup(load_scenario("paper", {
+        "duration": 0.5, "metrics": {"window": [0.0, 0.5]},
+        "monitor": {"max_closure_residual": 1e3, "max_state": 1e12, "max_cond_J_e": 1e12}}))
+    run = simulate_mujoco(prepared, force="measured")
+    assert not run.completed and run.message.startswith("stopped at t = ")
+    assert "MuJoCo found a bad qacc" in run.message and "paper's force law" in run.message
+    assert 0 < len(run.t) < 10 and np.isfinite(run.states["q"]).all() and np.isfinite(run.outputs["tau"]).all()
+    assert any("unstable" in warning for warning in plant.WARNINGS)
+    assert list(tmp_path.iterdir()) == []
