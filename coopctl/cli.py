@@ -1,4 +1,5 @@
-"""``coopctl``: run, compare, sweep and plot scenarios, describe models (see the README).
+"""``coopctl``: run, compare, sweep and plot scenarios, describe models, write a scenario's
+MuJoCo scene (see the README).
 
 Exit status: 0 done, 2 bad input (a file, a key or an option, named in the message),
 3 a run that stopped (singular, diverging; its results up to the stop are written),
@@ -148,8 +149,8 @@ def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop,
              figures: Figures) -> tuple[dict, object]:
     from coopctl.results import write_results
     from coopctl.setup import setup
-    from coopctl.simulate import simulate
 
+    simulate = _plant_simulation(scenario, args)
     prepared = setup(scenario)
     bar = Progress(f"{scenario.name}{'' if scenario.adaptive else ' (non-adaptive)'}")
     try:
@@ -178,7 +179,7 @@ def _print_summary(data: dict, out: Path) -> None:
             ("max cond(J_e)", data["max_cond_J_e"]),
             ("rollout wall time [s]", data["wall_time_s"]),
             ("simulated s per wall s", data["sim_seconds_per_wall_second"])]
-    for label, value in rows:
+    for label, value in rows + _plant_rows(data):
         print(f"  {label:<34} {fmt(value)}")
     settled = data["max_abs_tau_after_1s"] is not None
     tau = np.array(data["max_abs_tau_after_1s"] if settled else data["max_abs_tau"] or [])
@@ -202,7 +203,7 @@ def _run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     with Figures(not args.no_figures) as figures:
         scenario = _load(args)
-        out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}{'' if scenario.adaptive else '-noadapt'}"
+        out = Path(args.out) if args.out else RESULTS_DIR / _run_name(scenario, args.plant, args.force)
         folder = _folder(out, "run", bool(args.out))
         with sigint_stops() as stop:
             data, _ = _run_one(scenario, folder, started, args, stop, figures)
@@ -221,12 +222,15 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
     from coopctl.results import read_results
     from coopctl.rollout import sigint_stops
 
+    if args.plants or args.no_adapt:
+        return _compare_plants(args, started, figures)
     root = Path(args.out) if args.out else RESULTS_DIR
     scenarios = {adaptive: _load(args, adaptive) for adaptive in (True, False)}
     name = scenarios[True].name
-    folders = {adaptive: _folder(root / f"{name}{'' if adaptive else '-noadapt'}", "run", bool(args.out))
-               for adaptive in (True, False)}
-    compare_folder = _folder(root / f"{name}-compare", "compare", bool(args.out))
+    folders = {adaptive: _folder(root / _run_name(scenarios[adaptive], args.plant, args.force), "run",
+                                 bool(args.out)) for adaptive in (True, False)}
+    compare_folder = _folder(root / f"{_run_name(scenarios[True], args.plant, args.force)}-compare", "compare",
+                             bool(args.out))
     runs = {}
     with sigint_stops() as stop:
         for adaptive in (True, False):
@@ -310,6 +314,8 @@ def _plot(args: argparse.Namespace) -> int:
     folder = Path(args.results)
     if not folder.is_dir():
         raise InputError(folder, None, "not a results folder: no such folder")
+    if is_results_folder(folder, ("plants",)):
+        return _plot_plants(folder)
     if not is_results_folder(folder, ("run", "compare")):
         raise InputError(folder, None, "not a results folder written by `coopctl run` or "
                                        "`coopctl compare`")
@@ -332,6 +338,197 @@ def _plot(args: argparse.Namespace) -> int:
     for path in written:
         print(path)
     return 0
+
+
+PLANTS = ("model", "mujoco")
+MUJOCO_HINT = "the MuJoCo plant needs the mujoco package: `pip install 'coopctl[mujoco]'` (or mujoco)"
+
+
+def _mujoco(module: str):
+    """``coopctl.mujoco.<module>``, or a one-line error when mujoco is not installed."""
+    import importlib
+
+    try:
+        return importlib.import_module(f"coopctl.mujoco.{module}")
+    except ModuleNotFoundError as error:
+        if not (error.name or "").startswith("mujoco"):
+            raise
+        raise CoopctlError(MUJOCO_HINT) from None
+
+
+def _plant_force(plant: str, force: str | None) -> str:
+    """Where the controller's λ_I comes from: the model plant's is always the model's."""
+    from coopctl.model_format.errors import InputError
+
+    if plant == "model" and force not in (None, "model"):
+        raise InputError("option --force", None, "the model plant has no force sensors: "
+                                                 f"--force {force} needs --plant mujoco")
+    return force or "model"
+
+
+def _plant_simulation(scenario, args: argparse.Namespace):
+    """The run function of ``args.plant`` with its force source, after the checks that need
+    no set-up (so that a refusal costs no compilation)."""
+    from functools import partial
+
+    plant = getattr(args, "plant", "model")
+    force = _plant_force(plant, getattr(args, "force", None))
+    if plant == "model":
+        from coopctl.simulate import require_model_plant_law, simulate
+
+        require_model_plant_law(scenario)
+        return simulate
+    from coopctl.mujoco.chunk_source import check_force
+
+    check_force(scenario, force)
+    return partial(_mujoco("simulate").simulate_mujoco, force=force)
+
+
+def _plant_suffix(plant: str, force: str | None) -> str:
+    return "" if plant == "model" else f"-{plant}" + ("" if _plant_force(plant, force) == "model" else f"-{force}")
+
+
+def _run_name(scenario, plant: str, force: str | None) -> str:
+    """The default results folder's name: ``<scenario>[-noadapt][-mujoco[-measured]]``."""
+    return f"{scenario.name}{'' if scenario.adaptive else '-noadapt'}{_plant_suffix(plant, force)}"
+
+
+def _plant_rows(data: dict) -> list[tuple[str, object]]:
+    """The summary rows of what only a plant other than the model measures."""
+    if data.get("plant", "model") == "model":
+        return []
+    return [("max lateral slip [m/s]", data["max_lateral_slip"]),
+            ("max platform tilt [rad]", data["max_tilt"]),
+            ("max ‖e_I‖ after 1 s, sensors [N]", data["max_e_I_measured_after_1s"])]
+
+
+def _plants_label(data: dict) -> str:
+    return data["plant"] if data["plant"] == "model" else f"{data['plant']}, λ_I {data['force']}"
+
+
+def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) -> int:
+    """``compare --plants A,B``: the scenario on each plant, and one figure of them all."""
+    from coopctl.figure_jobs import plants_figure_jobs
+    from coopctl.model_format.errors import InputError
+    from coopctl.results import read_results
+    from coopctl.rollout import sigint_stops
+
+    if not args.plants:
+        raise InputError("option --no-adapt", None, "compare runs the adaptive and the non-adaptive "
+                                                    "controller already; --no-adapt goes with --plants")
+    scenario = _load(args)
+    root = Path(args.out) if args.out else RESULTS_DIR
+    forces = {plant: _plant_force(plant, args.force if plant != "model" else None) for plant in args.plants}
+    for plant in args.plants:
+        _plant_simulation(scenario, argparse.Namespace(plant=plant, force=forces[plant]))
+    folders = {plant: _folder(root / _run_name(scenario, plant, forces[plant]), "run", bool(args.out))
+               for plant in args.plants}
+    compare_folder = _folder(root / f"{_run_name(scenario, 'model', None)}-plants", "plants", bool(args.out))
+    runs: dict[str, dict] = {}
+    with sigint_stops() as stop:
+        for plant in args.plants:
+            if stop.is_set():
+                break
+            run_args = argparse.Namespace(**{**vars(args), "plant": plant, "force": forces[plant]})
+            data, _ = _run_one(scenario, folders[plant], started, run_args, stop, figures)
+            runs[plant] = data
+    if len(runs) < len(args.plants):
+        return _exit_status(list(runs.values()))
+    first = args.plants[0]
+    keys = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_closure_residual")
+    comparison = {
+        "scenario": scenario.name, "kind": "plants",
+        "plants": {plant: os.path.relpath(folders[plant].path, compare_folder.path) for plant in args.plants},
+        f"ratio_to_{first}": {plant: {key: (runs[plant][key] / runs[first][key]
+                                            if runs[plant][key] is not None and runs[first][key] else None)
+                                      for key in keys} for plant in args.plants[1:]},
+        "summaries": runs}
+    def write(folder: Path) -> None:
+        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
+        if figures.pool is not None:
+            figures.pool.draw(plants_figure_jobs(
+                {_plants_label(runs[p]): read_results(folders[p].path)[0] for p in args.plants},
+                scenario.name, folder))
+
+    compare_folder.write(write)
+
+    def fmt(v):
+        return "—" if v is None else f"{v:.4g}"
+    w0, w1 = runs[first]["window_s"]
+    print(f"{scenario.name} on " + ", ".join(_plants_label(runs[p]) for p in args.plants)
+          + f": max ‖e_o‖ over [{w0:g}, {w1:g}] s " + " / ".join(fmt(runs[p]["max_e_o_window"]) for p in args.plants)
+          + ", max ‖e_I‖ after 1 s " + " / ".join(fmt(runs[p]["max_e_I_after_1s"]) for p in args.plants)
+          + f"; figure in {compare_folder.path}")
+    return _exit_status(list(runs.values()))
+
+
+def _plot_plants(folder: Path) -> int:
+    """Redraw a comparison of plants from the runs it names (paths relative to it)."""
+    from coopctl.model_format.errors import InputError
+    from coopctl.output_folder import OutputFolder
+    from coopctl.results import read_results
+
+    path = folder / "comparison.json"
+    try:
+        comparison = json.loads(path.read_text())
+        runs = {plant: folder / relative for plant, relative in comparison["plants"].items()}
+        labels = {plant: _plants_label(comparison["summaries"][plant]) for plant in runs}
+        name = str(comparison["scenario"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise InputError(path, None, f"unreadable comparison ({error})") from None
+    arrays = {labels[plant]: read_results(run)[0] for plant, run in runs.items()}
+    plants_figures = _figures("plants_figures", required=True)
+    for written in OutputFolder(folder, "plants", None).update(lambda tmp: plants_figures(arrays, name, tmp)):
+        print(written)
+    return 0
+
+
+def _mjcf(args: argparse.Namespace) -> int:
+    """``coopctl mjcf SCENARIO [--out FILE]``: the scenario's MuJoCo scene at t = 0."""
+    from coopctl.model_format.build import write_atomically
+    from coopctl.model_format.errors import InputError
+    from coopctl.mujoco.mjcf import MJCF_HEADER
+    from coopctl.setup import setup
+
+    scenario = _load(args)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        if not out.parent.is_dir():
+            raise InputError("option --out", None, f"the folder {out.parent} does not exist")
+        if out.is_dir():
+            raise InputError("option --out", None, f"{out} is a folder; give a file name")
+        if out.exists() and MJCF_HEADER.encode() not in out.read_bytes()[:len(MJCF_HEADER) + 8]:
+            raise InputError("option --out", None, f"{out} exists and was not written by `coopctl mjcf` "
+                                                   "(it does not start with its header); it is not replaced")
+    from coopctl.mujoco.from_scenario import scenario_scene
+
+    scene = scenario_scene(setup(scenario))
+    if out is None:
+        sys.stdout.write(scene.xml)
+        return 0
+    write_atomically(out, scene.xml.encode())
+    print(f"wrote {out}: {scene.robots} robots and the object of {scenario.name}, at the initial closure")
+    for change in scene.changes:
+        print(f"  changed for MuJoCo: {change}")
+    return 0
+
+
+def _plants(text: str) -> list[str]:
+    """An argparse type: distinct plants, comma-separated (at least two)."""
+    plants = [p.strip() for p in text.split(",") if p.strip()]
+    unknown = [p for p in plants if p not in PLANTS]
+    if unknown or len(plants) < 2 or len(set(plants)) != len(plants):
+        raise argparse.ArgumentTypeError(f"expected two or more distinct plants of {', '.join(PLANTS)}, "
+                                         f"comma-separated (e.g. model,mujoco), got {text!r}")
+    return plants
+
+
+def _plant_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--plant", choices=PLANTS, default="model",
+                        help="what the controller drives: the model (default) or MuJoCo")
+    parser.add_argument("--force", choices=("model", "measured"),
+                        help="MuJoCo: the controller's internal force from the model at the measured "
+                             "state (default) or from the wrist sensors (the grasp constraint forces)")
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -411,10 +608,15 @@ def main(argv: list[str] | None = None) -> int:
     _scenario_options(run)
     _record_option(run)
     run.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
+    _plant_options(run)
     run.set_defaults(run=_run)
     compare = commands.add_parser("compare", help="adaptive vs non-adaptive on the same plant")
     _scenario_options(compare)
     _record_option(compare)
+    _plant_options(compare)
+    compare.add_argument("--plants", type=_plants, metavar="A,B",
+                         help="instead: the scenario on each of these plants (e.g. model,mujoco), one figure")
+    compare.add_argument("--no-adapt", action="store_true", help="with --plants: the non-adaptive baseline")
     compare.set_defaults(run=_compare)
     sweep = commands.add_parser("sweep", help="many runs with randomly perturbed true parameters")
     _scenario_options(sweep)
@@ -432,6 +634,10 @@ def main(argv: list[str] | None = None) -> int:
     info.add_argument("robot", nargs="?", default="paper",
                       help="a model name under generated/ or a model folder (default paper)")
     info.set_defaults(run=_info)
+    mjcf = commands.add_parser("mjcf", help="write a scenario's MuJoCo scene (MJCF) at t = 0")
+    mjcf.add_argument("scenario", help="a name under coopctl/scenarios/ or a path to a TOML file")
+    mjcf.add_argument("--out", help="output file (default: standard output)")
+    mjcf.set_defaults(run=_mjcf)
     args = parser.parse_args(argv)
     try:
         return args.run(args)

@@ -1,7 +1,7 @@
-"""The figures of a run and of a comparison as jobs: the name of a drawing function of
-:mod:`coopctl.plots` and its arguments (plain arrays, the last the file's path). Building the
-jobs needs no matplotlib, so a command can hand them to worker processes
-(:mod:`coopctl.figure_pool`) without importing it.
+"""The figures of a run, of a comparison and of a comparison of plants as jobs: the name of
+a drawing function of :mod:`coopctl.plots` and its arguments (plain arrays, the last the
+file's path). Building the jobs needs no matplotlib, so a command can hand them to worker
+processes (:mod:`coopctl.figure_pool`) without importing it.
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def run_figure_jobs(arrays: dict[str, np.ndarray], summary: dict, folder: Path) 
     """The figures of one run into ``folder``, as jobs."""
     folder = Path(folder)
     t = arrays["t"]
-    title = f"{summary['scenario']} ({'adaptive' if summary['adaptive'] else 'non-adaptive'})"
+    title = f"{summary['scenario']} ({'adaptive' if summary['adaptive'] else 'non-adaptive'}{_plant(summary)})"
     lam = arrays["lambda_I"]
     jobs: list[Job] = [("stacked", (t, lam, _lambda_labels(lam.shape[1]), f"Internal force λ_I (Fig. 2), {title}",
                                     folder / "fig2_internal_force.png", arrays["lambda_Id"]))]
@@ -43,7 +43,16 @@ def run_figure_jobs(arrays: dict[str, np.ndarray], summary: dict, folder: Path) 
     jobs.append(("parameter_estimates", (t, arrays["theta_hat"], [str(n) for n in arrays["theta_names"]],
                                          title, folder / "parameter_estimates.png")))
     jobs.append(("top_view", (arrays["x_o"], arrays["x_od"], arrays["q"], title, folder / "top_view.png")))
+    if "lateral_slip" in arrays:                 # a run on MuJoCo
+        jobs.append(("lateral_slip", (t, arrays["lateral_slip"], title, folder / "lateral_slip.png")))
+        jobs.append(("grasp_wrenches", (t, arrays["F_e"], title, folder / "grasp_wrenches.png")))
     return jobs
+
+
+def _plant(summary: dict) -> str:
+    """The plant and the controller's force source in a title, for runs on another plant."""
+    plant = summary.get("plant", "model")
+    return "" if plant == "model" else f", {plant}, λ_I {summary.get('force', 'model')}"
 
 
 def comparison_figure_jobs(adaptive: dict[str, np.ndarray], baseline: dict[str, np.ndarray],
@@ -61,3 +70,14 @@ def comparison_figure_jobs(adaptive: dict[str, np.ndarray], baseline: dict[str, 
                                          f"Tracking error with and without adaptation, {name}",
                                          folder / "tracking_error_comparison.png")))
     return jobs
+
+
+def plants_figure_jobs(runs: dict[str, dict[str, np.ndarray]], name: str, folder: Path) -> list[Job]:
+    """One scenario on several plants (``{label: arrays}``): ‖e_o‖ and each internal-force
+    component of every plant in one figure, as a job."""
+    first = next(iter(runs.values()))
+    return [("plants_side_by_side", ([(arrays["t"], arrays["e_o"], arrays["lambda_I"], label)
+                                      for label, arrays in runs.items()],
+                                     (first["t"], first["lambda_Id"]), _lambda_labels(first["lambda_I"].shape[1]),
+                                     f"{name} on each plant: tracking error and internal force",
+                                     Path(folder) / "plants_comparison.png"))]

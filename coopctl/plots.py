@@ -1,9 +1,11 @@
 """The paper's figures and ours, from a run's arrays (``trajectory.npz``).
 
 Figures of one run: internal force (Fig. 2), joint positions and torques of each robot
-(Figs. 3–6), tracking error, parameter estimates, top view of the paths. Of a comparison:
-joint velocities of robot 1 with and without adaptation (Figs. 7–8) and the tracking
-errors side by side. Of a sweep: histograms of its metrics.
+(Figs. 3–6), tracking error, parameter estimates, top view of the paths; of a run on MuJoCo
+also the platforms' lateral slip and the grasp wrenches. Of a comparison: joint velocities
+of robot 1 with and without adaptation (Figs. 7–8) and the tracking errors side by side. Of
+a comparison of plants: the tracking error and the internal force on each. Of a sweep:
+histograms of its metrics.
 
 Each figure is a job (:mod:`coopctl.figure_jobs`: the name of a function of this module and
 its arguments, plain arrays), so that a :class:`~coopctl.figure_pool.FigurePool` can draw
@@ -21,7 +23,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from coopctl.figure_jobs import E_LABELS, Job, comparison_figure_jobs, run_figure_jobs
+from coopctl.figure_jobs import E_LABELS, Job, comparison_figure_jobs, plants_figure_jobs, run_figure_jobs
 
 DPI = 110
 ENVELOPE = 1500
@@ -138,6 +140,63 @@ def errors_side_by_side(runs: Sequence[tuple[np.ndarray, np.ndarray, str]], titl
     return _save(fig, path)
 
 
+def lateral_slip(t: np.ndarray, slip: np.ndarray, title: str, path: Path) -> Path:
+    """|ẋ sin θ − ẏ cos θ| of each platform (slip: records × m, m/s) in mm/s: the no-slip
+    constraint the model assumes, as a plant with compliant wheel contacts keeps it."""
+    fig = _figure(7, 2.8, bottom=0.17, top=0.88)
+    ax = fig.subplots()
+    speed = np.abs(slip) * 1e3
+    for i in range(speed.shape[1]):
+        ax.plot(*envelope(t, speed[:, i]), lw=0.8, label=f"robot {i + 1}")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("lateral slip [mm/s]")
+    ax.set_title(f"Platforms' lateral slip (max {speed.max():.2f} mm/s), {title}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def grasp_wrenches(t: np.ndarray, F_e: np.ndarray, title: str, path: Path) -> Path:
+    """The grasp constraints' wrenches F_e = [f_x, f_y, f_z, τ_β] on each gripper (records ×
+    m × 4, world axes), one panel per component."""
+    fig = _figure(7, 7, top=0.95, bottom=0.07, hspace=0.12)
+    axes = fig.subplots(4, 1, sharex=True)
+    for k, (ax, label) in enumerate(zip(axes, ("f_x [N]", "f_y [N]", "f_z [N]", "τ_β [N m]"))):
+        for i in range(F_e.shape[1]):
+            ax.plot(*envelope(t, F_e[:, i, k]), lw=0.8, label=f"robot {i + 1}")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"Grasp wrenches F_e (the grasp constraints), {title}", fontsize=9)
+    axes[-1].set_xlabel("t [s]")
+    return _save(fig, path)
+
+
+def plants_side_by_side(runs: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, str]],
+                        desired: tuple[np.ndarray, np.ndarray], labels: Sequence[str], title: str,
+                        path: Path) -> Path:
+    """‖e_o‖ and each internal-force component of several runs (t, e_o, λ_I, label), the
+    desired λ_Id (t, λ_Id) dashed."""
+    rows = 1 + len(labels)
+    height = 1.7 * rows + 0.6
+    fig = _figure(7, height, top=1 - 0.35 / height, bottom=0.5 / height, hspace=0.12)
+    axes = fig.subplots(rows, 1, sharex=True)
+    for t, e_o, lam, label in runs:
+        axes[0].plot(*envelope(t, np.linalg.norm(e_o, axis=1)), lw=0.9, label=label)
+        for k in range(len(labels)):
+            axes[1 + k].plot(*envelope(t, lam[:, k]), lw=0.9, label=label)
+    axes[0].set_ylabel("‖e_o‖")
+    for k, label in enumerate(labels):
+        axes[1 + k].plot(*envelope(desired[0], desired[1][:, k]), "k--", lw=0.7, label="λ_Id")
+        axes[1 + k].set_ylabel(label)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t [s]")
+    return _save(fig, path)
+
+
 def draw(job: Job) -> Path:
     """Draw one figure job."""
     function, args = job
@@ -153,6 +212,11 @@ def comparison_figures(adaptive: dict[str, np.ndarray], baseline: dict[str, np.n
                        name: str, folder: Path) -> list[Path]:
     """Figs. 7–8 and the tracking errors side by side into ``folder``."""
     return [draw(job) for job in comparison_figure_jobs(adaptive, baseline, name, folder)]
+
+
+def plants_figures(runs: dict[str, dict[str, np.ndarray]], name: str, folder: Path) -> list[Path]:
+    """One scenario on several plants (``{label: arrays}``) side by side into ``folder``."""
+    return [draw(job) for job in plants_figure_jobs(runs, name, folder)]
 
 
 def sweep_histograms(metrics: dict[str, np.ndarray], summary: dict, folder: Path) -> Path:

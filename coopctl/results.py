@@ -32,7 +32,7 @@ def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
     """The arrays of ``trajectory.npz`` (one row per recorded step)."""
     s, y = result.states, result.outputs
     robots_last = (0, 2, 1)                  # (steps, rows, robots) → (steps, robots, rows)
-    return {
+    arrays = {
         "t": result.t, "x_o": s["x_o"], "xdot_o": s["xdot_o"], "x_od": s["x_od"],
         "xdot_od": y["xdot_od"], "xddot_od": y["xddot_od"], "xddot_o": y["xddot_o"],
         "q": s["q"].transpose(robots_last), "zeta_dot": y["zeta_dot"].transpose(robots_last),
@@ -44,6 +44,11 @@ def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
         "theta_names": np.array(result.structure.theta_names),
         "zeta_dot_names": np.array([rob.zeta_dot_names for rob in result.setup.team.robots]),
     }
+    # what another plant records beyond the model plant's outputs, under its own names
+    for name in sorted(y.keys() - arrays.keys()):
+        value = y[name]
+        arrays[name] = value.transpose(robots_last) if value.ndim == 3 else value
+    return arrays
 
 
 def summary(result: RunResult) -> dict:
@@ -54,13 +59,13 @@ def summary(result: RunResult) -> dict:
     simulated = float(result.t[-1]) if result.t.size else 0.0
     return {
         "scenario": sc.name, "source": str(sc.source),
-        "robots": [rob.name for rob in result.setup.team.robots],
+        "robots": [rob.name for rob in result.setup.team.robots], **result.plant,
         "completed": result.completed, "interrupted": result.interrupted,
         "message": result.message, "steps": sc.steps, "record_every": result.record_every,
         "records": int(result.t.size), "duration_s": sc.duration, "dt_s": sc.dt,
         "adaptive": sc.adaptive,
         "Gamma": sc.gains.Gamma if np.isscalar(sc.gains.Gamma) else list(map(float, sc.gains.Gamma)),
-        "kappa": sc.kappa, "window_s": list(sc.window),
+        "kappa": sc.kappa, "force_law": sc.force_law.law, "window_s": list(sc.window),
         **result.metrics,
         "theta_names": result.structure.theta_names,
         "wall_time_s": result.wall_time_s,

@@ -25,6 +25,7 @@ from coopctl.trajectory import DesiredMotion, families, parameter_size
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 KAPPA_SETTINGS = ("paper", "off", "model")
+FORCE_LAWS = ("paper", "integral")
 N_OBJECT = 4
 _REQUIRED = object()
 
@@ -117,9 +118,10 @@ class Section:
             raise self.error(unknown[0], "unknown key")
 
 
-def gain_matrix(section: Section, name: str, n: int, default=_REQUIRED) -> np.ndarray:
+def gain_matrix(section: Section, name: str, n: int, default=_REQUIRED,
+                semidefinite: bool = False) -> np.ndarray:
     """A gain as a scalar (× I), a list (diagonal) or an n×n matrix; symmetric positive
-    definite."""
+    definite (or semi-definite, with ``semidefinite``)."""
     value = section.raw(name, default)
     numeric = isinstance(value, (list, tuple, int, float)) and not isinstance(value, bool)
     try:
@@ -139,7 +141,10 @@ def gain_matrix(section: Section, name: str, n: int, default=_REQUIRED) -> np.nd
                                   f"or a {n}×{n} matrix")
     if np.abs(matrix - matrix.T).max() > 1e-12 * max(1.0, np.abs(matrix).max()):
         raise section.error(name, "gain matrix must be symmetric")
-    if np.linalg.eigvalsh(matrix).min() <= 0:
+    lowest = np.linalg.eigvalsh(matrix).min()
+    if semidefinite and lowest < -1e-12 * max(1.0, np.abs(matrix).max()):
+        raise section.error(name, "gain must be positive semi-definite")
+    if not semidefinite and lowest <= 0:
         raise section.error(name, "gain must be positive definite")
     return matrix
 
@@ -197,6 +202,52 @@ class Gains:
 
 
 @dataclass(frozen=True)
+class ForceLaw:
+    """``[controller] force_law`` and its settings. ``paper``: U_b = λ_Id − K_f e_I + F (17).
+    ``integral`` (for measured internal forces; the MuJoCo plant only, so far):
+    U_b = λ_Id + F(π̂) − K_fp e_I − K_fi z, ż = e_I, with the κ ``model`` feed-forward F
+    evaluated with the robots' base parameters π̂ estimated online from the measured force
+    (``estimator``; the nominal ones without), see :mod:`coopctl.mujoco.force_law` and
+    :mod:`coopctl.mujoco.force_estimator`."""
+
+    law: str = "paper"
+    K_fi: np.ndarray | None = None         # n_λ × n_λ [1/s], integral gain
+    K_fp: np.ndarray | None = None         # n_λ × n_λ [–], proportional gain
+    estimator: bool = True
+    estimator_weight: float = 1000.0       # w [1/s]: the information a second of data brings
+    estimator_prior: float = 10.0          # p0: P(0) = p0 I
+    estimator_filter: float = 0.01         # T_e [s]: first-order filter of regressor and force
+    estimator_time: float = 0.001          # τ_e [s]: no step removes more than dt/τ_e of the error
+
+
+INTEGRAL_DEFAULTS = {"K_fi": 40.0, "K_fp": 0.0}
+"""The integral law's gains unless the scenario gives them (measured on the paper scenario:
+stable on MuJoCo up to K_fi ≈ 100 s⁻¹)."""
+
+
+def _force_law(ctrl: Section, n_lambda: int) -> ForceLaw:
+    """``force_law`` and the keys that belong to it (refused with the other law)."""
+    law = ctrl.choice("force_law", FORCE_LAWS, "paper")
+    keys = ("K_fi", "K_fp", "force_estimator", "estimator_weight", "estimator_prior",
+            "estimator_filter", "estimator_time")
+    if law == "paper":
+        for key in keys:
+            if ctrl.has(key):
+                raise ctrl.error(key, 'belongs to force_law = "integral" (the law here is "paper")')
+        return ForceLaw()
+    defaults = ForceLaw()
+    return ForceLaw(
+        law=law,
+        K_fi=gain_matrix(ctrl, "K_fi", n_lambda, INTEGRAL_DEFAULTS["K_fi"]),
+        K_fp=gain_matrix(ctrl, "K_fp", n_lambda, INTEGRAL_DEFAULTS["K_fp"], semidefinite=True),
+        estimator=ctrl.boolean("force_estimator", defaults.estimator),
+        estimator_weight=ctrl.number("estimator_weight", defaults.estimator_weight, positive=True),
+        estimator_prior=ctrl.number("estimator_prior", defaults.estimator_prior, positive=True),
+        estimator_filter=ctrl.number("estimator_filter", defaults.estimator_filter, minimum=0.0),
+        estimator_time=ctrl.number("estimator_time", defaults.estimator_time, positive=True))
+
+
+@dataclass(frozen=True)
 class MonitorLimits:
     max_cond_J_e: float
     max_closure_residual: float
@@ -225,6 +276,7 @@ class Scenario:
     xdot_o0: np.ndarray
     monitor: MonitorLimits
     window: tuple[float, float]
+    force_law: ForceLaw = ForceLaw()
 
     @property
     def m(self) -> int:
@@ -488,7 +540,11 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
     n_lambda = N_OBJECT * (m - 1)
     ctrl = top.section("controller")
     adaptive = ctrl.boolean("adaptive", True)
-    kappa = ctrl.choice("kappa", KAPPA_SETTINGS, "paper")
+    force_law = _force_law(ctrl, n_lambda)
+    kappa = ctrl.choice("kappa", KAPPA_SETTINGS, "model" if force_law.law == "integral" else "paper")
+    if force_law.law == "integral" and kappa != "model":
+        raise ctrl.error("kappa", 'force_law = "integral" carries the internal force the motion causes '
+                                  'by the κ "model" feed-forward; use kappa = "model" (its default)')
     if kappa == "paper" and m != 2:
         raise ctrl.error("kappa", f"the paper's κ-term adds an acceleration (4 entries) to a force "
                                   f"({n_lambda} entries for {m} robots): it only fits m = 2; "
@@ -524,4 +580,4 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
     return Scenario(name=name, description=description, source=source, duration=duration, dt=dt,
                     robots=tuple(robots), object_true=schedule, object_nominal=nominal_object,
                     adaptive=adaptive, gains=gains, kappa=kappa, desired=desired, x_o0=x_o0,
-                    xdot_o0=xdot_o0, monitor=monitor, window=window)
+                    xdot_o0=xdot_o0, monitor=monitor, window=window, force_law=force_law)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,6 +17,18 @@ from coopctl.monitor import Monitor
 from coopctl.rollout import drive, kept_records
 from coopctl.scenario import Scenario
 from coopctl.setup import Setup
+
+
+MODEL_PLANT = {"plant": "model", "force": "model"}
+"""The model plant: the coupled model, its internal-force loop closed exactly (MODEL §5)."""
+
+
+def require_model_plant_law(scenario: Scenario) -> None:
+    """Refuse what the model plant cannot run yet: ``force_law = "integral"``."""
+    if scenario.force_law.law != "paper":
+        raise InputError(scenario.source, "controller.force_law",
+                         f'force_law = "{scenario.force_law.law}" is not yet on the model plant '
+                         "(it runs on MuJoCo: coopctl run --plant mujoco --force measured)")
 
 
 def run_monitor(setup: Setup) -> Monitor:
@@ -48,6 +60,10 @@ class RunResult:
     wall_time_s: float
     record_every: int = 1
     stop_latency_s: float | None = None
+    plant: Mapping[str, object] = field(default_factory=lambda: dict(MODEL_PLANT))
+    """What closed the loop, for the summary: ``plant`` and ``force`` (where the controller's
+    λ_I came from), and whatever else that plant reports."""
+
     @property
     def scenario(self) -> Scenario:
         return self.setup.scenario
@@ -98,6 +114,7 @@ def simulate(setup: Setup, progress: Callable[[float, float], None] | None = Non
     every ``record_every``-th record is kept (and the last good one), the metrics count
     every step. With two threads the outputs of a chunk overlap the next chunk's rollout."""
     scenario, structure = setup.scenario, setup.structure
+    require_model_plant_law(scenario)
     check_record_memory(scenario, structure, record_every)
     n, dt = scenario.steps, scenario.dt
     t = CompiledClosedLoop.time_grid(n, dt)

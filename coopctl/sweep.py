@@ -29,7 +29,7 @@ from coopctl.model_format.inertial import body_parameters, inertial_from_standar
 from coopctl.rollout import drive
 from coopctl.scenario import ObjectSchedule, Scenario
 from coopctl.setup import Setup
-from coopctl.simulate import run_metrics, run_monitor
+from coopctl.simulate import require_model_plant_law, run_metrics, run_monitor
 
 METRICS = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_abs_tau_after_1s")
 
@@ -110,6 +110,7 @@ def run_batch(setup: Setup, plants: list[Scenario], threads: int = 2,
     calls release Python's lock); per-run metrics. Each group's result depends on its runs
     only, so the result is the same for any number of threads. Setting ``stop`` ends the
     runs under way as interrupted and starts no further group."""
+    require_model_plant_law(setup.scenario)
     setups = [setup.for_plant(plant) for plant in plants]
     groups = [setups[i:i + GROUP] for i in range(0, len(setups), GROUP)]
 

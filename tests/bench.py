@@ -5,7 +5,8 @@
    the runtime calls them) and inside C, n_instructions, ns per instruction;
 3. the paper scenario (10 s, dt = 1 ms, RK4), adaptive and non-adaptive: rollout wall time;
 4. the reference path (sympy.lambdify + numpy, Python RK4) against the compiled rollout;
-5. a batch of 256 perturbed plants (±30 %) on 1 and 2 threads.
+5. a batch of 256 perturbed plants (±30 %) on 1 and 2 threads;
+6. the MuJoCo plant's closed loop against the bare ``mj_step`` loop (tests/bench_mujoco.py).
 
 Prints a table with each target and writes results/bench.json. Not a test: nothing here
 asserts; the test suite checks correctness, this measures speed.
@@ -182,10 +183,13 @@ def main() -> int:
     print("controller step ...", flush=True)
     report["controller"] = bench_controller()
     report["bench_time_s"] = time.perf_counter() - started
+    print_report(report)
+    from bench_mujoco import bench_mujoco, print_mujoco  # the MuJoCo plant (the mujoco extra)
+    report["mujoco"] = bench_mujoco()
+    print_mujoco(report["mujoco"])
     out = PROJECT / "results" / "bench.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(report, indent=1) + "\n")
-    print_report(report)
     print(f"\nwritten {out}")
     return 0
 

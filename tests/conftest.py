@@ -155,6 +155,14 @@ def scenario_text(*edits: tuple[str, str], base: str = PAPER_SCENARIO) -> str:
     return text
 
 
+THREE_ROBOTS = """
+[[robot]]
+grasp = [0.0, 0.4, 0.0, -1.5707963267948966]
+heading = 0.0
+"""
+"""A third robot for the paper scenario, grasping the object's side."""
+
+
 def write_scenario(folder: Path, text: str, name: str = "variant") -> Path:
     path = folder / f"{name}.toml"
     path.write_text(text)

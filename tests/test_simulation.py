@@ -3,7 +3,7 @@ Lyapunov identity, reparametrisation invariance, m = 3."""
 import numpy as np
 import pytest
 
-from conftest import PAPER_SCENARIO, ROBOTS, SCENARIOS, generate, scenario_text, write_scenario
+from conftest import PAPER_SCENARIO, ROBOTS, SCENARIOS, THREE_ROBOTS, generate, scenario_text, write_scenario
 from coopctl.closure import closure_residual
 from coopctl.kernels import Kernel
 from coopctl.scenario import load_scenario
@@ -177,13 +177,6 @@ def test_quasi_velocities_give_the_same_trajectory(paper_quasi_folder, monkeypat
     assert np.abs(a.states["q"] - b.states["q"]).max() < 1e-9
     assert np.abs(a.outputs["lambda_I"] - b.outputs["lambda_I"]).max() < 1e-7
     assert np.abs(a.outputs["tau"] - b.outputs["tau"]).max() < 1e-7 * np.abs(a.outputs["tau"]).max()
-
-
-THREE_ROBOTS = """
-[[robot]]
-grasp = [0.0, 0.4, 0.0, -1.5707963267948966]
-heading = 0.0
-"""
 
 
 def test_three_robots_carry_the_object_and_hold_their_internal_forces(tmp_path):

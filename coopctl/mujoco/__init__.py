@@ -1,0 +1,10 @@
+"""MuJoCo as an independent plant for the controller (optional extra ``mujoco``).
+
+:mod:`~coopctl.mujoco.mjcf` writes the scene from plain inputs, :mod:`~coopctl.mujoco.plant`
+steps and measures it, :mod:`~coopctl.mujoco.from_scenario` maps a set-up scenario onto
+those inputs, :mod:`~coopctl.mujoco.chunk_source` closes the step-API controller on it as a
+chunk source of the one rollout driver and :mod:`~coopctl.mujoco.simulate` runs it (monitor,
+metrics, results as the model plant's). :mod:`~coopctl.mujoco.force_law` and
+:mod:`~coopctl.mujoco.force_estimator` are the internal-force law for measured forces. Only
+this subpackage imports ``mujoco`` (the scene writer does not need it).
+"""

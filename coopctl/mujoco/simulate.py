@@ -1,0 +1,116 @@
+"""A set-up scenario on the MuJoCo plant: its chunk source (:mod:`coopctl.mujoco.chunk_source`)
+through the one rollout driver (:mod:`coopctl.rollout`), with the model plant's monitor and
+metrics and what MuJoCo adds to them.
+
+The monitor also stops a run when MuJoCo found the simulation unstable (it then resets its
+data) and when a platform tilts beyond :data:`MAX_TILT` (it is tipping over, which the planar
+model excludes). The metrics add ``max_lateral_slip`` (the platforms' sideways speed, m/s),
+``max_tilt`` (rad) and ``max_e_I_measured_after_1s`` (the wrist sensors' internal-force
+error), over every step.
+"""
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+
+from coopctl.layout import Layout
+from coopctl.metrics import RunMetrics
+from coopctl.monitor import Monitor
+from coopctl.mujoco.chunk_source import MujocoLoop
+from coopctl.mujoco.mjcf import SceneOptions
+from coopctl.rollout import drive
+from coopctl.setup import Setup
+from coopctl.simulate import RunResult, check_record_memory, run_metrics, run_monitor
+
+MAX_TILT = 0.2
+"""rad: a platform tilted further is tipping over."""
+PAPER_LAW_ON_MEASURED_FORCES = (
+    "The paper's force law U_b = λ_Id − K_f e_I + F with K_f = {K_f:g} assumes that the commanded "
+    "internal force appears in the measured λ_I at once, as in the rigid model; in MuJoCo's "
+    "compliant chain it builds up over milliseconds, and a gain this high around that response "
+    "diverges. Use force_law = \"integral\" for measured forces (or --force model)")
+
+
+class MujocoMonitor:
+    """The model plant's stop checks (:func:`coopctl.simulate.run_monitor`), MuJoCo's
+    instability as the cause of the records it spoiled, the tilt bound, and a diagnosis that
+    says why the paper's force law fails on measured forces."""
+
+    def __init__(self, base: Monitor, source: MujocoLoop, layout: Layout, explain: str | None):
+        self.base, self.source, self.explain = base, source, explain
+        self._tilt = layout.slice("tilt")
+
+    def first_problems(self, states: np.ndarray, outputs: np.ndarray) -> list[tuple[int, str] | None]:
+        found = self.base.first_problems(states, outputs)
+        with np.errstate(invalid="ignore"):
+            tilted = outputs[..., self._tilt].max(axis=-1) > MAX_TILT
+        for run in np.flatnonzero(tilted.any(axis=1)):
+            index = int(np.argmax(tilted[run]))
+            if found[run] is None or index < found[run][0]:
+                found[run] = (index, f"a platform tilted beyond {MAX_TILT:g} rad: it is tipping over, "
+                                     "which the planar model excludes")
+        failure = self.source.failure
+        if failure is not None and found[0] is not None and found[0][0] == failure[0]:
+            found[0] = failure
+        return found
+
+    def diagnosis(self, state: np.ndarray, output: np.ndarray, at_start: bool) -> str:
+        told = self.base.diagnosis(state, output, at_start)
+        return told if self.explain is None else f"{told}. {self.explain}"
+
+
+class MujocoMetrics:
+    """The model plant's metrics (:func:`coopctl.simulate.run_metrics`) and MuJoCo's own."""
+
+    def __init__(self, base: RunMetrics, layout: Layout):
+        self.base, self.settle = base, base.windows.settle
+        self._slip, self._tilt = layout.slice("lateral_slip"), layout.slice("tilt")
+        self._measured, self._desired = layout.slice("lambda_I_measured"), layout.slice("lambda_Id")
+        self.peaks = {"max_lateral_slip": -np.inf, "max_tilt": -np.inf, "max_e_I_measured_after_1s": -np.inf}
+
+    def _peak(self, key: str, values: np.ndarray, mask: np.ndarray) -> None:
+        self.peaks[key] = max(self.peaks[key], float(np.max(values, where=mask, initial=-np.inf)))
+
+    def add(self, t: np.ndarray, states: np.ndarray, outputs: np.ndarray, valid: np.ndarray) -> None:
+        self.base.add(t, states, outputs, valid)
+        y, mask = outputs[0], valid[0]
+        self._peak("max_lateral_slip", np.abs(y[:, self._slip]).max(axis=1), mask)
+        self._peak("max_tilt", y[:, self._tilt].max(axis=1), mask)
+        self._peak("max_e_I_measured_after_1s",
+                   np.linalg.norm(y[:, self._measured] - y[:, self._desired], axis=1), mask & (t >= self.settle))
+
+    def summary(self, run: int = 0) -> dict[str, object]:
+        return {**self.base.summary(run),
+                **{key: float(v) if np.isfinite(v) else None for key, v in self.peaks.items()}}
+
+
+def simulate_mujoco(setup: Setup, force: str = "model", options: SceneOptions | None = None,
+                    progress: Callable[[float, float], None] | None = None, record_every: int = 1,
+                    stop: threading.Event | None = None, controller=None) -> RunResult:
+    """Run a set-up scenario on MuJoCo (see the module docstring); ``force`` says where the
+    controller's λ_I comes from (``model`` or ``measured``, :mod:`coopctl.mujoco.chunk_source`);
+    ``controller``: any object with the controller's allocation-free step, default the
+    set-up's. Records, metrics, interruption and partial results as
+    :func:`coopctl.simulate.simulate`'s."""
+    sc, structure = setup.scenario, setup.structure
+    check_record_memory(sc, structure, record_every)
+    source = MujocoLoop(setup, force, options, controller)
+    explain = (PAPER_LAW_ON_MEASURED_FORCES.format(K_f=float(np.abs(sc.gains.K_f).max()))
+               if force == "measured" and sc.force_law.law == "paper" else None)
+    monitor = MujocoMonitor(run_monitor(setup), source, source.layout, explain)
+    metrics = MujocoMetrics(run_metrics(setup, 1), source.layout)
+    rollout = drive(source, sc.steps, sc.dt, monitor, metrics, record_every, progress, stop)
+    index = rollout.index
+    plant = source.plant
+    return RunResult(
+        setup=setup, t=index * sc.dt, states=structure.state_layout.unpack(rollout.states),
+        outputs=source.layout.unpack(rollout.outputs), schedule=sc.object_true.at(index * sc.dt),
+        metrics=rollout.metrics.summary(0), completed=bool(rollout.completed[0]),
+        interrupted=rollout.interrupted, message=rollout.messages[0], wall_time_s=rollout.wall_time_s,
+        record_every=record_every, stop_latency_s=rollout.stop_latency_s,
+        plant={"plant": "mujoco", "force": force,
+               "mujoco": {"version": mujoco.__version__, "timestep_s": plant.timestep,
+                          "substeps": plant.substeps, "scene_changes": list(plant.scene.changes)}})
