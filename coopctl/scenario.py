@@ -305,19 +305,21 @@ MIN_GRASP_DISTANCE = 1e-3
 
 
 def find_scenario(name_or_path: str | Path) -> Path:
-    """A scenario name under coopctl/scenarios/ or a path."""
+    """A scenario file, or the name of one under coopctl/scenarios/ (a bare name, so that a
+    folder of the same name in the working folder — ``results`` of an earlier run, say — does
+    not hide it)."""
     path = Path(name_or_path)
+    if path.is_file():
+        return path
+    bare = path.suffix == "" and len(path.parts) == 1
+    if bare and (SCENARIO_DIR / f"{path.name}.toml").is_file():
+        return SCENARIO_DIR / f"{path.name}.toml"
     if path.is_dir():
         raise InputError(path, None, "is a folder, not a scenario file")
-    if path.suffix == ".toml" or path.exists():
-        if not path.exists():
-            raise InputError(path, None, "scenario file does not exist")
-        return path
-    candidate = SCENARIO_DIR / f"{name_or_path}.toml"
-    if candidate.exists():
-        return candidate
+    if not bare:
+        raise InputError(path, None, "scenario file does not exist")
     known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
-    raise InputError(None, None, f"no scenario {name_or_path!r}: not a file, and not one of {known}")
+    raise InputError(None, None, f"no scenario {str(name_or_path)!r}: not a file, and not one of {known}")
 
 
 @dataclass(frozen=True)

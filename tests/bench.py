@@ -27,6 +27,7 @@ HERE = Path(__file__).resolve().parent
 PROJECT = HERE.parent
 sys.path.insert(0, str(HERE))
 
+from bench_command import bench_command, print_command  # noqa: E402
 from bench_controller import bench_controller, print_controller  # noqa: E402
 from c_timing import time_in_c  # noqa: E402
 from reference_loop import time_reference  # noqa: E402
@@ -182,6 +183,8 @@ def main() -> int:
     report["batch"] = bench_batch(scenario)
     print("controller step ...", flush=True)
     report["controller"] = bench_controller()
+    print("whole command ...", flush=True)
+    report["command"] = bench_command()
     report["bench_time_s"] = time.perf_counter() - started
     print_report(report)
     from bench_mujoco import bench_mujoco, print_mujoco  # the MuJoCo plant (the mujoco extra)
@@ -245,6 +248,7 @@ def print_report(r: dict) -> None:
     print(f"  2 threads / 1 thread = {b['speedup_2_vs_1']:.2f}   [{mark(b['speedup_2_vs_1'] >= 1.8)}] target ≥ 1.8")
 
     print_controller(r["controller"])
+    print_command(r["command"])
 
 
 if __name__ == "__main__":

@@ -118,3 +118,16 @@ def test_a_run_that_goes_singular_stops_and_keeps_its_results(tmp_path):
         assert 0.5 < t[-1] < 3.0 and len(t) == int(round(t[-1] / 0.001)) + 1
         assert np.all(np.isfinite(npz["x_o"])) and cond.max() <= 1e6
     assert (out / "fig2_internal_force.png").exists()
+
+
+def test_a_scenario_name_is_not_hidden_by_a_folder_of_that_name(tmp_path, monkeypatch):
+    """`coopctl run paper` from a folder that holds results/…/paper or a folder `paper`
+    (an earlier run's --out) still means the shipped scenario; a folder given as a path is
+    refused."""
+    (tmp_path / "paper").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("paper").name == "paper"
+    with pytest.raises(InputError, match="is a folder"):
+        load_scenario(tmp_path / "paper")
+    with pytest.raises(InputError, match="does not exist"):
+        load_scenario("missing/paper.toml")
