@@ -485,21 +485,14 @@ def _plot_plants(folder: Path) -> int:
 
 def _mjcf(args: argparse.Namespace) -> int:
     """``coopctl mjcf SCENARIO [--out FILE]``: the scenario's MuJoCo scene at t = 0."""
-    from coopctl.model_format.build import write_atomically
-    from coopctl.model_format.errors import InputError
+    from coopctl.model_format.files import check_output_file, write_atomically
     from coopctl.mujoco.mjcf import MJCF_HEADER
     from coopctl.setup import setup
 
     scenario = _load(args)
     out = Path(args.out) if args.out else None
     if out is not None:
-        if not out.parent.is_dir():
-            raise InputError("option --out", None, f"the folder {out.parent} does not exist")
-        if out.is_dir():
-            raise InputError("option --out", None, f"{out} is a folder; give a file name")
-        if out.exists() and MJCF_HEADER.encode() not in out.read_bytes()[:len(MJCF_HEADER) + 8]:
-            raise InputError("option --out", None, f"{out} exists and was not written by `coopctl mjcf` "
-                                                   "(it does not start with its header); it is not replaced")
+        check_output_file(out, MJCF_HEADER, "coopctl mjcf")
     from coopctl.mujoco.from_scenario import scenario_scene
 
     scene = scenario_scene(setup(scenario))

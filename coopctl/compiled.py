@@ -21,7 +21,8 @@ from pathlib import Path
 
 import casadi as ca
 
-from coopctl.model_format.build import cache_dir, generate_c, load_functions, write_atomically
+from coopctl.model_format.build import cache_dir, generate_c, load_functions
+from coopctl.model_format.files import write_atomically
 from coopctl.model_format.errors import notice
 
 # Large generated functions: -O1 compiles 25–40 % faster than -O2 and runs within 5 %.

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from coopctl.model_format.errors import InputError
+from coopctl.model_format.files import existing_ancestor
 
 MARKER = ".coopctl-results"
 
@@ -69,9 +70,7 @@ class OutputFolder:
             raise self._refuse(f"exists and was not written by coopctl (it has no {MARKER} "
                                "marker); coopctl never replaces a folder it did not write: "
                                "choose another path, or delete or empty that folder yourself")
-        ancestor = path.parent
-        while not ancestor.exists():
-            ancestor = ancestor.parent
+        ancestor = existing_ancestor(path.parent)
         if not ancestor.is_dir():
             raise self._refuse(f"lies below {ancestor}, which is a file, not a folder")
         if not os.access(ancestor, os.W_OK | os.X_OK):

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from coopctl.model_format.build import write_atomically
+from coopctl.model_format.files import check_output_file, existing_ancestor, write_atomically
 from coopctl.model_format.errors import CoopctlError, InputError
 
 
@@ -23,9 +23,7 @@ def _model_folder(out: Path, option: str | None) -> None:
         raise InputError(where, None, f"{out} exists and holds no generated model (no "
                                       "manifest.json): modelgen writes only into a new or empty "
                                       "folder or one it wrote before")
-    ancestor = out.parent
-    while not ancestor.exists():
-        ancestor = ancestor.parent
+    ancestor = existing_ancestor(out.parent)
     if not ancestor.is_dir():
         raise InputError(where, None, f"{out} lies below {ancestor}, which is a file")
 
@@ -90,13 +88,7 @@ def _urdf(args: argparse.Namespace) -> int:
         sys.stdout.write(text)
         return 0
     out = Path(args.out)
-    if not out.parent.is_dir():
-        raise InputError("option --out", None, f"the folder {out.parent} does not exist")
-    if out.is_dir():
-        raise InputError("option --out", None, f"{out} is a folder; give a file name")
-    if out.exists() and URDF_HEADER.encode() not in out.read_bytes()[:300]:
-        raise InputError("option --out", None, f"{out} exists and was not written by "
-                                               "`python -m modelgen urdf`; it is not replaced")
+    check_output_file(out, URDF_HEADER, "python -m modelgen urdf")
     write_atomically(out, text.encode())
     print(f"wrote {out}")
     return 0

@@ -24,7 +24,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from coopctl.model_format.build import COMPILER, KERNEL_FLAGS, generate_c, write_atomically
+from coopctl.model_format.build import COMPILER, KERNEL_FLAGS, generate_c
+from coopctl.model_format.files import write_atomically
 from coopctl.model_format.identifiability import BaseParameters, find_base_parameters
 from coopctl.model_format.manifest import MANIFEST, MANIFEST_VERSION
 from modelgen.kinematics import COORDINATES, VELOCITIES

@@ -184,57 +184,6 @@ def test_coupled_base_set_of_the_paper_grasps_is_the_hand_derived_set(paper):
     """Exactly 21 coupled base parameters for the paper's grasps, led by the parameters and
     with the coefficients of :func:`expected_coupled_base_set`. Independent: worked out by
     hand, not by the rank-revealing method under test."""
-    base = coupled_base_parameters(paper, PAPER_GRASPS)
-    expected = expected_coupled_base_set(paper, 0.5)
-    assert len(base.kept) == 21
-    assert base.names == list(expected)
-    for name, row in zip(base.names, base.matrix()):
-        want = np.array([expected[name].get(p, 0.0) for p in base.full_names])
-        assert np.abs(row - want).max() < 1e-12, name
-
-
-def expected_coupled_base_set(rob, l_c: float) -> dict[str, dict[str, float]]:
-    """The coupled base set for two identical robots grasping at ∓l_c on the object's long
-    axis, worked out by hand (14 + 2 + 10 → 21):
-
-    - the object (m_o, I_o) acts like a point mass m_o/2 at each gripper, the tip (2 l_2, 0, 0)
-      of link 2 — so m_o/2 joins the mass, first moments and moments of inertia of each robot
-      (m; d m; d² m; 2 l_2 m for link2.mx; (2 l_2)² m for link2.Iyy and link2.Izz) — plus a yaw
-      inertia I_o − m_o l_c² (the two point masses over-count m_o l_c²) shared equally by the
-      two robots' yaw inertias (beta.link1.Izz): m_o and I_o are not identifiable;
-    - link 2's product I_xy acts through −I_xy ψ̇ θ̇_2 cos θ_2 = (I_xy / 2 l_2) ψ̇ (v_e − v_f)·e_x
-      (ψ the arm yaw, v_e, v_f the gripper and mount-point velocities): its v_f part is that of
-      the first moment along the pitch axis (beta.link1.my), its v_e part is φ̇ (±v_o·e_xo)
-      and cancels between the two robots, whose arms face each other;
-    - biases: both grippers share the object's yaw rate, ω_i + θ̇_i1 = φ̇, so d_2.θ_1 acts as
-      d_1.θ + d_1.θ_1 − d_2.θ; both grippers are at the object's height, so θ_12 = θ_22 and
-      d_2.θ_2 acts as d_1.θ_2: 8 of the 10 bias combinations remain."""
-    g = rob.geometry
-    d, l_2 = g["d"], g["l_2"]
-    tip = (2 * l_2) ** 2 / 2
-    groups = {
-        "beta.platform.m": {"object.m": 1 / 2},
-        "beta.platform.mx": {"object.m": d / 2},
-        "beta.platform.Izz": {"object.m": d ** 2 / 2},
-        "beta.link1.my": {"beta.link2.Ixy": 1 / (2 * l_2)},
-        "beta.link1.Izz": {"object.m": tip - l_c ** 2 / 2, "object.Izz": 1 / 2},
-        "beta.link2.mx": {"object.m": l_2},
-        "beta.link2.Ixx": {"object.m": -tip},
-        "beta.link2.Iyy": {"object.m": tip},
-        "d_1.theta": {"d_2.theta_1": 1},
-        "d_1.theta_1": {"d_2.theta_1": 1},
-        "d_1.theta_2": {"d_2.theta_2": 1},
-        "d_2.theta": {"d_2.theta_1": -1},
-    }
-    dropped = {"beta.link2.Ixy", "object.m", "object.Izz", "d_2.theta_1", "d_2.theta_2"}
-    names = [*rob.base_names, *(f"d_{i}.{c}" for i in (1, 2) for c in rob.manifest["coordinates"])]
-    return {n: {n: 1.0, **groups.get(n, {})} for n in names if n not in dropped}
-
-
-def test_coupled_base_set_of_the_paper_grasps_is_the_hand_derived_set(paper):
-    """Exactly 21 coupled base parameters for the paper's grasps, led by the parameters and
-    with the coefficients of :func:`expected_coupled_base_set`. Independent: worked out by
-    hand, not by the rank-revealing method under test."""
     base = coupled_base_parameters(Team((paper, paper)), PAPER_GRASPS)
     expected = expected_coupled_base_set(paper, 0.5)
     assert len(base.kept) == 21

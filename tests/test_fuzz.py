@@ -121,6 +121,20 @@ def _status(main, argv) -> int:
         return exit_.code
 
 
+def _mutated_file(tmp_path_factory, folder_name: str, file_name: str, document: dict, mutations):
+    """(folder, file): ``document`` with ``mutations`` applied, written as TOML into a folder
+    of its own (reused by every example)."""
+    for path, (how, nasty) in mutations:
+        try:
+            document = mutate(document, path, how, nasty)
+        except (KeyError, IndexError, TypeError):      # an earlier mutation removed the path
+            pass
+    folder = tmp_path_factory.getbasetemp() / folder_name
+    folder.mkdir(exist_ok=True)
+    (folder / file_name).write_text(toml_text(document))
+    return folder, folder / file_name
+
+
 ROBOT = tomllib.loads((ROBOTS / "paper.toml").read_text())
 
 
@@ -129,16 +143,7 @@ ROBOT = tomllib.loads((ROBOTS / "paper.toml").read_text())
 @given(st.lists(st.tuples(st.sampled_from(key_paths(ROBOT)), MUTATION), min_size=1, max_size=3))
 def test_mutated_robot_files(project_before, tmp_path_factory, mutations):
     from modelgen.__main__ import main
-    data = ROBOT
-    for path, (how, nasty) in mutations:
-        try:
-            data = mutate(data, path, how, nasty)
-        except (KeyError, IndexError, TypeError):      # an earlier mutation removed the path
-            pass
-    folder = tmp_path_factory.getbasetemp() / "fuzz_robot"
-    folder.mkdir(exist_ok=True)
-    robot = folder / "robot.toml"
-    robot.write_text(toml_text(data))
+    folder, robot = _mutated_file(tmp_path_factory, "fuzz_robot", "robot.toml", ROBOT, mutations)
     status = _status(main, ["generate", str(robot), "--out", str(folder / "model")])
     assert status in (0, 2, 3)
     assert {p.name for p in folder.iterdir()} <= {"robot.toml", "model"}
@@ -153,16 +158,7 @@ SCENARIO = tomllib.loads(scenario_text(("duration = 10.0", "duration = 0.05"),
 @given(st.lists(st.tuples(st.sampled_from(key_paths(SCENARIO)), MUTATION), min_size=1, max_size=3))
 def test_mutated_scenario_files(project_before, tmp_path_factory, mutations):
     from coopctl.cli import main
-    data = SCENARIO
-    for path, (how, nasty) in mutations:
-        try:
-            data = mutate(data, path, how, nasty)
-        except (KeyError, IndexError, TypeError):
-            pass
-    folder = tmp_path_factory.getbasetemp() / "fuzz_scenario"
-    folder.mkdir(exist_ok=True)
-    scenario = folder / "scenario.toml"
-    scenario.write_text(toml_text(data))
+    folder, scenario = _mutated_file(tmp_path_factory, "fuzz_scenario", "scenario.toml", SCENARIO, mutations)
     status = _status(main, ["run", str(scenario), "--no-figures", "--out", str(folder / "out")])
     assert status in (0, 2, 3)
     assert {p.name for p in folder.iterdir()} <= {"scenario.toml", "out"}

@@ -21,6 +21,7 @@ from pathlib import Path
 import casadi as ca
 
 from coopctl.model_format.errors import CoopctlError, notice
+from coopctl.model_format.files import write_atomically
 
 COMPILER = os.environ.get("CC", "gcc")
 # -fno-semantic-interposition lets gcc inline CasADi's small helpers (casadi_sq, …) inside
@@ -51,15 +52,6 @@ def generate_c(stem: str, functions: Sequence[ca.Function]) -> bytes:
             generator.add(f)
         generator.generate(tmp + os.sep)
         return Path(tmp, f"{stem}.c").read_bytes()
-
-
-def write_atomically(path: Path, data: bytes, mode: int = 0o644) -> None:
-    """Write through a temporary file in the same folder and rename it into place."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "wb") as handle:
-        handle.write(data)
-    os.chmod(tmp, mode)
-    os.replace(tmp, path)
 
 
 def library_path(source: Path, flags: tuple[str, ...], build_dir: Path | None = None) -> Path:
