@@ -6,7 +6,16 @@ and object schedule; the controller is :mod:`coopctl.control_law`'s law with the
 model; the internal-force loop is resolved exactly at every evaluation (MODEL §5):
 ``e_I = (I + K_f)⁻¹ (λ_I⁰ + F)``, ``λ_I⁰ = Z (U_a − C* ẋ_o − G* − D)`` (computed through the
 robots' equations, equal to that and cheaper: see
-:meth:`coopctl.coupled.CoupledDynamics.internal_force_of_motion`).
+:meth:`coopctl.coupled.ObjectSpaceModel.internal_force_of_motion`).
+
+Each robot's share is a function of its own, one per robot model, called once per robot
+(:mod:`coopctl.robot_functions`); the state derivative and the outputs add the shares up
+and take the few steps on the object (ℳ ẍ_o = Lᵀ U_a − 𝒞 ẋ_o − 𝒢 − 𝒟 by Cholesky, the
+internal force's coordinates, the distribution of the object force to the grippers) with
+4×4 systems, so that the cost and the generated code grow linearly with the team. The
+force loop's products with the n_λ × n_λ matrices (I + K_f)⁻¹ (computed once, in P) and
+K_f cost their nonzeros: the structure knows the blocks of K_f (a scalar or diagonal gain:
+n_λ blocks of one).
 
 State ``s = [x_o, ẋ_o, q_1 … q_m, ϑ̂, x_od, ∫ rᵀK_p r]``. Because U_b cannot move the
 object (Lᵀ J_eᵀ W = J_oᵀ W = 0), the state derivative needs neither the force loop nor κ,
@@ -20,6 +29,7 @@ second thread while the next chunk rolls out. Batches of runs map the chunk over
 from __future__ import annotations
 
 import threading
+from collections import Counter
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -29,19 +39,19 @@ import casadi as ca
 import numpy as np
 
 from coopctl.compiled import CompiledFunctions, compile_functions
-from coopctl.control_law import ControlLaw, MotionControl, Tracking, tracking
-from coopctl.coupled import N_OBJECT, CoupledDynamics, CoupledKinematics, Team, coupled_base_parameters
+from coopctl.control_law import ControlLaw, Tracking, tracking
+from coopctl.coupled import (N_OBJECT, CoupledKinematics, ObjectGrasps, ObjectSpaceModel, RegressorTerms,
+                             RobotTerms, Team, coupled_base_parameters, regressor_products, split_parameters)
 from coopctl.kernels import Kernel
 from coopctl.layout import Layout
-from coopctl.linalg import condition_number
 from coopctl.model_format.errors import InputError
 from coopctl.model_format.identifiability import BaseParameters
+from coopctl.robot_functions import DISTURBANCE_SIZE, NOMINAL_OUTPUTS, RobotFunctions
 from coopctl.scenario import Scenario
 from coopctl.trajectory import DesiredMotion
 
-DISTURBANCE_SIZE = 2
-"""A disturbance d_i = bias + amplitude ∘ sin(ω t + ϕ) is 2 vectors in q coordinates and ω, ϕ."""
-
+ROBOTS_PER_CALL = 2
+"""Robots per call of a per-robot function (see :class:`coopctl.robot_functions.RobotFunctions`)."""
 CHUNK_LEVELS = (10, 10, 5)
 CHUNK = int(np.prod(CHUNK_LEVELS))
 """Steps per compiled rollout call: the granularity of monitoring and of progress."""
@@ -74,29 +84,51 @@ def repeated(step: ca.Function, levels: tuple[int, ...], name: str) -> ca.Functi
     return f
 
 
-def _angle_difference(a: ca.SX, b: ca.SX) -> ca.SX:
-    d = a - b
-    return ca.atan2(ca.sin(d), ca.cos(d))
-
-
 @dataclass(frozen=True)
-class _Motion:
-    kin: CoupledKinematics
-    plant: CoupledDynamics
+class LoopMotion:
+    """What the state derivative and the recorded outputs share: the robots' shares (each
+    robot's function outputs, by name), the plant in object space, the tracking errors, the
+    motion law (16) and the object's acceleration (10)."""
+
+    shares: list[dict[str, ca.SX]]
+    plant: ObjectSpaceModel
+    theta_o: ca.SX
     xdot_od: ca.SX
     xddot_od: ca.SX
     tracking: Tracking
-    law: MotionControl
+    LT_U_a: ca.SX
     xddot_o: ca.SX
+
+
+def force_gain_blocks(K_f: np.ndarray) -> tuple[tuple[int, ...], ...]:
+    """The diagonal blocks of a force gain K_f (the connected components of its nonzeros,
+    each in increasing order): (I + K_f)⁻¹ has the same blocks. A scalar or diagonal gain has
+    n_λ blocks of one."""
+    n = K_f.shape[0]
+    block = list(range(n))
+
+    def root(i: int) -> int:
+        while block[i] != i:
+            i = block[i]
+        return i
+
+    for i, j in zip(*np.nonzero(K_f)):
+        block[root(i)] = root(j)
+    members: dict[int, list[int]] = {}
+    for i in range(n):
+        members.setdefault(root(i), []).append(i)
+    return tuple(tuple(b) for b in sorted(members.values()))
 
 
 class ClosedLoopStructure:
     """Everything about a scenario that is baked into the compiled code: number of robots,
-    grasps, coupled base set, κ setting, desired-motion family, robot model. Values (gains,
-    true and nominal parameters, disturbances, dt) are inputs, so one compiled loop serves
-    every scenario of the same structure (sweeps, Γ studies, --no-adapt)."""
+    grasps, coupled base set, κ setting, desired-motion family, robot model, the blocks of
+    the force gain K_f (default one dense block). Values (gains, true and nominal
+    parameters, disturbances, dt) are inputs, so one compiled loop serves every scenario of
+    the same structure (sweeps, Γ studies, --no-adapt)."""
 
-    def __init__(self, team: Team, grasps: Sequence[np.ndarray], kappa: str, desired: DesiredMotion):
+    def __init__(self, team: Team, grasps: Sequence[np.ndarray], kappa: str, desired: DesiredMotion,
+                 force_blocks: Sequence[Sequence[int]] | None = None):
         self.team = team
         self.m = team.m
         self.grasps = tuple(np.asarray(g, dtype=float) for g in grasps)
@@ -107,12 +139,18 @@ class ClosedLoopStructure:
         dims = team.dims
         n_q, n_zeta, n_o, m, n_theta = dims.coordinates, dims.quasi_velocities, N_OBJECT, self.m, len(self.base.kept)
         self.n_lambda = n_o * (m - 1)
+        self.force_blocks = (tuple(tuple(b) for b in force_blocks) if force_blocks is not None
+                             else (tuple(range(self.n_lambda)),))
+        rows = [i for b in self.force_blocks for i in b for _ in b]
+        self.force_sparsity = ca.Sparsity.triplet(self.n_lambda, self.n_lambda, rows,
+                                                  [j for b in self.force_blocks for _ in b for j in b])
         self.state_layout = (Layout("s").add("x_o", n_o).add("xdot_o", n_o).add("q", n_q, m)
                       .add("theta_hat", n_theta).add("x_od", n_o).add("dissipation", 1))
         self.parameter_layout = (Layout("P").add("dt", 1).add("robot_true", dims.standard, m)
                        .add("robot_nominal", dims.standard, m).add("object_nominal", 2)
                        .add("disturbance", DISTURBANCE_SIZE * n_q + 2, m).add("K_p", n_o, n_o)
                        .add("K_o", n_o, n_o).add("K_f", self.n_lambda, self.n_lambda)
+                       .add("force_loop", self.n_lambda, self.n_lambda)
                        .add("gamma", n_theta).add("lambda_Id", self.n_lambda)
                        .add("desired", desired.vector_size()))
         self.schedule_layout = Layout("u").add("object_true", 2)
@@ -141,13 +179,19 @@ class ClosedLoopStructure:
                              f"got {len(g.Gamma)}")
         gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float) if scenario.adaptive else 0.0,
                                 (n_theta,))
+        pattern = np.array(ca.DM(self.force_sparsity, 1)) != 0
+        if np.any(g.K_f[~pattern]):
+            raise ValueError(f"{scenario.source}: K_f has entries outside the blocks "
+                             f"{self.force_blocks} of the compiled loop")
         return self.parameter_layout.pack({
             "dt": scenario.dt,
             "robot_true": np.column_stack([r.true_parameters for r in scenario.robots]),
             "robot_nominal": np.column_stack([r.nominal_parameters for r in scenario.robots]),
             "object_nominal": scenario.object_nominal,
             "disturbance": np.column_stack([r.disturbance.vector() for r in scenario.robots]),
-            "K_p": g.K_p, "K_o": g.K_o, "K_f": g.K_f, "gamma": gamma, "lambda_Id": g.lambda_Id,
+            "K_p": g.K_p, "K_o": g.K_o, "K_f": g.K_f,
+            "force_loop": np.linalg.inv(np.eye(self.n_lambda) + g.K_f),   # (I + K_f)⁻¹
+            "gamma": gamma, "lambda_Id": g.lambda_Id,
             "desired": scenario.desired.vector()})
 
     def theta_hat0(self, scenario: Scenario) -> np.ndarray:
@@ -177,23 +221,59 @@ class ClosedLoopStructure:
         return CoupledKinematics(self.team, self.grasps, x_o, xdot_o,
                                  tuple(q[:, i] for i in range(self.m)))
 
-    def _motion(self, t: ca.SX, s: dict, u: dict, P: dict) -> _Motion:
-        """What the state derivative and the recorded outputs share: the plant, the tracking
-        errors, the motion law (16), (18) and the object's acceleration (10)."""
-        kin = self.kinematics(s["x_o"], s["xdot_o"], s["q"])
-        d = P["disturbance"]
-        n = self.team.dims.coordinates
-        disturbances = [d[0:n, i] + d[n:2 * n, i] * ca.sin(d[2 * n, i] * t + d[2 * n + 1, i])
-                        for i in range(self.m)]
-        plant = CoupledDynamics(kin, [P["robot_true"][:, i] for i in range(self.m)],
-                                u["object_true"], disturbances)
+    @cached_property
+    def robot_functions(self) -> list[RobotFunctions]:
+        """The per-robot functions of each distinct model (:attr:`Team.models` order)."""
+        return [RobotFunctions(rob, rob.dims.base, self.kappa != "off") for rob in self.team.models]
+
+    @cached_property
+    def robot_calls(self) -> list[tuple[int, tuple[int, ...]]]:
+        """(model, robots) of each call of a per-robot function: each model's robots in
+        order, :data:`ROBOTS_PER_CALL` at a time."""
+        calls = []
+        for group in range(len(self.team.models)):
+            robots = [i for i, g in enumerate(self.team.group) if g == group]
+            calls += [(group, tuple(robots[a:a + ROBOTS_PER_CALL])) for a in range(0, len(robots), ROBOTS_PER_CALL)]
+        return calls
+
+    def motion(self, t: ca.SX, s: dict, u: dict, P: dict, kind: str) -> LoopMotion:
+        """The robots' shares (``kind``: ``"state"`` or ``"outputs"``, the per-robot function
+        called) at (t, s, u, P), added up: ℳ, 𝒞ẋ_o + 𝒢 + 𝒟, 𝒴ϑ̂, and the object's acceleration."""
         xdot_od, xddot_od = self.desired.symbolic(t, P["desired"])
         trk = tracking(s["x_o"], s["xdot_o"], s["x_od"], xdot_od, xddot_od, P["K_o"])
-        motion = self.law.motion(kin, trk, s["theta_hat"], P["K_p"], P["gamma"])
-        return _Motion(kin=kin, plant=plant, xdot_od=xdot_od, xddot_od=xddot_od, tracking=trk,
-                       law=motion, xddot_o=plant.object_acceleration(motion.LT_U_a))
+        theta_models, theta_o, theta_d = split_parameters(self.team, self.law.theta_full(s["theta_hat"]))
+        shares: list[dict[str, ca.SX]] = [{} for _ in range(self.m)]
+        calls = Counter((group, len(robots)) for group, robots in self.robot_calls)
+        for group, robots in self.robot_calls:
+            functions, columns = self.robot_functions[group], list(robots)
+            arguments = {"q": s["q"][:, columns], "x_o": s["x_o"], "xdot_o": s["xdot_o"],
+                         "grasp": ca.SX(ca.DM(np.column_stack([self.grasps[i] for i in robots]))),
+                         "p": P["robot_true"][:, columns], "disturbance": P["disturbance"][:, columns],
+                         "t": t, "xdot_or": trk.xdot_or, "xddot_or": trk.xddot_or, "r": trk.r,
+                         "theta": theta_models[group], "theta_d": ca.horzcat(*(theta_d[i] for i in robots))}
+            if kind == "outputs" and functions.nominal:
+                arguments["p_nominal"] = P["robot_nominal"][:, columns]
+            # a function called once is inlined: nothing to share, and a call costs copies
+            called_once = calls[group, len(robots)] == 1
+            results = getattr(functions, kind)(len(robots)).call(arguments, called_once, not called_once)
+            for name, value in results.items():
+                width = value.shape[1] // len(robots)
+                for j, i in enumerate(robots):
+                    shares[i][name] = value[:, j * width:(j + 1) * width]
+        obj = self.team.robots[0].symbolic
+        plant = ObjectSpaceModel(
+            ObjectGrasps(obj, s["x_o"], self.grasps),
+            [RobotTerms(inertia=y["inertia"], force=y["force"], wrench_map=y.get("wrench_map"),
+                        wrench_offset=y.get("wrench_offset")) for y in shares],
+            obj, s["xdot_o"], u["object_true"])
+        Y_theta = sum((y["Y_theta"] for y in shares), ca.mtimes(obj["Y_o"](trk.xddot_or), theta_o))   # 𝒴ϑ̂
+        LT_U_a = self.law.object_force(trk, P["K_p"], Y_theta)
+        return LoopMotion(shares=shares, plant=plant, theta_o=theta_o, xdot_od=xdot_od, xddot_od=xddot_od,
+                          tracking=trk, LT_U_a=LT_U_a, xddot_o=plant.object_acceleration(LT_U_a))
 
-    def _symbols(self) -> tuple[list[ca.SX], tuple[dict, dict, dict]]:
+    def symbols(self) -> tuple[list[ca.SX], tuple[dict, dict, dict]]:
+        """The inputs [t, s, u, P] of the state derivative and the outputs as SX, and
+        (s, u, P) split into their blocks."""
         t = ca.SX.sym("t")
         s_vec, s = self.state_layout.symbols()
         P_vec, P = self.parameter_layout.symbols()
@@ -204,13 +284,17 @@ class ClosedLoopStructure:
     def rhs_state(self) -> ca.Function:
         """(t, s, u, P) → ṡ: the object's motion, the robots' coordinates through
         q̇_i = H̄_i ζ̇_i, the adaptation law (18), x_od and the dissipation ∫rᵀK_p r."""
-        inputs, (s, u, P) = self._symbols()
-        mo = self._motion(inputs[0], s, u, P)
+        inputs, (s, u, P) = self.symbols()
+        mo = self.motion(inputs[0], s, u, P, "state")
+        trk = mo.tracking
+        obj = self.team.robots[0].symbolic
+        _, YT_r = regressor_products(
+            self.team, [RegressorTerms(Y_theta=y["Y_theta"], YT_Lr=y["YT_Lr"], H_Lr=y["H_Lr"]) for y in mo.shares],
+            obj["Y_o"](trk.xddot_or), mo.theta_o, trk.r)
         s_dot = self.state_layout.join({
-            "x_o": s["xdot_o"], "xdot_o": mo.xddot_o,
-            "q": ca.horzcat(*(ca.mtimes(H, zd) for H, zd in zip(mo.kin.H_bar, mo.kin.zeta_dot))),
-            "theta_hat": mo.law.theta_hat_dot, "x_od": mo.xdot_od,
-            "dissipation": ca.mtimes([mo.tracking.r.T, P["K_p"], mo.tracking.r])})
+            "x_o": s["xdot_o"], "xdot_o": mo.xddot_o, "q": ca.horzcat(*(y["q_dot"] for y in mo.shares)),
+            "theta_hat": self.law.adaptation(P["gamma"], YT_r), "x_od": mo.xdot_od,
+            "dissipation": ca.mtimes([trk.r.T, P["K_p"], trk.r])})
         return ca.Function("rhs_state", inputs, [s_dot], ["t", "s", "u", "P"], ["s_dot"], {"cse": True})
 
     @cached_property
@@ -218,27 +302,30 @@ class ClosedLoopStructure:
         """(t, s, u, P) → y, the recorded outputs at one state: the internal-force loop
         closed exactly (MODEL §5), κ, torques and monitors. U_b cannot move the object, so
         none of this feeds back into the state."""
-        inputs, (s, u, P) = self._symbols()
-        mo = self._motion(inputs[0], s, u, P)
-        kin, trk = mo.kin, mo.tracking
-        nominal = [P["robot_nominal"][:, i] for i in range(self.m)]
-        F, kappa = self.law.feedforward(kin, nominal, P["object_nominal"], mo.law, mo.xddot_od)
+        inputs, (s, u, P) = self.symbols()
+        mo = self.motion(inputs[0], s, u, P, "outputs")
+        trk, grasps = mo.tracking, mo.plant.grasps
+        nominal = None
+        if self.kappa != "off":
+            nominal = ObjectSpaceModel(grasps, [RobotTerms(*(y[name] for name in NOMINAL_OUTPUTS)) for y in mo.shares],
+                                       self.team.robots[0].symbolic, s["xdot_o"], P["object_nominal"])
+        F, kappa = self.law.internal_force_feedforward(nominal, mo.LT_U_a, mo.xddot_od, self.n_lambda)
         lambda_0 = mo.plant.internal_force_of_motion(mo.xddot_o)
-        e_I = ca.solve(ca.SX.eye(self.n_lambda) + P["K_f"], lambda_0 + F)
-        U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], e_I, F)
-        U = self.law.generalized_input(kin, mo.law.U_a, U_b)
-        closure = []
-        for rob, q, g in zip(self.team.robots, kin.qs, self.grasps):
-            gripper, grasp = rob.symbolic["fk"](q), rob.symbolic["grasp_pose"](s["x_o"], g)
-            closure.append(ca.vertcat(gripper[:3] - grasp[:3], _angle_difference(gripper[3], grasp[3])))
-        xdot_od, xddot_od, xddot_o = mo.xdot_od, mo.xddot_od, mo.xddot_o
+        # the loop closed exactly (MODEL §5); (I + K_f)⁻¹ and K_f have the structure's
+        # sparsity (the blocks of K_f), so the products cost their nonzeros
+        e_I = ca.mtimes(ca.project(P["force_loop"], self.force_sparsity), lambda_0 + F)
+        U_b = self.law.internal_force_input(P["lambda_Id"], ca.project(P["K_f"], self.force_sparsity), e_I, F)
+        # U = U_a + J_eᵀ W U_b, robot by robot: u_i = J_ieᵀ f_i with the gripper wrench
+        # f_i = ((J_oᵀ)⁺ Lᵀ U_a)_i + (W U_b)_i, and τ_i = (B¹_i)⁻¹ u_i (13)
+        wrenches = [a + b for a, b in zip(grasps.distribution(mo.LT_U_a), grasps.internal_wrenches(U_b))]
         y = self.output_layout.join({
-            "xdot_od": xdot_od, "xddot_od": xddot_od, "xddot_o": xddot_o,
-            "zeta_dot": ca.horzcat(*kin.zeta_dot), "lambda_I": P["lambda_Id"] + e_I,
-            "lambda_Id": P["lambda_Id"], "tau": ca.horzcat(*self.law.torques(kin, U)),
+            "xdot_od": mo.xdot_od, "xddot_od": mo.xddot_od, "xddot_o": mo.xddot_o,
+            "zeta_dot": ca.horzcat(*(y["zeta_dot"] for y in mo.shares)), "lambda_I": P["lambda_Id"] + e_I,
+            "lambda_Id": P["lambda_Id"],
+            "tau": ca.horzcat(*(ca.mtimes(y["torque_map"], f) for y, f in zip(mo.shares, wrenches))),
             "e_o": trk.e_o, "r": trk.r,
-            "closure_residual": ca.mmax(ca.fabs(ca.vertcat(*closure))),
-            "cond_J_e": ca.vertcat(*(condition_number(J) for J in kin.J_ie)),
+            "closure_residual": ca.mmax(ca.vertcat(*(y["closure"] for y in mo.shares))),
+            "cond_J_e": ca.vertcat(*(y["cond_J_e"] for y in mo.shares)),
             "kappa": kappa, "rMr": ca.mtimes([trk.r.T, mo.plant.inertia, trk.r])})
         return ca.Function("outputs", inputs, [y], ["t", "s", "u", "P"], ["y"], {"cse": True})
 
@@ -294,14 +381,15 @@ _STRUCTURES_LOCK = threading.Lock()
 
 
 def closed_loop_structure(team: Team, grasps: Sequence[np.ndarray], kappa: str,
-                          desired: DesiredMotion) -> ClosedLoopStructure:
+                          desired: DesiredMotion,
+                          force_blocks: Sequence[Sequence[int]] | None = None) -> ClosedLoopStructure:
     """The (cached) structure of a closed loop. Built once under a lock, so threads that
     ask for it together share one structure (and, through its own lock, one compilation)."""
-    key = (team.robots, tuple(tuple(g) for g in grasps), kappa,
-           desired.family)
+    blocks = None if force_blocks is None else tuple(tuple(b) for b in force_blocks)
+    key = (team.robots, tuple(tuple(g) for g in grasps), kappa, desired.family, blocks)
     with _STRUCTURES_LOCK:
         if key not in _STRUCTURES:
-            _STRUCTURES[key] = ClosedLoopStructure(team, grasps, kappa, desired)
+            _STRUCTURES[key] = ClosedLoopStructure(team, grasps, kappa, desired, blocks)
         return _STRUCTURES[key]
 
 

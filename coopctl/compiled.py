@@ -43,3 +43,21 @@ def compile_functions(stem: str, functions: Sequence[ca.Function],
         write_atomically(source, source_text)
     compiled, library = load_functions(source, [f.name() for f in functions], flags, folder)
     return CompiledFunctions(compiled, library)
+
+
+def executed_instructions(f: ca.Function) -> int:
+    """The operations one call of the SX function ``f`` executes: its instructions other
+    than reading inputs and writing outputs (which cost nothing where a caller passes its
+    own arrays), with each call of another function counted as that function's operations.
+    (``n_instructions`` counts a call as one instruction, and every input element read.)"""
+    io = (ca.OP_INPUT, ca.OP_OUTPUT)
+    total = 0
+    calls = f.instructions_sx()
+    for k in range(f.n_instructions()):
+        operation = f.instruction_id(k)
+        if operation == ca.OP_CALL:
+            callee = calls[k].which_function()
+            total += executed_instructions(callee) if callee.is_a("SXFunction") else callee.n_instructions()
+        elif operation not in io:
+            total += 1
+    return total

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from coopctl.coupled import CoupledDynamics, CoupledKinematics, coupled_regressor_products
+from coopctl.coupled import CoupledDynamics, CoupledKinematics, ObjectSpaceModel, coupled_regressor_products
 from coopctl.linalg import largest_eigenvalue, spectral_norm
 from coopctl.model_format.identifiability import BaseParameters
 
@@ -52,43 +52,67 @@ class MotionControl:
 
 
 class ControlLaw:
-    """MODEL §5 for one team, grasp geometry and coupled base set."""
+    """MODEL §5 for one team, grasp geometry and coupled base set. The pieces that do not
+    depend on how the robots' terms were computed (:meth:`theta_full`, :meth:`object_force`,
+    :meth:`adaptation`, :meth:`internal_force_feedforward`) serve both the inlined
+    expressions here and the closed loop's per-robot functions."""
 
     def __init__(self, base: BaseParameters, kappa: str):
         self.base = base
         self.kappa_setting = kappa
 
-    def motion(self, kin: CoupledKinematics, trk: Tracking, theta_hat: ca.SX, K_p: ca.SX,
-               gamma: ca.SX) -> MotionControl:
-        """(16) and (18); ``gamma`` is the diagonal of Γ. 𝒴 over the coupled base set is the
-        full 𝒴's kept columns, so 𝒴ϑ̂ is the full 𝒴 times ϑ̂ placed on those columns."""
-        n_full = len(self.base.full_names)
-        theta_full = ca.SX.zeros(n_full)
+    def theta_full(self, theta_hat: ca.SX) -> ca.SX:
+        """ϑ̂ over the coupled base set placed on the full set's kept columns (𝒴 over the
+        base set is the full 𝒴's kept columns, so 𝒴ϑ̂ is the full 𝒴 times this)."""
+        theta_full = ca.SX.zeros(len(self.base.full_names))
         for position, column in enumerate(self.base.kept):
             theta_full[column] = theta_hat[position]
-        Y_theta, YT_r = coupled_regressor_products(kin, trk.xdot_or, trk.xddot_or, theta_full, trk.r)
-        LT_U_a = -ca.mtimes(K_p, trk.r) + Y_theta
-        return MotionControl(LT_U_a=LT_U_a, U_a=ca.mtimes(kin.LT_pinv, LT_U_a),
-                             theta_hat_dot=-gamma * YT_r[list(self.base.kept)])
+        return theta_full
 
-    def kappa(self, kin: CoupledKinematics, nominal: CoupledDynamics) -> ca.SX:
+    @staticmethod
+    def object_force(trk: Tracking, K_p: ca.SX, Y_theta: ca.SX) -> ca.SX:
+        """Lᵀ U_a = −K_p r + 𝒴 ϑ̂ (16)."""
+        return -ca.mtimes(K_p, trk.r) + Y_theta
+
+    def adaptation(self, gamma: ca.SX, YT_r: ca.SX) -> ca.SX:
+        """ϑ̂̇ = −Γ 𝒴ᵀ r (18), Γ = diag(``gamma``), from 𝒴ᵀr over the full set."""
+        return -gamma * YT_r[list(self.base.kept)]
+
+    def motion(self, kin: CoupledKinematics, trk: Tracking, theta_hat: ca.SX, K_p: ca.SX,
+               gamma: ca.SX) -> MotionControl:
+        """(16) and (18), every robot inlined; ``gamma`` is the diagonal of Γ."""
+        Y_theta, YT_r = coupled_regressor_products(kin, trk.xdot_or, trk.xddot_or,
+                                                   self.theta_full(theta_hat), trk.r)
+        LT_U_a = self.object_force(trk, K_p, Y_theta)
+        return MotionControl(LT_U_a=LT_U_a, U_a=kin.LT_pinv_times(LT_U_a),
+                             theta_hat_dot=self.adaptation(gamma, YT_r))
+
+    @staticmethod
+    def kappa(nominal: ObjectSpaceModel) -> ca.SX:
         """κ = λ_max(ℳ̂) ‖Ẑ (Lᵀ)⁺‖₂, exact (Jacobi), from the nominal model."""
         return largest_eigenvalue(nominal.inertia) * spectral_norm(nominal.internal_force_map())
 
-    def feedforward(self, kin: CoupledKinematics, robot_nominal: Sequence[ca.SX], object_nominal: ca.SX,
-                    motion: MotionControl, xddot_od: ca.SX) -> tuple[ca.SX, ca.SX]:
+    def internal_force_feedforward(self, nominal: ObjectSpaceModel | None, LT_U_a: ca.SX,
+                                   xddot_od: ca.SX, n_lambda: int) -> tuple[ca.SX, ca.SX]:
         """(F, κ): the internal-force feed-forward of the κ setting, and κ (0 unless paper),
-        from the nominal model (each robot's nominal standard parameters, no disturbance)."""
-        n_lambda = kin.W.shape[1]
+        from the nominal model (None for ``off``, which needs none)."""
         if self.kappa_setting == "off":
             return ca.SX.zeros(n_lambda), ca.SX(0)
-        nominal = CoupledDynamics(kin, robot_nominal, object_nominal,
-                                  [ca.SX.zeros(rob.dims.coordinates) for rob in kin.team.robots])
         if self.kappa_setting == "paper":
-            kappa = self.kappa(kin, nominal)
+            kappa = self.kappa(nominal)
             return -kappa * xddot_od, kappa
-        predicted = nominal.object_acceleration(motion.LT_U_a)
+        predicted = nominal.object_acceleration(LT_U_a)
         return -nominal.internal_force_of_motion(predicted), ca.SX(0)
+
+    def feedforward(self, kin: CoupledKinematics, robot_nominal: Sequence[ca.SX], object_nominal: ca.SX,
+                    motion: MotionControl, xddot_od: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """(F, κ) of :meth:`internal_force_feedforward` with the nominal model inlined (each
+        robot's nominal standard parameters, no disturbance)."""
+        nominal = None
+        if self.kappa_setting != "off":
+            nominal = CoupledDynamics(kin, robot_nominal, object_nominal,
+                                      [ca.SX.zeros(rob.dims.coordinates) for rob in kin.team.robots]).model
+        return self.internal_force_feedforward(nominal, motion.LT_U_a, xddot_od, kin.object.n_lambda)
 
     @staticmethod
     def internal_force_input(lambda_Id: ca.SX, K_f: ca.SX, e_I: ca.SX, F: ca.SX) -> ca.SX:
@@ -97,8 +121,9 @@ class ControlLaw:
 
     @staticmethod
     def generalized_input(kin: CoupledKinematics, U_a: ca.SX, U_b: ca.SX) -> ca.SX:
-        """U = U_a + J_eᵀ W U_b (13)."""
-        return U_a + ca.mtimes(kin.J_e.T, ca.mtimes(kin.W, U_b))
+        """U = U_a + J_eᵀ W U_b (13), robot by robot."""
+        wrenches = kin.object.internal_wrenches(U_b)
+        return U_a + ca.vertcat(*(ca.mtimes(r.J_ie.T, w) for r, w in zip(kin.robots, wrenches)))
 
     @staticmethod
     def torques(kin: CoupledKinematics, U: ca.SX) -> list[ca.SX]:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopctl.closed_loop import ClosedLoopStructure, closed_loop_structure
+from coopctl.closed_loop import ClosedLoopStructure, closed_loop_structure, force_gain_blocks
 from coopctl.closure import closure_residual, grasp_configuration, wrap_angle
 from coopctl.coupled import Team
 from coopctl.kernels import load_robot
@@ -82,7 +82,7 @@ def setup(scenario: Scenario) -> Setup:
     team = Team(tuple(robots))
     q0 = tuple(_initial_configuration(scenario, spec, rob) for spec, rob in zip(scenario.robots, robots))
     structure = closed_loop_structure(team, [r.grasp for r in scenario.robots], scenario.kappa,
-                                      scenario.desired)
+                                      scenario.desired, force_gain_blocks(scenario.gains.K_f))
     parameters = structure.parameters(scenario)            # refuses a Γ of the wrong size
     structure.compiled                                     # compile (or load) before any run
     return Setup(scenario=scenario, team=team, q0=q0, structure=structure, parameters=parameters,

@@ -1,0 +1,127 @@
+"""One robot's share of the closed loop as a CasADi function of its own (MODEL §3–§5).
+
+The closed loop of m robots is a sum over robots plus a few 4×4 steps on the object. Each
+robot's share — its kinematics through the grasp, its reduced dynamics with the plant's and
+the nominal parameters, its part of the regressor products, torques and monitors — is one
+function per distinct robot model, generated once and called once per robot of that model
+(the grasp is an input), so that the generated code does not grow with the team: gcc's
+time grows faster than the size of a function, and one function holding every robot took
+12 s to compile for eight robots and minutes for sixteen. The caller keeps the calls as
+calls in the generated C where a function serves several calls, and inlines a function it
+calls once (a team of two: nothing to share, and a call costs its arguments' copies);
+arguments that are contiguous slices of the caller's inputs (q_i, the parameters π_i,
+the disturbance) are passed by pointer.
+
+Inputs of both functions (per robot i of this model, grasp g_i):
+
+    q (n_q), grasp (4), x_o, ẋ_o (4, 4), p (standard parameters of the plant), disturbance
+    [bias; amplitude; ω; ϕ] (2 n_q + 2), t, ẋ_or, ẍ_or, r (4 each), theta (this model's
+    base parameters ϑ_k, from ϑ̂), theta_d (this robot's bias ϑ_di)
+
+``state`` → inertia L_iᵀM¹_iL_i, force L_iᵀu_i⁰, Y_theta, YT_Lr, H_Lr (see
+:class:`~coopctl.coupled.RegressorTerms`), q_dot = H̄_i ζ̇_i.
+``outputs`` (another input, ``p_nominal``, unless κ is ``off``) → inertia, force,
+Y_theta, wrench_map, wrench_offset (see :class:`~coopctl.coupled.RobotTerms`),
+torque_map (B¹_i)⁻¹J_ieᵀ, zeta_dot, closure (max |gripper pose − grasp pose|), cond_J_e,
+and the nominal model's inertia, force, wrench_map and wrench_offset (no disturbance).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import lru_cache
+
+import casadi as ca
+
+from coopctl.coupled import N_OBJECT, GraspedRobot, RobotDynamics, robot_regressor_terms
+from coopctl.kernels import RobotModel
+from coopctl.linalg import condition_number
+
+DISTURBANCE_SIZE = 2
+"""A disturbance d_i = bias + amplitude ∘ sin(ω t + ϕ) is 2 vectors in q coordinates and ω, ϕ."""
+NOMINAL_OUTPUTS = ("inertia_nominal", "force_nominal", "wrench_map_nominal", "wrench_offset_nominal")
+
+
+def disturbance(d: ca.SX, t: ca.SX, n: int) -> ca.SX:
+    """d_i(t) = bias + amplitude ∘ sin(ω t + ϕ) from its parameters [bias; amplitude; ω; ϕ]."""
+    return d[0:n] + d[n:2 * n] * ca.sin(d[2 * n] * t + d[2 * n + 1])
+
+
+def _angle_difference(a: ca.SX, b: ca.SX) -> ca.SX:
+    d = a - b
+    return ca.atan2(ca.sin(d), ca.cos(d))
+
+
+PER_ROBOT_INPUTS = ("q", "grasp", "p", "disturbance", "theta_d", "p_nominal")
+"""Inputs of one robot each; the others (the object's state, t, the tracking quantities and
+the model's ϑ_k) are shared by the robots of one call."""
+
+
+class RobotFunctions:
+    """The per-robot functions of one robot model in one closed-loop structure, for calls
+    that take ``count`` robots of the model at once (each per-robot input and output
+    stacked horizontally over them): two robots in one function overlap in the processor
+    (their sin, cos, square roots and divisions are independent), which makes a call of
+    two about 10 % cheaper than two calls of one."""
+
+    def __init__(self, rob: RobotModel, n_base: int, nominal: bool):
+        """``n_base``: this model's base parameters; ``nominal``: whether the outputs need
+        the nominal model (κ other than ``off``)."""
+        self.rob = rob
+        self.n_base = n_base
+        self.nominal = nominal
+        n_q = rob.dims.coordinates
+        self.input_sizes = {"q": n_q, "grasp": N_OBJECT, "x_o": N_OBJECT, "xdot_o": N_OBJECT,
+                            "p": rob.dims.standard, "disturbance": DISTURBANCE_SIZE * n_q + 2, "t": 1,
+                            "xdot_or": N_OBJECT, "xddot_or": N_OBJECT, "r": N_OBJECT,
+                            "theta": n_base, "theta_d": n_q}
+
+    def _function(self, kind: str, count: int, extra: dict[str, int],
+                  share: Callable[[dict[str, ca.SX]], dict[str, ca.SX]]) -> ca.Function:
+        """``share`` (one robot's inputs → its outputs) for ``count`` robots in one function."""
+        sizes = {**self.input_sizes, **extra}
+        x = {name: ca.SX.sym(name, size, count if name in PER_ROBOT_INPUTS else 1)
+             for name, size in sizes.items()}
+        shares = [share({name: value[:, j] if name in PER_ROBOT_INPUTS else value
+                         for name, value in x.items()}) for j in range(count)]
+        y = {name: ca.horzcat(*(out[name] for out in shares)) for name in shares[0]}
+        return ca.Function(f"{kind}_terms_{self.rob.name}_{count}", list(x.values()), list(y.values()),
+                           list(x), list(y), {"cse": True})
+
+    def _robot(self, x: dict[str, ca.SX]) -> tuple[GraspedRobot, RobotDynamics]:
+        robot = GraspedRobot.at(self.rob, x["q"], x["x_o"], x["xdot_o"], x["grasp"])
+        d = disturbance(x["disturbance"], x["t"], self.rob.dims.coordinates)
+        return robot, RobotDynamics(robot, x["p"], d)
+
+    @lru_cache(maxsize=None)
+    def state(self, count: int = 1) -> ca.Function:
+        """What the state derivative needs of ``count`` robots (see the module docstring)."""
+        def share(x):
+            robot, plant = self._robot(x)
+            terms = plant.terms
+            regressor = robot_regressor_terms(robot, x["xdot_or"], x["xddot_or"], x["theta"], x["theta_d"], x["r"])
+            return {"inertia": terms.inertia, "force": terms.force, "Y_theta": regressor.Y_theta,
+                    "YT_Lr": regressor.YT_Lr, "H_Lr": regressor.H_Lr, "q_dot": robot.q_dot}
+        return self._function("state", count, {}, share)
+
+    @lru_cache(maxsize=None)
+    def outputs(self, count: int = 1) -> ca.Function:
+        """What the recorded outputs need of ``count`` robots (see the module docstring)."""
+        k = self.rob.symbolic
+
+        def share(x):
+            robot, plant = self._robot(x)
+            terms = plant.terms
+            regressor = robot_regressor_terms(robot, x["xdot_or"], x["xddot_or"], x["theta"], x["theta_d"], x["r"])
+            gripper, grasp = k["fk"](x["q"]), k["grasp_pose"](x["x_o"], x["grasp"])
+            closure = ca.vertcat(gripper[:3] - grasp[:3], _angle_difference(gripper[3], grasp[3]))
+            y = {"inertia": terms.inertia, "force": terms.force, "Y_theta": regressor.Y_theta,
+                 "wrench_map": terms.wrench_map, "wrench_offset": terms.wrench_offset,
+                 "torque_map": robot.torque_map, "zeta_dot": robot.zeta_dot,
+                 "closure": ca.mmax(ca.fabs(closure)), "cond_J_e": condition_number(robot.J_ie)}
+            if self.nominal:
+                nominal = RobotDynamics(robot, x["p_nominal"], ca.SX.zeros(self.rob.dims.coordinates)).terms
+                y.update(zip(NOMINAL_OUTPUTS, (nominal.inertia, nominal.force, nominal.wrench_map,
+                                               nominal.wrench_offset)))
+            return y
+        return self._function("output", count, {"p_nominal": self.rob.dims.standard} if self.nominal else {},
+                              share)
