@@ -15,7 +15,7 @@ internal force's coordinates, the distribution of the object force to the grippe
 4×4 systems, so that the cost and the generated code grow linearly with the team. The
 force loop's products with the n_λ × n_λ matrices (I + K_f)⁻¹ (computed once, in P) and
 K_f cost their nonzeros: the structure knows the blocks of K_f (a scalar or diagonal gain:
-n_λ blocks of one).
+n_λ blocks of one), and P holds only their entries.
 
 State ``s = [x_o, ẋ_o, q_1 … q_m, ϑ̂, x_od, ∫ rᵀK_p r]``. Because U_b cannot move the
 object (Lᵀ J_eᵀ W = J_oᵀ W = 0), the state derivative needs neither the force loop nor κ,
@@ -149,8 +149,8 @@ class ClosedLoopStructure:
         self.parameter_layout = (Layout("P").add("dt", 1).add("robot_true", dims.standard, m)
                        .add("robot_nominal", dims.standard, m).add("object_nominal", 2)
                        .add("disturbance", DISTURBANCE_SIZE * n_q + 2, m).add("K_p", n_o, n_o)
-                       .add("K_o", n_o, n_o).add("K_f", self.n_lambda, self.n_lambda)
-                       .add("force_loop", self.n_lambda, self.n_lambda)
+                       .add("K_o", n_o, n_o).add("K_f", self.n_lambda, self.n_lambda, self.force_sparsity)
+                       .add("force_loop", self.n_lambda, self.n_lambda, self.force_sparsity)
                        .add("gamma", n_theta).add("lambda_Id", self.n_lambda)
                        .add("desired", desired.vector_size()))
         self.schedule_layout = Layout("u").add("object_true", 2)
@@ -179,10 +179,9 @@ class ClosedLoopStructure:
                              f"got {len(g.Gamma)}")
         gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float) if scenario.adaptive else 0.0,
                                 (n_theta,))
-        pattern = np.array(ca.DM(self.force_sparsity, 1)) != 0
-        if np.any(g.K_f[~pattern]):
-            raise ValueError(f"{scenario.source}: K_f has entries outside the blocks "
-                             f"{self.force_blocks} of the compiled loop")
+        loop = np.zeros_like(g.K_f)              # (I + K_f)⁻¹, block by block
+        for block in map(list, self.force_blocks):
+            loop[np.ix_(block, block)] = np.linalg.inv(np.eye(len(block)) + g.K_f[np.ix_(block, block)])
         return self.parameter_layout.pack({
             "dt": scenario.dt,
             "robot_true": np.column_stack([r.true_parameters for r in scenario.robots]),
@@ -190,7 +189,7 @@ class ClosedLoopStructure:
             "object_nominal": scenario.object_nominal,
             "disturbance": np.column_stack([r.disturbance.vector() for r in scenario.robots]),
             "K_p": g.K_p, "K_o": g.K_o, "K_f": g.K_f,
-            "force_loop": np.linalg.inv(np.eye(self.n_lambda) + g.K_f),   # (I + K_f)⁻¹
+            "force_loop": loop,
             "gamma": gamma, "lambda_Id": g.lambda_Id,
             "desired": scenario.desired.vector()})
 
@@ -311,10 +310,10 @@ class ClosedLoopStructure:
                                        self.team.robots[0].symbolic, s["xdot_o"], P["object_nominal"])
         F, kappa = self.law.internal_force_feedforward(nominal, mo.LT_U_a, mo.xddot_od, self.n_lambda)
         lambda_0 = mo.plant.internal_force_of_motion(mo.xddot_o)
-        # the loop closed exactly (MODEL §5); (I + K_f)⁻¹ and K_f have the structure's
-        # sparsity (the blocks of K_f), so the products cost their nonzeros
-        e_I = ca.mtimes(ca.project(P["force_loop"], self.force_sparsity), lambda_0 + F)
-        U_b = self.law.internal_force_input(P["lambda_Id"], ca.project(P["K_f"], self.force_sparsity), e_I, F)
+        # the loop closed exactly (MODEL §5); (I + K_f)⁻¹ and K_f are sparse symbols with the
+        # blocks of K_f, so the products cost their nonzeros
+        e_I = ca.mtimes(P["force_loop"], lambda_0 + F)
+        U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], e_I, F)
         # U = U_a + J_eᵀ W U_b, robot by robot: u_i = J_ieᵀ f_i with the gripper wrench
         # f_i = ((J_oᵀ)⁺ Lᵀ U_a)_i + (W U_b)_i, and τ_i = (B¹_i)⁻¹ u_i (13)
         wrenches = [a + b for a, b in zip(grasps.distribution(mo.LT_U_a), grasps.internal_wrenches(U_b))]

@@ -2,7 +2,10 @@
 
 One description serves both sides: symbolic (each block an SX slice, reshaped) for building
 expressions, numeric (pack a dict of arrays, unpack a matrix of records) for running them.
-Blocks are column-major like CasADi, so an n×m block packs as numpy's ``order="F"``.
+Blocks are column-major like CasADi, so an n×m block packs as numpy's ``order="F"``. A block
+may have a sparsity pattern: then only its nonzeros are stored (in CasADi's column-major
+nonzero order), its symbol is a sparse SX matrix (products with it cost its nonzeros), and
+packing refuses values outside the pattern.
 """
 from __future__ import annotations
 
@@ -16,16 +19,26 @@ class Layout:
     def __init__(self, name: str):
         self.name = name
         self.blocks: dict[str, tuple[int, tuple[int, int]]] = {}
+        self.sparsity: dict[str, ca.Sparsity] = {}
         self.size = 0
 
-    def add(self, block: str, rows: int, cols: int = 1) -> Layout:
+    def add(self, block: str, rows: int, cols: int = 1, sparsity: ca.Sparsity | None = None) -> Layout:
+        """A rows × cols block, dense or with the pattern ``sparsity``."""
         self.blocks[block] = (self.size, (rows, cols))
-        self.size += rows * cols
+        if sparsity is not None:
+            if sparsity.shape != (rows, cols):
+                raise ValueError(f"{self.name}.{block}: sparsity {sparsity.shape} is not {rows}×{cols}")
+            self.sparsity[block] = sparsity
+        self.size += self._stored(block)
         return self
 
+    def _stored(self, block: str) -> int:
+        rows, cols = self.blocks[block][1]
+        return self.sparsity[block].nnz() if block in self.sparsity else rows * cols
+
     def slice(self, block: str) -> slice:
-        offset, (rows, cols) = self.blocks[block]
-        return slice(offset, offset + rows * cols)
+        offset = self.blocks[block][0]
+        return slice(offset, offset + self._stored(block))
 
     def symbols(self) -> tuple[ca.SX, dict[str, ca.SX]]:
         """An SX vector of the whole layout and each block as an SX matrix of its shape."""
@@ -33,7 +46,8 @@ class Layout:
         return vector, self.split(vector)
 
     def split(self, vector: ca.SX) -> dict[str, ca.SX]:
-        return {block: ca.reshape(vector[self.slice(block)], *shape)
+        return {block: ca.SX(self.sparsity[block], vector[self.slice(block)]) if block in self.sparsity
+                else ca.reshape(vector[self.slice(block)], *shape)
                 for block, (_, shape) in self.blocks.items()}
 
     def join(self, values: Mapping[str, ca.SX]) -> ca.SX:
@@ -41,7 +55,8 @@ class Layout:
         missing = set(self.blocks) - set(values)
         if missing:
             raise KeyError(f"{self.name}: no value for {sorted(missing)}")
-        return ca.densify(ca.vertcat(*(ca.vec(ca.SX(values[b])) for b in self.blocks)))
+        return ca.densify(ca.vertcat(*(ca.project(ca.SX(values[b]), self.sparsity[b]).nz[:] if b in self.sparsity
+                                       else ca.vec(ca.SX(values[b])) for b in self.blocks)))
 
     def pack(self, values: Mapping[str, object]) -> np.ndarray:
         out = np.zeros(self.size)
@@ -49,7 +64,16 @@ class Layout:
             value = np.asarray(values[block], dtype=float)
             if value.size != rows * cols:
                 raise ValueError(f"{self.name}.{block}: expected {rows}×{cols} values, got {value.shape}")
-            out[self.slice(block)] = value.reshape((rows, cols), order="F").ravel(order="F")
+            value = value.reshape((rows, cols), order="F")
+            if block in self.sparsity:
+                r, c = self._pattern(block)
+                outside = value.copy()
+                outside[r, c] = 0.0
+                if np.any(outside):
+                    raise ValueError(f"{self.name}.{block}: nonzero entries outside the block's sparsity")
+                out[self.slice(block)] = value[r, c]
+            else:
+                out[self.slice(block)] = value.ravel(order="F")
         return out
 
     def unpack(self, records: np.ndarray) -> dict[str, np.ndarray]:
@@ -58,5 +82,15 @@ class Layout:
         out = {}
         for block, (_, (rows, cols)) in self.blocks.items():
             data = records[:, self.slice(block)]
+            if block in self.sparsity:
+                r, c = self._pattern(block)
+                dense = np.zeros((len(records), rows, cols))
+                dense[:, r, c] = data
+                data = dense.transpose(0, 2, 1).reshape(len(records), rows * cols)
             out[block] = data if cols == 1 else data.reshape(len(records), cols, rows).transpose(0, 2, 1)
         return out
+
+    def _pattern(self, block: str) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns of a sparse block's nonzeros, in their stored order."""
+        rows, cols = self.sparsity[block].get_triplet()
+        return np.array(rows, dtype=int), np.array(cols, dtype=int)

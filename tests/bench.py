@@ -5,7 +5,9 @@
    the runtime calls them) and inside C, n_instructions, ns per instruction;
 3. the paper scenario (10 s, dt = 1 ms, RK4), adaptive and non-adaptive: rollout wall time;
 4. the reference path (sympy.lambdify + numpy, Python RK4) against the compiled rollout;
-5. a batch of 256 perturbed plants (±30 %) on 1 and 2 threads.
+5. a batch of 256 perturbed plants (±30 %) on 1 and 2 threads;
+6. teams of 2, 4, 8, 16 robots: cost per robot-step, set-up and the first command
+   (:mod:`bench_scaling`, which also writes results/bench_scaling.json and .png).
 
 Prints a table with each target and writes results/bench.json. Not a test: nothing here
 asserts; the test suite checks correctness, this measures speed.
@@ -26,6 +28,7 @@ HERE = Path(__file__).resolve().parent
 PROJECT = HERE.parent
 sys.path.insert(0, str(HERE))
 
+from bench_scaling import bench_and_report  # noqa: E402
 from c_timing import time_in_c  # noqa: E402
 from reference_loop import time_reference  # noqa: E402
 
@@ -184,6 +187,8 @@ def main() -> int:
     out.write_text(json.dumps(report, indent=1) + "\n")
     print_report(report)
     print(f"\nwritten {out}")
+    print("\nteams ...", flush=True)
+    bench_and_report()
     return 0
 
 

@@ -277,8 +277,8 @@ def test_the_loop_grows_linearly_with_the_team(paper, tmp_path):
 
 
 def test_force_gain_blocks():
-    """The blocks of K_f are the connected components of its nonzeros; a structure refuses
-    the values of a K_f with entries outside its blocks."""
+    """The blocks of K_f are the connected components of its nonzeros; a structure stores
+    only their entries, and refuses the values of a K_f with entries outside them."""
     assert force_gain_blocks(5.0 * np.eye(3)) == ((0,), (1,), (2,))
     K = np.eye(6)
     K[0, 3] = K[3, 0] = K[4, 5] = K[5, 4] = K[5, 1] = K[1, 5] = 0.1
@@ -288,8 +288,13 @@ def test_force_gain_blocks():
     team = Team(tuple(load_robot(r.model, r.robot_file) for r in sc.robots))
     structure = closed_loop_structure(team, [r.grasp for r in sc.robots], sc.kappa, sc.desired,
                                       force_gain_blocks(sc.gains.K_f))
+    layout = structure.parameter_layout
+    assert layout.slice("K_f").stop - layout.slice("K_f").start == 4
+    P = layout.unpack(structure.parameters(sc)[None])
+    assert np.array_equal(P["K_f"][0], sc.gains.K_f)
+    assert np.allclose(P["force_loop"][0], np.linalg.inv(np.eye(4) + sc.gains.K_f), rtol=1e-15, atol=0)
     dense = sc.with_changes(gains=type(sc.gains)(**{**vars(sc.gains), "K_f": sc.gains.K_f + 1.0}))
-    with pytest.raises(ValueError, match="outside the blocks"):
+    with pytest.raises(ValueError, match="outside the block's sparsity"):
         structure.parameters(dense)
 
 
