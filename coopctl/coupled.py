@@ -18,6 +18,15 @@ other grasp set, W has, for each robot i ≥ 2, four columns: the wrench robot i
 ``W_i = [−J_1o⁻ᵀ J_ioᵀ R̄; 0; …; R̄ (rows of robot i); …]``, R̄ = blockdiag(R_z(φ), 1): a basis
 of null(J_oᵀ) of dimension 4(m − 1) that turns with the object.
 
+Everything is built robot by robot, so that its cost is linear in m: each robot's pieces
+(:class:`GraspedRobot`, :class:`RobotDynamics` → :class:`RobotTerms`,
+:func:`robot_regressor_terms`) and the object's side applied block by block
+(:class:`ObjectGrasps`: (J_oᵀ)⁺ f, W λ and the coordinates of a wrench in W with 4×4
+systems); the sums (:class:`ObjectSpaceModel`, :func:`regressor_products`) take the robots'
+pieces wherever they were computed — inlined here, or in the closed loop's per-robot
+functions (:mod:`coopctl.robot_functions`). The dense matrices of paper (11) (J_e, W, M*,
+Z) remain for the tests and for reference.
+
 Parameters (MODEL §4): robots of one model share one set of base parameters (the paper's
 identical robots); robots of different models have their own. The full coupled parameter
 set is [the base parameters of each distinct model, in order of first appearance;

@@ -232,13 +232,13 @@ def plot_scaling(report: dict, path: Path) -> None:
     rows = {m: row_figures(t) for m, t in sorted(teams.items())}
     ms = list(rows)
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.5))
-    left.plot(ms, [rows[m]["cpu_us_per_robot_step"] for m in ms], "o-", label="rollout, CPU")
-    left.plot(ms, [rows[m]["rollout_ms_per_s"] / m for m in ms], "s--", label="rollout, wall")   # 1000 steps/s
-    left.set(xlabel="robots m", ylabel="µs per robot-step", xscale="log", xticks=ms, xticklabels=ms, ylim=(0, None))
+    left.plot(ms, [rows[m]["cpu_us_per_robot_step"] for m in ms], "o-", label="rollout, CPU time, 1 thread")
+    left.plot(ms, [rows[m]["rollout_ms_per_s"] / m for m in ms], "s--", label="rollout, wall time, 2 threads")   # 1000 steps/s
+    left.set(xlabel="robots m", ylabel="µs per robot-step", xticks=ms, ylim=(0, None))
     left.legend()
     for key, label in (("setup_s", "set-up (compile included)"), ("first_command_s", "first `coopctl run`")):
         right.plot(ms, [rows[m][key] for m in ms], "o-", label=label)
-    right.set(xlabel="robots m", ylabel="s", xscale="log", xticks=ms, xticklabels=ms, ylim=(0, None))
+    right.set(xlabel="robots m", ylabel="s", xticks=ms, ylim=(0, None))
     right.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=100)
