@@ -5,13 +5,14 @@ is the paper scenario with κ off), 10 s at dt = 1 ms. For each m, in a fresh pr
 a fresh cache (the robot model's library copied in, so only the team's closed loop is
 built):
 
-- set-up by stage: inverse kinematics, coupled base set, building the CasADi functions,
-  generating C (its size), gcc; n_instructions of the generated functions;
-- the rollout (``simulate``, records and metrics included), median of repeats: ms per
-  simulated second and µs per robot-step;
-- the peak memory of the process and of gcc;
+- set-up (``setup``) by stage: inverse kinematics, coupled base set, building the CasADi
+  functions, generating C (its size), gcc; the operations of an RK4 step and its record
+  (:func:`coopctl.compiled.executed_instructions`: 4 state derivatives + the outputs);
+- the rollout (``simulate``, records and metrics included), median of repeats: wall time
+  on two threads in ms per simulated second, and CPU time on one thread in µs per
+  robot-step (the figure a shared, loaded machine disturbs least); the process's peak memory;
 - the whole first command, ``coopctl run`` on a fresh cache in a subprocess (figures
-  included), and its peak memory.
+  included): wall and CPU time, peak memory of it and of its gcc.
 
 Each figure is also given as a ratio to m = 2, against the targets: a team of 8 costs at
 most 4.5× a team of 2, a team of 16 at most 9.5× (linear would be 4× and 8×). Not a test:
@@ -54,8 +55,27 @@ def _fresh_cache(folder: Path) -> Path:
     return cache
 
 
-def _peak_mb(usage: resource.struct_rusage) -> float:
-    return usage.ru_maxrss / 1024.0
+def _peak_mb() -> float:
+    """This process's peak resident memory (VmHWM: reset by exec, unlike ru_maxrss, which a
+    child inherits from the process it was forked from)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+LAUNCHER = """import json, os, sys
+pid = os.posix_spawn(sys.executable, [sys.executable, "-m", "coopctl", *sys.argv[1:]], os.environ)
+_, status, usage = os.wait4(pid, 0)
+print(json.dumps({"status": os.waitstatus_to_exitcode(status), "peak_mb": usage.ru_maxrss / 1024,
+                  "cpu_s": usage.ru_utime + usage.ru_stime}))
+"""
+"""Runs ``coopctl ARGS`` and prints its exit status, CPU time and peak memory: the peak of
+the command and the processes it waited for (gcc), measured from a small process so that
+the figure does not inherit the benchmark's own size."""
 
 
 def measure_team(m: int, repeats: int = ROLLOUT_REPEATS) -> dict:
@@ -115,31 +135,27 @@ def measure_team(m: int, repeats: int = ROLLOUT_REPEATS) -> dict:
             "rollout_ms_per_simulated_s": 1e3 * wall / scenario.duration,
             "rollout_us_per_robot_step": 1e6 * wall / (scenario.steps * m),
             "rollout_cpu_us_per_robot_step": 1e6 * float(np.median(cpu)) / (scenario.steps * m),
-            "peak_mb": _peak_mb(resource.getrusage(resource.RUSAGE_SELF)),
-            "gcc_peak_mb": _peak_mb(resource.getrusage(resource.RUSAGE_CHILDREN))}
+            "peak_mb": _peak_mb()}
 
 
 def first_command(m: int) -> dict:
     """``coopctl run`` of team ``m`` on a fresh cache, in a subprocess: wall time (the whole
-    command, as a user sees it) and the time the command reports for itself."""
+    command, as a user sees it), its CPU time and peak memory (:data:`LAUNCHER`)."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         env = {**os.environ, "COOPCTL_CACHE": str(_fresh_cache(folder))}
         scenario = write_team_scenario(folder, m)
         start = time.perf_counter()
-        process = subprocess.Popen([sys.executable, "-m", "coopctl", "run", str(scenario),
-                                    "--out", str(folder / "out")], env=env, cwd=folder,
-                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        _, status, usage = os.wait4(process.pid, 0)
+        result = subprocess.run([sys.executable, "-c", LAUNCHER, "run", str(scenario), "--out", str(folder / "out")],
+                                env=env, cwd=folder, capture_output=True, text=True)
         wall = time.perf_counter() - start
-        err = process.stderr.read().decode()
-        process.stdout.close(), process.stderr.close()
-        if os.waitstatus_to_exitcode(status) != 0:
-            raise RuntimeError(f"coopctl run team_{m} failed:\n{err[-2000:]}")
+        command = json.loads(result.stdout.strip().splitlines()[-1])
+        if command["status"] != 0:
+            raise RuntimeError(f"coopctl run team_{m} failed:\n{result.stderr[-2000:]}")
         summary = json.loads((folder / "out" / "summary.json").read_text())
-        return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "peak_mb": _peak_mb(usage),
-                "total_time_s": summary["total_time_s"],
-                "rollout_s": summary["wall_time_s"], "completed": summary["completed"]}
+        return {"wall_s": wall, "cpu_s": command["cpu_s"], "peak_mb": command["peak_mb"],
+                "total_time_s": summary["total_time_s"], "rollout_s": summary["wall_time_s"],
+                "completed": summary["completed"]}
 
 
 def _team_in_subprocess(m: int) -> dict:
@@ -177,9 +193,10 @@ COLUMNS = {   # key: (heading, format)
     "gcc_s": ("gcc s", "{:.2f}"),
     "c_lines": ("C lines", "{:.0f}"),
     "instructions_per_step": ("instr/step", "{:.0f}"),
-    "peak_mb": ("peak MB", "{:.0f}"),
+    "peak_mb": ("rollout peak MB", "{:.0f}"),
     "first_command_s": ("1st command s", "{:.2f}"),
     "first_command_cpu_s": ("1st cmd CPU s", "{:.2f}"),
+    "first_command_peak_mb": ("1st cmd peak MB", "{:.0f}"),
 }
 RATIOS = ("rollout_ms_per_s", "cpu_us_per_robot_step", "setup_s", "first_command_s", "first_command_cpu_s")
 """The figures whose ratio to m = 2 the targets bound (µs per robot-step as the cost of a team
@@ -193,7 +210,8 @@ def row_figures(team: dict) -> dict[str, float]:
             "setup_s": s["setup"], "gcc_s": s["gcc"], "c_lines": team["c_lines"],
             "instructions_per_step": 4 * n["rhs_state"] + n["outputs"], "peak_mb": team["peak_mb"],
             "first_command_s": team["first_command"]["wall_s"],
-            "first_command_cpu_s": team["first_command"]["cpu_s"]}
+            "first_command_cpu_s": team["first_command"]["cpu_s"],
+            "first_command_peak_mb": team["first_command"]["peak_mb"]}
 
 
 def ratio(key: str, m: int, rows: dict[int, dict]) -> float:
