@@ -6,7 +6,10 @@
 3. the paper scenario (10 s, dt = 1 ms, RK4), adaptive and non-adaptive: rollout wall time;
 4. the reference path (sympy.lambdify + numpy, Python RK4) against the compiled rollout;
 5. a batch of 256 perturbed plants (±30 %) on 1 and 2 threads;
-6. the MuJoCo plant's closed loop against the bare ``mj_step`` loop (tests/bench_mujoco.py).
+6. the MuJoCo plant's closed loop against the bare ``mj_step`` loop (tests/bench_mujoco.py);
+7. teams of 2, 4, 8, 16 robots: cost per robot-step, set-up and the first command
+   (:mod:`bench_scaling`, which also writes results/bench_scaling.json and .png);
+8. the controller's step API and the warm whole command.
 
 Prints a table with each target and writes results/bench.json. Not a test: nothing here
 asserts; the test suite checks correctness, this measures speed.
@@ -29,6 +32,7 @@ sys.path.insert(0, str(HERE))
 
 from bench_command import bench_command, print_command  # noqa: E402
 from bench_controller import bench_controller, print_controller  # noqa: E402
+from bench_scaling import bench_and_report  # noqa: E402
 from c_timing import time_in_c  # noqa: E402
 from reference_loop import time_reference  # noqa: E402
 
@@ -194,6 +198,8 @@ def main() -> int:
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(report, indent=1) + "\n")
     print(f"\nwritten {out}")
+    print("\nteams ...", flush=True)
+    bench_and_report()
     return 0
 
 
