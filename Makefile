@@ -13,7 +13,7 @@ export COOPCTL_CACHE := $(CURDIR)/.cache
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,dask]'
 	touch $(STAMP)
 
 generate: $(STAMP)

@@ -10,6 +10,7 @@ import argparse
 import json
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -221,33 +222,108 @@ def _compare(args: argparse.Namespace) -> int:
     return _exit_status([a, b])
 
 
+class RunsProgress:
+    """A progress bar (tqdm) on stderr of the runs of a sweep done, shown only for sweeps
+    that last longer than a second; told from any thread."""
+
+    def __init__(self, label: str, total: int):
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, desc=label, unit="run", delay=1.0, file=sys.stderr)
+        self.lock = threading.Lock()
+
+    def __call__(self, runs: int) -> None:
+        with self.lock:
+            self.bar.update(runs)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+SWEEP_DEFAULTS = {"n": 256, "spread": 0.3, "seed": 0, "threads": 2}
+
+
+def _sweep_plan(args: argparse.Namespace):
+    """The sweep file named by the argument (None for a scenario), the scenario, the plan."""
+    from coopctl.model_format.errors import InputError
+    from coopctl.scenario import load_scenario
+    from coopctl.sweep import SweepPlan
+    from coopctl.sweep_grid import is_sweep_file, load_sweep_file
+
+    if args.workers is not None and args.dask != "local":
+        raise InputError("option --workers", None, "sets the worker processes of a local cluster: "
+                                                   "give it with --dask local")
+    if args.threads is not None and args.dask is not None:
+        raise InputError("option --threads", None, "with --dask the cluster's workers run the runs "
+                                                   "(--workers N for a local cluster)")
+    grid = load_sweep_file(args.scenario) if is_sweep_file(args.scenario) else None
+    if grid is None:
+        n, spread, seed = (SWEEP_DEFAULTS[k] if getattr(args, k) is None else getattr(args, k)
+                           for k in ("n", "spread", "seed"))
+        return None, _load(args), SweepPlan(((),), n, spread, seed)
+    for option, key in (("n", "runs_per_point"), ("spread", "spread"), ("seed", "seed")):
+        if getattr(args, option) is not None:
+            raise InputError(f"option --{option}", None, f"the sweep file {grid.source} sets {key}: "
+                                                         "change it there")
+    if args.gamma is not None and "Gamma" in dict(grid.axes):
+        raise InputError("option --gamma", None, f"the sweep file {grid.source} has a Gamma axis")
+    overrides, origins = _overrides(args)
+    scenario = load_scenario(grid.scenario, overrides, origins)
+    grid.check(scenario)
+    return grid, scenario, grid.plan()
+
+
+def _sweep_runs(args: argparse.Namespace, prepared, plan, stop, progress):
+    """The runs of a plan on threads, or on a Dask cluster (``--dask``)."""
+    if args.dask is None:
+        from coopctl.sweep import run_plan
+
+        return run_plan(prepared, plan, args.threads or SWEEP_DEFAULTS["threads"], stop, progress=progress)
+    from coopctl.dask_sweep import dask_client, run_plan_on_cluster
+
+    with dask_client(args.dask, args.workers) as (client, runner):
+        return run_plan_on_cluster(client, prepared, plan, stop, progress=progress, runner=runner)
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from coopctl.rollout import sigint_stops
-    from coopctl.sweep import METRICS, perturbed_scenarios, run_batch, sweep_summary, sweep_table
-
     from coopctl.setup import setup
+    from coopctl.sweep import METRICS, sweep_summary, sweep_table
+    from coopctl.sweep_grid import grid_summary
 
-    scenario = _load(args)
-    out = Path(args.out) if args.out else RESULTS_DIR / f"{scenario.name}-sweep"
+    grid, scenario, plan = _sweep_plan(args)
+    name = grid.name if grid is not None else scenario.name
+    out = Path(args.out) if args.out else RESULTS_DIR / f"{name}-sweep"
     folder = _folder(out, "sweep", bool(args.out))
     prepared = setup(scenario)
-    plants = perturbed_scenarios(prepared, args.n, args.spread, args.seed)
-    with sigint_stops() as stop:
-        result = run_batch(prepared, plants, args.threads, stop)
-    summary = sweep_summary(result, scenario, args.seed, args.spread)
+    bar = RunsProgress(name, plan.runs)
+    try:
+        with sigint_stops() as stop:
+            result = _sweep_runs(args, prepared, plan, stop, bar)
+    finally:
+        bar.close()
+    summary = sweep_summary(result, scenario, plan)
+    if grid is not None:
+        summary.update(grid_summary(result, grid))
     summary["interrupted"] = stop.is_set()
 
     sweep_histograms = _figures("sweep_histograms")
+    sweep_heatmap = _figures("sweep_heatmap") if "heatmap" in summary else None
 
     def write(tmp: Path) -> None:
-        (tmp / "sweep.csv").write_text(sweep_table(result))
+        (tmp / "sweep.csv").write_text(sweep_table(result, plan))
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
         if sweep_histograms is not None:
             sweep_histograms(result.metrics, summary, tmp)
+        if sweep_heatmap is not None:
+            sweep_heatmap(summary, tmp)
 
     folder.write(write)
-    print(f"{scenario.name}: {summary['completed']}/{summary['runs']} runs completed, true parameters "
-          f"±{100 * args.spread:.0f} %, {result.runs_per_second:.1f} runs/s on {args.threads} threads")
+    spread = (f"spread {', '.join(f'{s:g}' for s in summary['axes']['spread'])}"
+              if grid is not None and "spread" in summary["axes"] else f"±{100 * plan.spread:.0f} %")
+    points = f" at {len(plan.points)} points" if grid is not None else ""
+    print(f"{name}: {summary['completed']}/{summary['runs']} runs{points} completed, true parameters "
+          f"{spread}, {result.runs_per_second:.1f} runs/s on {result.runner}")
     print(f"  {'metric':<24} {'min':>9} {'median':>9} {'p95':>9} {'max':>9}")
     for key in METRICS:
         st = summary["metrics"][key]
@@ -257,6 +333,15 @@ def _sweep(args: argparse.Namespace) -> int:
     if stop.is_set():
         return EXIT_INTERRUPTED
     return 0 if summary["completed"] == summary["runs"] else EXIT_STOPPED
+
+
+def _dask_option(text: str) -> str:
+    from coopctl.dask_sweep import dask_address
+
+    try:
+        return dask_address(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _plot(args: argparse.Namespace) -> int:
@@ -371,13 +456,19 @@ def main(argv: list[str] | None = None) -> int:
     _scenario_options(compare)
     _record_option(compare)
     compare.set_defaults(run=_compare)
-    sweep = commands.add_parser("sweep", help="many runs with randomly perturbed true parameters")
+    sweep = commands.add_parser("sweep", help="many runs with randomly perturbed true parameters, "
+                                              "or a grid of them (a sweep file)")
     _scenario_options(sweep)
-    sweep.add_argument("--n", type=_number(int, 1), default=256, help="number of runs (default 256)")
-    sweep.add_argument("--spread", type=_number(float, 0.0, below=1.0), default=0.3,
+    sweep.add_argument("--n", type=_number(int, 1), help="number of runs (default 256)")
+    sweep.add_argument("--spread", type=_number(float, 0.0, below=1.0),
                        help="relative perturbation, 0 ≤ S < 1 (default 0.3)")
-    sweep.add_argument("--seed", type=_number(int, 0), default=0, help="random seed ≥ 0 (default 0)")
-    sweep.add_argument("--threads", type=_number(int, 1), default=2, help="threads (default 2)")
+    sweep.add_argument("--seed", type=_number(int, 0), help="random seed ≥ 0 (default 0)")
+    sweep.add_argument("--threads", type=_number(int, 1), help="threads (default 2)")
+    sweep.add_argument("--dask", type=_dask_option, metavar="ADDRESS",
+                       help="run on Dask: `local` (a cluster of worker processes on this machine) "
+                            "or a scheduler's tcp://HOST:PORT")
+    sweep.add_argument("--workers", type=_number(int, 1),
+                       help="worker processes of --dask local (default: one per core)")
     sweep.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
     sweep.set_defaults(run=_sweep)
     plot = commands.add_parser("plot", help="redraw the figures of a results folder")

@@ -144,8 +144,41 @@ def sweep_histograms(metrics: dict[str, np.ndarray], summary: dict, folder: Path
         ax.hist(values, bins=24, color="tab:blue", alpha=0.8)
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{summary['scenario']}: {summary['completed']}/{summary['runs']} runs, true parameters "
-                 f"±{100 * summary['spread']:.0f} % (seed {summary['seed']})")
+    spread = ("spread per point" if "spread" in summary.get("axes", {}) else
+              f"±{100 * summary['spread']:.0f} %")
+    points = f" at {len(summary['points'])} points" if "points" in summary else ""
+    fig.suptitle(f"{summary['scenario']}: {summary['completed']}/{summary['runs']} runs{points}, true parameters "
+                 f"{spread} (seed {summary['seed']})")
     path = Path(folder) / "sweep_histograms.png"
+    _save(fig, path)
+    return path
+
+
+AXIS_LABELS = {"K_p": "K_p (× I)", "K_f": "K_f (× I)", "Gamma": "Γ (γ, × I)",
+               "object_mass": "true object mass [kg]", "spread": "spread of the true parameters"}
+
+
+def sweep_heatmap(summary: dict, folder: Path) -> Path:
+    """The heat map of a sweep grid: a statistic of one metric over the runs of each cell of
+    two axes (``summary["heatmap"]``), the value written in each cell."""
+    h = summary["heatmap"]
+    values = np.array([[np.nan if v is None else v for v in row] for row in h["values"]], dtype=float)
+    fig, ax = plt.subplots(figsize=(1.1 * len(h["x_values"]) + 3.5, 0.8 * len(h["y_values"]) + 2.5))
+    image = ax.imshow(np.ma.masked_invalid(values), origin="lower", aspect="auto",
+                      cmap=matplotlib.colormaps["viridis"].with_extremes(bad="lightgrey"))
+    ax.set_xticks(range(len(h["x_values"])), [f"{v:g}" for v in h["x_values"]])
+    ax.set_yticks(range(len(h["y_values"])), [f"{v:g}" for v in h["y_values"]])
+    ax.set_xlabel(AXIS_LABELS[h["x"]])
+    ax.set_ylabel(AXIS_LABELS[h["y"]])
+    finite = values[np.isfinite(values)]
+    middle = (finite.min() + finite.max()) / 2 if finite.size else 0.0
+    for (i, j), v in np.ndenumerate(values):
+        ax.text(j, i, "no run\ncompleted" if np.isnan(v) else f"{v:.3g}", ha="center", va="center",
+                fontsize=8, color="black" if np.isnan(v) or v > middle else "white")
+    fig.colorbar(image, ax=ax, label=f"{h['statistic']} of {h['metric']}")
+    pooled = f", pooling {', '.join(h['pooled_axes'])}" if h["pooled_axes"] else ""
+    ax.set_title(f"{summary['scenario']}: {h['statistic']} of {h['metric']} over "
+                 f"{summary['runs_per_point']} plants per point{pooled}", fontsize=9)
+    path = Path(folder) / "sweep_heatmap.png"
     _save(fig, path)
     return path

@@ -6,6 +6,7 @@
 3. the paper scenario (10 s, dt = 1 ms, RK4), adaptive and non-adaptive: rollout wall time;
 4. the reference path (sympy.lambdify + numpy, Python RK4) against the compiled rollout;
 5. a batch of 256 perturbed plants (±30 %) on 1 and 2 threads.
+6. the same sweep on a local Dask cluster of 1 and 2 worker processes (tests/bench_dask.py).
 
 Prints a table with each target and writes results/bench.json. Not a test: nothing here
 asserts; the test suite checks correctness, this measures speed.
@@ -26,6 +27,7 @@ HERE = Path(__file__).resolve().parent
 PROJECT = HERE.parent
 sys.path.insert(0, str(HERE))
 
+from bench_dask import bench_dask, print_dask  # noqa: E402
 from c_timing import time_in_c  # noqa: E402
 from reference_loop import time_reference  # noqa: E402
 
@@ -178,6 +180,8 @@ def main() -> int:
     report["reference"] = bench_reference(scenario, report["paper_scenario"]["adaptive"]["wall_s"]["median"])
     print("batch ...", flush=True)
     report["batch"] = bench_batch(scenario)
+    print("dask ...", flush=True)
+    report["dask"] = bench_dask(scenario)
     report["bench_time_s"] = time.perf_counter() - started
     out = PROJECT / "results" / "bench.json"
     out.parent.mkdir(exist_ok=True)
@@ -236,6 +240,7 @@ def print_report(r: dict) -> None:
         s = b[f"threads_{threads}"]["runs_per_second"]
         print(f"  {threads} thread{'s' if threads > 1 else ' '} {s['median']:6.1f} runs/s (min {s['min']:.1f})")
     print(f"  2 threads / 1 thread = {b['speedup_2_vs_1']:.2f}   [{mark(b['speedup_2_vs_1'] >= 1.8)}] target ≥ 1.8")
+    print_dask(r["dask"])
 
 
 if __name__ == "__main__":

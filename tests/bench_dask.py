@@ -1,0 +1,50 @@
+"""``make bench``, sweeps on Dask: runs per second of a 256-run sweep of the paper scenario
+on a local Dask cluster of 1 and of 2 worker processes, and their ratio (target ≥ 1.6).
+
+Each cluster is started once and warmed up (every worker sets the scenario up and loads the
+compiled loop), then the same sweep is timed ``repeats`` times; medians and minima. The
+machine may be shared, so its load average before and after is part of the result.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+
+import numpy as np
+
+from coopctl.dask_sweep import dask_client, run_plan_on_cluster
+from coopctl.scenario import Scenario
+from coopctl.setup import setup
+from coopctl.sweep import GROUP, SweepPlan
+
+TARGET = 1.6
+
+
+def bench_dask(scenario: Scenario, n: int = 256, repeats: int = 3) -> dict:
+    prepared = setup(scenario)
+    plan = SweepPlan(((),), n, 0.3, 1)
+    warm_up = SweepPlan(((),), 2 * GROUP, 0.3, 2)          # one group for each of two workers
+    out: dict = {"runs": n, "load_average_before": list(os.getloadavg())}
+    for workers in (1, 2):
+        with dask_client("local", workers) as (client, _):
+            run_plan_on_cluster(client, prepared, warm_up)
+            rates = np.array([run_plan_on_cluster(client, prepared, plan).runs_per_second
+                              for _ in range(repeats)])
+        out[f"workers_{workers}"] = {"runs_per_second": {"median": float(np.median(rates)),
+                                                         "min": float(rates.min()), "n": repeats}}
+    out["speedup_2_vs_1"] = (out["workers_2"]["runs_per_second"]["median"]
+                             / out["workers_1"]["runs_per_second"]["median"])
+    out["load_average_after"] = list(os.getloadavg())
+    out["uptime"] = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    return out
+
+
+def print_dask(d: dict) -> None:
+    print(f"\n== 6. sweep on a local Dask cluster: {d['runs']} runs of the paper scenario, ±30 % ==")
+    for workers in (1, 2):
+        s = d[f"workers_{workers}"]["runs_per_second"]
+        print(f"  {workers} worker{'s' if workers > 1 else ' '} {s['median']:6.1f} runs/s (min {s['min']:.1f})")
+    ok = "ok " if d["speedup_2_vs_1"] >= TARGET else "MISS"
+    print(f"  2 workers / 1 worker = {d['speedup_2_vs_1']:.2f}   [{ok}] target ≥ {TARGET}")
+    before, after = d["load_average_before"], d["load_average_after"]
+    print(f"  load average before {before[0]:.2f}, after {after[0]:.2f} (1 min); {d['uptime']}")
