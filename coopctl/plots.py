@@ -177,7 +177,7 @@ def sweep_heatmap(summary: dict, folder: Path) -> Path:
                 fontsize=8, color="black" if np.isnan(v) or v > middle else "white")
     fig.colorbar(image, ax=ax, label=f"{h['statistic']} of {h['metric']}")
     pooled = f", pooling {', '.join(h['pooled_axes'])}" if h["pooled_axes"] else ""
-    ax.set_title(f"{summary['scenario']}: {h['statistic']} of {h['metric']} over "
+    ax.set_title(f"{summary['sweep']} ({summary['scenario']}): {h['statistic']} of {h['metric']} over "
                  f"{summary['runs_per_point']} plants per point{pooled}", fontsize=9)
     path = Path(folder) / "sweep_heatmap.png"
     _save(fig, path)

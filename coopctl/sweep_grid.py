@@ -206,7 +206,7 @@ def heatmap_cells(result: BatchResult, grid: SweepGrid) -> dict:
 
 def grid_summary(result: BatchResult, grid: SweepGrid) -> dict:
     """What a sweep file adds to a sweep's summary: its axes, each point, the heat map."""
-    out = {"sweep_file": str(grid.source), "runs_per_point": grid.runs_per_point,
+    out = {"sweep": grid.name, "sweep_file": str(grid.source), "runs_per_point": grid.runs_per_point,
            "axes": {name: list(values) for name, values in grid.axes},
            "points": point_summaries(result, grid.plan())}
     if grid.heatmap is not None:
