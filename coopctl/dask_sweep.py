@@ -64,6 +64,13 @@ def _distributed():
     return distributed
 
 
+def _cores() -> int:
+    """The cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 @contextmanager
 def _ignoring_interrupts() -> Iterator[None]:
     """SIGINT ignored while the block runs (in the main thread): processes started meanwhile
@@ -86,7 +93,7 @@ def dask_client(address: str, workers: int | None = None) -> Iterator[tuple[obje
     import dask
 
     if address == LOCAL:
-        n = workers or len(os.sched_getaffinity(0))
+        n = workers or _cores()
         with (tempfile.TemporaryDirectory(prefix="coopctl-dask-") as scratch,
               dask.config.set({"temporary-directory": scratch})):     # the scheduler's scratch too
             with _ignoring_interrupts():       # so a terminal's Ctrl-C reaches this process only

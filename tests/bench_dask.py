@@ -1,14 +1,16 @@
 """``make bench``, sweeps on Dask: runs per second of a 256-run sweep of the paper scenario
 on a local Dask cluster of 1 and of 2 worker processes, and their ratio (target ≥ 1.6).
 
-Each cluster is started once and warmed up (every worker sets the scenario up and loads the
-compiled loop), then the same sweep is timed ``repeats`` times; medians and minima. The
-machine may be shared, so its load average before and after is part of the result.
+Both clusters are started and warmed up (every worker sets the scenario up and loads the
+compiled loop), then the same sweep is timed ``repeats`` times on each, alternating; medians
+and minima. The machine may be shared, so its load average before and after is part of the
+result.
 """
 from __future__ import annotations
 
 import os
 import subprocess
+from contextlib import ExitStack
 
 import numpy as np
 
@@ -20,18 +22,22 @@ from coopctl.sweep import GROUP, SweepPlan
 TARGET = 1.6
 
 
-def bench_dask(scenario: Scenario, n: int = 256, repeats: int = 3) -> dict:
+def bench_dask(scenario: Scenario, n: int = 256, repeats: int = 5) -> dict:
     prepared = setup(scenario)
     plan = SweepPlan(((),), n, 0.3, 1)
     warm_up = SweepPlan(((),), 2 * GROUP, 0.3, 2)          # one group for each of two workers
     out: dict = {"runs": n, "load_average_before": list(os.getloadavg())}
-    for workers in (1, 2):
-        with dask_client("local", workers) as (client, _):
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    with ExitStack() as stack:
+        clients = {w: stack.enter_context(dask_client("local", w))[0] for w in rates}
+        for client in clients.values():
             run_plan_on_cluster(client, prepared, warm_up)
-            rates = np.array([run_plan_on_cluster(client, prepared, plan).runs_per_second
-                              for _ in range(repeats)])
-        out[f"workers_{workers}"] = {"runs_per_second": {"median": float(np.median(rates)),
-                                                         "min": float(rates.min()), "n": repeats}}
+        for _ in range(repeats):                # alternating, so that a changing load hits both
+            for workers, client in clients.items():
+                rates[workers].append(run_plan_on_cluster(client, prepared, plan).runs_per_second)
+    for workers, values in rates.items():
+        out[f"workers_{workers}"] = {"runs_per_second": {"median": float(np.median(values)),
+                                                         "min": float(np.min(values)), "n": repeats}}
     out["speedup_2_vs_1"] = (out["workers_2"]["runs_per_second"]["median"]
                              / out["workers_1"]["runs_per_second"]["median"])
     out["load_average_after"] = list(os.getloadavg())
