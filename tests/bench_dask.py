@@ -3,13 +3,15 @@ on a local Dask cluster of 1 and of 2 worker processes, and their ratio (target 
 
 Both clusters are started and warmed up (every worker sets the scenario up and loads the
 compiled loop), then the same sweep is timed ``repeats`` times on each, alternating; medians
-and minima. The machine may be shared, so its load average before and after is part of the
-result.
+and minima. The machine may be shared, so its load average before and after, and how many
+cores two CPU-bound processes got then, are part of the result.
 """
 from __future__ import annotations
 
 import os
 import subprocess
+import sys
+import time
 from contextlib import ExitStack
 
 import numpy as np
@@ -20,13 +22,26 @@ from coopctl.setup import setup
 from coopctl.sweep import GROUP, SweepPlan
 
 TARGET = 1.6
+SPIN = "x = 0\nfor i in range(20_000_000):\n    x += i\n"
+
+
+def available_parallelism() -> float:
+    """How many cores two CPU-bound processes get together right now, against one alone
+    (2.0 on an idle machine of two cores): what a shared machine leaves for two workers."""
+    def wall(processes: int) -> float:
+        start = time.perf_counter()
+        for process in [subprocess.Popen([sys.executable, "-c", SPIN]) for _ in range(processes)]:
+            process.wait()
+        return time.perf_counter() - start
+    return 2 * wall(1) / wall(2)
 
 
 def bench_dask(scenario: Scenario, n: int = 256, repeats: int = 5) -> dict:
     prepared = setup(scenario)
     plan = SweepPlan(((),), n, 0.3, 1)
     warm_up = SweepPlan(((),), 2 * GROUP, 0.3, 2)          # one group for each of two workers
-    out: dict = {"runs": n, "load_average_before": list(os.getloadavg())}
+    out: dict = {"runs": n, "load_average_before": list(os.getloadavg()),
+                 "available_parallelism_before": available_parallelism()}
     rates: dict[int, list[float]] = {1: [], 2: []}
     with ExitStack() as stack:
         clients = {w: stack.enter_context(dask_client("local", w))[0] for w in rates}
@@ -41,6 +56,7 @@ def bench_dask(scenario: Scenario, n: int = 256, repeats: int = 5) -> dict:
     out["speedup_2_vs_1"] = (out["workers_2"]["runs_per_second"]["median"]
                              / out["workers_1"]["runs_per_second"]["median"])
     out["load_average_after"] = list(os.getloadavg())
+    out["available_parallelism_after"] = available_parallelism()
     out["uptime"] = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     return out
 
@@ -54,3 +70,5 @@ def print_dask(d: dict) -> None:
     print(f"  2 workers / 1 worker = {d['speedup_2_vs_1']:.2f}   [{ok}] target ≥ {TARGET}")
     before, after = d["load_average_before"], d["load_average_after"]
     print(f"  load average before {before[0]:.2f}, after {after[0]:.2f} (1 min); {d['uptime']}")
+    print(f"  two CPU-bound processes got {d['available_parallelism_before']:.2f} / "
+          f"{d['available_parallelism_after']:.2f} cores (before / after; 2.00 on an idle machine)")
