@@ -3,8 +3,9 @@ on a local Dask cluster of 1 and of 2 worker processes, and their ratio (target 
 
 Both clusters are started and warmed up (every worker sets the scenario up and loads the
 compiled loop), then the same sweep is timed ``repeats`` times on each, alternating; medians
-and minima. The machine may be shared, so its load average before and after, and how many
-cores two CPU-bound processes got then, are part of the result.
+and minima, and the workers' CPU time per run (the same for 1 and 2 workers when a second
+worker adds no work). The machine may be shared, so its load average before and after, and
+how many cores two CPU-bound processes got then, are part of the result.
 """
 from __future__ import annotations
 
@@ -43,16 +44,23 @@ def bench_dask(scenario: Scenario, n: int = 256, repeats: int = 5) -> dict:
     out: dict = {"runs": n, "load_average_before": list(os.getloadavg()),
                  "available_parallelism_before": available_parallelism()}
     rates: dict[int, list[float]] = {1: [], 2: []}
+    cpu_per_run: dict[int, list[float]] = {1: [], 2: []}     # the workers' CPU seconds per run
+
+    def worker_cpu(client) -> float:
+        return sum(client.run(time.process_time).values())
     with ExitStack() as stack:
         clients = {w: stack.enter_context(dask_client("local", w))[0] for w in rates}
         for client in clients.values():
             run_plan_on_cluster(client, prepared, warm_up)
         for _ in range(repeats):                # alternating, so that a changing load hits both
             for workers, client in clients.items():
+                cpu = worker_cpu(client)
                 rates[workers].append(run_plan_on_cluster(client, prepared, plan).runs_per_second)
+                cpu_per_run[workers].append((worker_cpu(client) - cpu) / n)
     for workers, values in rates.items():
         out[f"workers_{workers}"] = {"runs_per_second": {"median": float(np.median(values)),
-                                                         "min": float(np.min(values)), "n": repeats}}
+                                                         "min": float(np.min(values)), "n": repeats},
+                                     "worker_cpu_s_per_run": float(np.median(cpu_per_run[workers]))}
     out["speedup_2_vs_1"] = (out["workers_2"]["runs_per_second"]["median"]
                              / out["workers_1"]["runs_per_second"]["median"])
     out["load_average_after"] = list(os.getloadavg())
@@ -65,7 +73,9 @@ def print_dask(d: dict) -> None:
     print(f"\n== 6. sweep on a local Dask cluster: {d['runs']} runs of the paper scenario, ±30 % ==")
     for workers in (1, 2):
         s = d[f"workers_{workers}"]["runs_per_second"]
-        print(f"  {workers} worker{'s' if workers > 1 else ' '} {s['median']:6.1f} runs/s (min {s['min']:.1f})")
+        cpu = d[f"workers_{workers}"]["worker_cpu_s_per_run"]
+        print(f"  {workers} worker{'s' if workers > 1 else ' '} {s['median']:6.1f} runs/s (min {s['min']:.1f}), "
+              f"workers' CPU {cpu * 1e3:.0f} ms per run")
     ok = "ok " if d["speedup_2_vs_1"] >= TARGET else "MISS"
     print(f"  2 workers / 1 worker = {d['speedup_2_vs_1']:.2f}   [{ok}] target ≥ {TARGET}")
     before, after = d["load_average_before"], d["load_average_after"]
