@@ -11,18 +11,17 @@ import sys
 import time
 from pathlib import Path
 
+import distributed                                 # the dask extra, which `make` installs
 import pytest
 
-distributed = pytest.importorskip("distributed")    # `make test` installs the dask extra
-
-from conftest import PROJECT  # noqa: E402
-from coopctl import dask_sweep  # noqa: E402
-from coopctl.cli import main  # noqa: E402
-from coopctl.dask_sweep import dask_client, run_plan_on_cluster  # noqa: E402
-from coopctl.model_format.errors import InputError  # noqa: E402
-from coopctl.scenario import load_scenario  # noqa: E402
-from coopctl.setup import setup  # noqa: E402
-from coopctl.sweep import GROUP, SweepPlan, run_plan, sweep_table  # noqa: E402
+from conftest import PROJECT
+from coopctl import dask_sweep
+from coopctl.cli import main
+from coopctl.dask_sweep import dask_client, run_plan_on_cluster
+from coopctl.model_format.errors import InputError
+from coopctl.scenario import load_scenario
+from coopctl.setup import setup
+from coopctl.sweep import GROUP, SweepPlan, run_plan, sweep_table
 
 DASK = Path(sys.executable).parent / "dask"
 QUICK = ["--duration", "1.5", "--window", "0.5", "1.5"]
@@ -183,3 +182,10 @@ def test_workers_with_other_models_are_refused(scheduler, base, monkeypatch):
     with dask_client(scheduler) as (client, _):
         with pytest.raises(InputError, match="has another version of the robot model"):
             run_plan_on_cluster(client, base, SweepPlan(((),), 2, 0.3, 0))
+
+
+def test_without_dask_the_option_says_what_to_install(capsys, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)          # import distributed fails
+    assert main(["sweep", "paper", "--n", "2", *QUICK, "--dask", "local", "--out", str(tmp_path / "o")]) == 2
+    assert "pip install 'coopctl[dask]'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
