@@ -138,6 +138,8 @@ def load_sweep_file(path: str | Path) -> SweepGrid:
                         + ("" if top.has("name") else " (the file name; give a name key)"))
     reference = top.text("scenario")
     scenario = (source.parent / reference) if reference.endswith(".toml") else reference
+    if isinstance(scenario, Path) and not scenario.is_file():
+        raise top.error("scenario", f"scenario file {scenario} does not exist")
     runs_per_point = _integer(top, "runs_per_point", 1)
     spread = top.number("spread", 0.3, minimum=0.0)
     if spread >= 1:

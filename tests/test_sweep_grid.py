@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import scenario_text, write_scenario
 from coopctl.cli import main
 from coopctl.scenario import load_scenario
 from coopctl.setup import setup
@@ -153,7 +154,21 @@ def test_a_heat_map_cell_pools_the_points_of_the_other_axes(tmp_path):
     assert points[0]["completed"] == 2 and points[2]["completed"] == 2 and points[1]["completed"] == 3
 
 
-BAD_FILES = [
+def test_a_sweep_file_names_its_scenario_by_path_and_its_results_folder(tmp_path, capsys, monkeypatch):
+    import coopctl.cli as cli
+    monkeypatch.setattr(cli, "RESULTS_DIR", tmp_path / "results")
+    (tmp_path / "studies").mkdir()
+    write_scenario(tmp_path / "studies", scenario_text(('name = "paper"', 'name = "mine"')), "mine")
+    path = sweep_file(tmp_path / "studies", 'name = "study"\nscenario = "mine.toml"\nruns_per_point = 2\n'
+                                            '[axes]\nK_f = [1.0, 4.0]\n')
+    assert main(["sweep", str(path), *QUICK]) == 0
+    summary = json.loads((tmp_path / "results" / "study-sweep" / "summary.json").read_text())
+    assert summary["scenario"] == "mine" and summary["sweep"] == "study" and summary["completed"] == 4
+    assert "heatmap" not in summary and not (tmp_path / "results" / "study-sweep" / "sweep_heatmap.png").exists()
+    assert "study: 4/4 runs at 2 points" in capsys.readouterr().out
+
+
+BAD_AXES = [
     ("K_x = [1.0]", "[axes.K_x]", "unknown axis"),
     ("K_p = \"big\"", "[axes.K_p]", "list of numbers"),
     ("K_p = []", "[axes.K_p]", "at least one value"),
@@ -162,15 +177,6 @@ BAD_FILES = [
     ("spread = [0.1, 1.5]", "[axes.spread]", "below 1"),
     ("Gamma = [true]", "[axes.Gamma]", "list of numbers"),
 ]
-
-
-@pytest.mark.parametrize("axis, key, reason", BAD_FILES)
-def test_bad_axes_are_refused(axis, key, reason, tmp_path, capsys):
-    path = sweep_file(tmp_path, f'scenario = "paper"\nruns_per_point = 2\n[axes]\n{axis}\n')
-    status = main(["sweep", str(path), "--out", str(tmp_path / "out")])
-    err = capsys.readouterr().err
-    assert status == 2 and str(path) in err and key in err and reason in err
-    assert not (tmp_path / "out").exists()
 
 
 BAD_KEYS = [
@@ -194,17 +200,18 @@ BAD_KEYS = [
      "[heatmap.statistic]", "expected one of"),
     ('scenario = "paper_mass_switch"\nruns_per_point = 2\n[axes]\nobject_mass = [1.0]', "[axes.object_mass]",
      "schedule"),
-    ('scenario = "missing.toml"\nruns_per_point = 2\n[axes]\nK_p = [1.0]', "missing.toml", "does not exist"),
+    ('scenario = "missing.toml"\nruns_per_point = 2\n[axes]\nK_p = [1.0]', "[scenario]", "missing.toml does not"),
     ('scenario = "paper"\nruns_per_point = 2\n[axes]\nK_p = [1.0]\n[axes', "grid.toml", "TOML syntax error"),
 ]
 
 
-@pytest.mark.parametrize("text, key, reason", BAD_KEYS)
+@pytest.mark.parametrize("text, key, reason", BAD_KEYS + [
+    (f'scenario = "paper"\nruns_per_point = 2\n[axes]\n{axis}', key, reason) for axis, key, reason in BAD_AXES])
 def test_bad_sweep_files_are_refused(text, key, reason, tmp_path, capsys):
     path = sweep_file(tmp_path, text)
     status = main(["sweep", str(path), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
-    assert status == 2 and key in err and reason in err, err
+    assert status == 2 and str(path) in err and key in err and reason in err, err
     assert not (tmp_path / "out").exists()
 
 
