@@ -43,6 +43,11 @@ POLL_S = 0.05
 """How often the client looks for finished groups and for Ctrl-C."""
 KEPT_SETUPS = 4
 """Set-up scenarios a worker process keeps (a long-lived cluster serves many sweeps)."""
+WORKER_MMAP_THRESHOLD = 32 << 20
+"""glibc's mmap threshold for the local workers (its largest automatic value). Dask's nanny
+sets MALLOC_TRIM_THRESHOLD_ for its workers, which freezes the threshold at 128 KiB: each
+chunk's arrays (megabytes) would then be fresh pages from the kernel every time, measured
+≈ 10 ms of system time per 10 s run (13 %); above it they are reused from the heap."""
 DASK_HINT = "dask.distributed is not installed: `pip install 'coopctl[dask]'`"
 
 
@@ -95,7 +100,9 @@ def dask_client(address: str, workers: int | None = None) -> Iterator[tuple[obje
     if address == LOCAL:
         n = workers or _cores()
         with (tempfile.TemporaryDirectory(prefix="coopctl-dask-") as scratch,
-              dask.config.set({"temporary-directory": scratch})):     # the scheduler's scratch too
+              dask.config.set({"temporary-directory": scratch,          # the scheduler's scratch too
+                               "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_":
+                                   WORKER_MMAP_THRESHOLD})):
             with _ignoring_interrupts():       # so a terminal's Ctrl-C reaches this process only
                 cluster = distributed.LocalCluster(
                     n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",

@@ -112,6 +112,8 @@ def test_a_local_cluster_of_two_worker_processes(base, one_thread):
         assert len(workers) == 2 and all(w.startswith("tcp://127.0.0.1:") for w in workers)
         pids = set(client.run(os.getpid).values())
         assert len(pids) == 2 and os.getpid() not in pids
+        thresholds = client.run(lambda: os.environ.get("MALLOC_MMAP_THRESHOLD_"))
+        assert set(thresholds.values()) == {str(dask_sweep.WORKER_MMAP_THRESHOLD)}
         result = run_plan_on_cluster(client, base, plan, runner=runner)
     assert sweep_table(result, plan) == one_thread and result.workers == 2
     deadline = time.monotonic() + 10
