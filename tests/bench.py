@@ -10,6 +10,7 @@
 7. teams of 2, 4, 8, 16 robots: cost per robot-step, set-up and the first command
    (:mod:`bench_scaling`, which also writes results/bench_scaling.json and .png);
 8. the controller's step API and the warm whole command.
+9. the same sweep on a local Dask cluster of 1 and 2 worker processes (tests/bench_dask.py).
 
 Prints a table with each target and writes results/bench.json. Not a test: nothing here
 asserts; the test suite checks correctness, this measures speed.
@@ -33,6 +34,7 @@ sys.path.insert(0, str(HERE))
 from bench_command import bench_command, print_command  # noqa: E402
 from bench_controller import bench_controller, print_controller  # noqa: E402
 from bench_scaling import bench_and_report  # noqa: E402
+from bench_dask import bench_dask, print_dask  # noqa: E402
 from c_timing import time_in_c  # noqa: E402
 from reference_loop import time_reference  # noqa: E402
 
@@ -189,6 +191,8 @@ def main() -> int:
     report["controller"] = bench_controller()
     print("whole command ...", flush=True)
     report["command"] = bench_command()
+    print("dask ...", flush=True)
+    report["dask"] = bench_dask(scenario)
     report["bench_time_s"] = time.perf_counter() - started
     print_report(report)
     from bench_mujoco import bench_mujoco, print_mujoco  # the MuJoCo plant (the mujoco extra)
@@ -252,6 +256,7 @@ def print_report(r: dict) -> None:
         s = b[f"threads_{threads}"]["runs_per_second"]
         print(f"  {threads} thread{'s' if threads > 1 else ' '} {s['median']:6.1f} runs/s (min {s['min']:.1f})")
     print(f"  2 threads / 1 thread = {b['speedup_2_vs_1']:.2f}   [{mark(b['speedup_2_vs_1'] >= 1.8)}] target ≥ 1.8")
+    print_dask(r["dask"])
 
     print_controller(r["controller"])
     print_command(r["command"])
