@@ -399,6 +399,9 @@ def _plant_rows(data: dict) -> list[tuple[str, object]]:
         return []
     return [("max lateral slip [m/s]", data["max_lateral_slip"]),
             ("max platform tilt [rad]", data["max_tilt"]),
+            ("max wheel slip [m/s]", data["max_wheel_slip"]),
+            ("max wheel friction used, |f_t|/f_n", data["max_wheel_friction"]),
+            ("min wheel load [N]", data["min_wheel_load"]),
             ("max ‖e_I‖ after 1 s, sensors [N]", data["max_e_I_measured_after_1s"])]
 
 

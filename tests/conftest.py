@@ -16,6 +16,8 @@ from coopctl.kernels import RobotModel, load_robot
 PROJECT = Path(__file__).resolve().parent.parent
 ROBOTS = PROJECT / "modelgen" / "robots"
 N_SAMPLES = 120
+COMMITTED_MODELS = tuple(sorted(path.parent.name for path in (PROJECT / "generated").glob("*/manifest.json")))
+"""The robot models committed with the project (``generated/<name>``): every one is validated."""
 
 
 def tracked_copy(destination: Path) -> Path:

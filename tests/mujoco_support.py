@@ -4,7 +4,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from conftest import THREE_ROBOTS, scenario_text, write_scenario
+from conftest import THREE_ROBOTS, random_inertials, random_q, scenario_text, write_scenario
+from coopctl.kernels import RobotModel
+from coopctl.model_format.inertial import Inertial, parse_inertial
+from coopctl.mujoco.mjcf import SceneRobot, scene_mjcf
 from coopctl.mujoco.plant import MujocoPlant
 
 
@@ -14,6 +17,19 @@ def three_robot_scenario(folder, *edits) -> object:
         ("lambda_Id = [5.0, 0.0, 0.0, 0.0]", "lambda_Id = [-4.0, 0.0, 0.0, 0.0, 0.0, -3.0, 0.0, 0.0]"),
         ('kappa = "paper"', 'kappa = "off"'), ("[controller]", THREE_ROBOTS + "\n[controller]"), *edits),
         "three_robots")
+
+
+def random_free_robot(rob: RobotModel, rng: np.random.Generator
+                      ) -> tuple[np.ndarray, np.ndarray, dict[str, Inertial]]:
+    """(q, standard parameters, inertials) of the robot at a random configuration with random
+    inertials that MuJoCo takes as they are (none raised), so that the model and the scene
+    carry exactly the same bodies."""
+    while True:
+        tables = random_inertials(rng)
+        inertials = {body: parse_inertial(table, None, body) for body, table in tables.items()}
+        q = random_q(rob, rng)
+        if not scene_mjcf([SceneRobot(geometry=rob.geometry, inertials=inertials, q0=q)]).changes:
+            return q, rob.standard_from_inertials(tables), inertials
 
 
 def internal_force_reading(F_e: np.ndarray, W: np.ndarray) -> np.ndarray:

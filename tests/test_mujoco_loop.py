@@ -29,6 +29,8 @@ def test_model_force_feed_reproduces_the_model_plant(one_second):
     assert np.abs(mj.outputs["e_o"] - model.outputs["e_o"]).max() < 0.02 * scale
     assert mj.metrics["max_lateral_slip"] < 5e-3 and mj.metrics["max_tilt"] < 1e-3
     assert np.abs(mj.outputs["lateral_slip"]).max() == pytest.approx(mj.metrics["max_lateral_slip"])
+    assert mj.outputs["wheel_friction"].max() == pytest.approx(mj.metrics["max_wheel_friction"])
+    assert mj.metrics["max_wheel_slip"] < 5e-3 and mj.metrics["min_wheel_load"] > 0
     assert np.abs(mj.outputs["zeta_dot"] - model.outputs["zeta_dot"]).max() < 0.02 * np.abs(model.outputs["zeta_dot"]).max()
     late = mj.t >= 0.2                          # past the start's contact transients
     assert (np.abs(mj.outputs["xddot_o"] - model.outputs["xddot_o"])[late].max()
@@ -54,7 +56,8 @@ def test_records_are_the_model_plants_layouts(one_second):
     assert mj.metrics["max_e_I_after_1s"] < 3 * model.metrics["max_e_I_after_1s"]
     m, records = prepared.scenario.m, len(mj.t)
     shapes = {"lambda_I_measured": (records, 4), "F_e": (records, 4, m), "lateral_slip": (records, m),
-              "tilt": (records, m), "U_b": (records, 4)}
+              "tilt": (records, m), "wheel_friction": (records, m),
+              "wheel_load": (records, m), "wheel_slip": (records, m), "U_b": (records, 4)}
     assert set(mj.outputs) - set(model.outputs) == set(shapes) == set(MUJOCO_RECORDS) - {"robot_base_estimate"}
     for name, shape in shapes.items():
         assert mj.outputs[name].shape == shape, name
@@ -77,12 +80,15 @@ def test_kept_records_and_metrics_do_not_depend_on_record_every():
 
 
 def test_mujocos_instability_stops_the_run_with_its_diagnosis(tmp_path, monkeypatch):
-    """With the model plant's bounds lifted, the paper's law on measured forces drives MuJoCo
-    to a non-finite acceleration within milliseconds: the run stops at the record MuJoCo
-    spoiled, with MuJoCo's own message and why the law fails, keeps the good records before
-    it, and MuJoCo's warning is kept in memory, never logged into the working folder."""
+    """With the model plant's bounds and the wheels' ground check lifted, the paper's law on
+    measured forces drives MuJoCo to a non-finite acceleration within milliseconds: the run
+    stops at the record MuJoCo spoiled, with MuJoCo's own message and why the law fails,
+    keeps the good records before it, and MuJoCo's warning is kept in memory, never logged
+    into the working folder."""
     from coopctl.mujoco import plant
+    from coopctl.mujoco import simulate as mujoco_simulate
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(mujoco_simulate, "wheels_off_the_ground", lambda load: np.zeros(load.shape, bool))
     prepared = setup(load_scenario("paper", {
         "duration": 0.5, "metrics": {"window": [0.0, 0.5]},
         "monitor": {"max_closure_residual": 1e3, "max_state": 1e12, "max_cond_J_e": 1e12}}))

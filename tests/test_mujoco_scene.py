@@ -1,19 +1,18 @@
 """The MJCF scene against the symbolic model: what MuJoCo needed changed, the initial closure,
-frames, one robot's dynamics (M¹, C¹, G¹, B¹, the disturbance mapping), the grasp wrench
-read-out — for the paper's team, a team of different robots and three robots."""
+frames (every committed robot), the wheel and grasp wrench read-outs — for the paper's team, a team of
+different robots and three robots."""
 import mujoco
 import numpy as np
 import pytest
 
-from conftest import random_inertials, random_q
+from conftest import COMMITTED_MODELS, random_q
 from coopctl.kernels import load_robot
-from coopctl.model_format.inertial import parse_inertial
 from coopctl.mujoco.from_scenario import robot_inertials, scenario_plant, scenario_scene
 from coopctl.mujoco.mjcf import MJCF_HEADER, SceneRobot, scene_mjcf
-from coopctl.mujoco.plant import Disturbances, MujocoPlant
+from coopctl.mujoco.plant import MujocoPlant
 from coopctl.scenario import load_scenario
 from coopctl.setup import setup
-from mujoco_support import internal_force_reading, rigid_solution, three_robot_scenario
+from mujoco_support import internal_force_reading, three_robot_scenario
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +52,7 @@ def test_scene_lists_what_mujoco_needed_changed_and_closes_the_grasps(teams, tea
     assert np.abs(data.efc_pos[equality]).max() < 1e-12
 
 
-@pytest.mark.parametrize("name", ["paper", "tall"])
+@pytest.mark.parametrize("name", COMMITTED_MODELS)
 def test_frames_agree_with_the_model(name):
     """At random configurations MuJoCo's gripper site is the model's fk, link 2's axis has
     the model's gripper yaw β_e, and the read-out gives back q."""
@@ -74,44 +73,46 @@ def test_frames_agree_with_the_model(name):
         assert np.allclose(plant.read().q, q[None], atol=1e-12)
 
 
-def zeta_ddot_from_qacc(plant: MujocoPlant, q: np.ndarray, qacc: np.ndarray) -> np.ndarray:
-    """[v̇, ω̇, θ̈1, θ̈2] of a level unicycle platform: v̇ = cos θ ẍ + sin θ ÿ (the lateral
-    velocity is zero), ω̇ the body-z angular acceleration."""
-    i = plant._qvel_index[0]
-    c, s = np.cos(q[2]), np.sin(q[2])
-    return np.array([c * qacc[i[0]] + s * qacc[i[1]], qacc[i[5]], qacc[i[6]], qacc[i[7]]])
-
-
-@pytest.mark.parametrize("name", ["paper", "tall"])
-def test_single_robot_response_to_torques_is_the_models(name):
-    """One robot without grasp at random states, inertials, torques and disturbances:
-    MuJoCo's rigid constraint solution (its M, bias forces, contact Jacobians) gives the
-    model's ζ̈ = M¹⁻¹(B¹τ − C¹ζ̇ − G¹ − H̄ᵀd)."""
+@pytest.mark.parametrize("name", COMMITTED_MODELS)
+def test_wheel_readouts_are_the_contacts(name):
+    """One robot along random torques from a random rolling state: the wheel slip read-out
+    is the ground speed of the wheel's material point under its centre (MuJoCo's own body
+    velocities), the friction used and the load are the wheel contacts' |f_t|/f_n and normal
+    force (MuJoCo's contact forces; both 0 for a wheel off the ground); velocities set by
+    rolling (the reset's ζ̇) do not slip."""
     rob = load_robot(name)
-    rng = np.random.default_rng(11)
-    checked = 0
-    while checked < 12:
-        tables = random_inertials(rng)
-        inertials = {body: parse_inertial(table, None, body) for body, table in tables.items()}
-        p = rob.standard_from_inertials(tables)
-        q = random_q(rob, rng)
-        scene = scene_mjcf([SceneRobot(geometry=rob.geometry, inertials=inertials, q0=q)])
-        if scene.changes:                 # the model must see exactly MuJoCo's inertials
+    rng = np.random.default_rng(4)
+    q = random_q(rob, rng)
+    plant = MujocoPlant(scene_mjcf([SceneRobot(geometry=rob.geometry, q0=q,
+                                               inertials=robot_inertials(rob, rob.standard_defaults()))]), 0.001)
+    mdl, d = plant.model, plant.data
+    plant.reset(q, zeta_dot=rng.normal(size=(1, 4)))
+    assert plant.read().wheel_slip[0] < 1e-12
+    for k in range(40):
+        plant.step(rng.normal(scale=20.0, size=(1, 4)))
+        if k % 10 != 9:
             continue
-        d = rng.normal(size=5)
-        plant = MujocoPlant(scene, 0.001, disturbances=Disturbances(d[None], np.zeros((1, 5)),
-                                                                    np.ones(1), np.zeros(1)))
-        zeta_dot = rng.normal(size=4)
-        tau = rng.normal(scale=5.0, size=4)
-        plant.reset(q, zeta_dot=zeta_dot[None])
-        plant.data.ctrl[:] = tau
-        plant.apply_disturbances(0.0)
-        qacc, _ = rigid_solution(plant)
-        model = np.linalg.solve(rob.M1(q, p), rob.B1(q) @ tau - rob.C1(q, zeta_dot, p) @ zeta_dot
-                                - rob.G1(q, p) - rob.H_bar(q).T @ d)
-        assert np.allclose(zeta_ddot_from_qacc(plant, q, qacc), model, rtol=1e-6,
-                           atol=1e-6 * np.abs(model).max())
-        checked += 1
+        meas = plant.read()
+        contacts = {}
+        for c in range(d.ncon):
+            force = np.zeros(6)
+            mujoco.mj_contactForce(mdl, d, c, force)
+            contacts[int(d.contact[c].geom[1] if d.contact[c].geom[0] == 0 else d.contact[c].geom[0])] = force
+        mujoco.mj_forward(mdl, d)            # body velocities at the state read (qpos, qvel)
+        slip, used, load = [], [], []
+        for side in ("left", "right"):
+            body = mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_BODY, f"r0_wheel_{side}")
+            velocity = np.zeros(6)              # [ω, v] at the body origin, world axes
+            mujoco.mj_objectVelocity(mdl, d, mujoco.mjtObj.mjOBJ_BODY, body, velocity, 0)
+            point = velocity[3:] + np.cross(velocity[:3], [0, 0, -plant.wheel_radius[0]])
+            slip.append(np.hypot(point[0], point[1]))
+            force = contacts.get(mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_GEOM, f"r0_wheel_{side}"))
+            used.append(0.0 if force is None else np.hypot(force[1], force[2]) / force[0])
+            load.append(0.0 if force is None else force[0])
+        assert min(load) > 0 and max(used) > 0
+        assert meas.wheel_slip[0] == pytest.approx(max(slip), rel=1e-9, abs=1e-12)
+        assert meas.wheel_friction[0] == pytest.approx(max(used), rel=1e-9)
+        assert meas.wheel_load[0] == pytest.approx(min(load), rel=1e-9)
 
 
 def test_grasp_wrench_readout_is_the_constraint_force_on_the_robots(teams):

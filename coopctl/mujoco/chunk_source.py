@@ -4,8 +4,8 @@ steps comes back as records in the model plant's layouts, followed by what only 
 measures.
 
 Per control step k (t_k = k·dt): read the plant (object and robots, grasp wrenches, the wrist
-sensors' λ_I, slip, tilt), form the λ_I the controller is given, run the controller's
-compiled step (:class:`coopctl.controller.Controller`, its allocation-free path: the
+sensors' λ_I, slip, tilt, what the wheel contacts did), form the λ_I the controller is given,
+run the controller's compiled step (:class:`coopctl.controller.Controller`, its allocation-free path: the
 measurements written into its bound :attr:`~coopctl.controller.Controller.input`,
 :meth:`~coopctl.controller.Controller.evaluate`, its :attr:`~coopctl.controller.Controller.output`
 read), hold its torques over the period (MuJoCo's substeps) and advance ϑ̂ by explicit Euler,
@@ -56,6 +56,9 @@ MUJOCO_RECORDS = {
     "F_e": "grasp wrenches [f_x, f_y, f_z, τ_β] per robot (world axes; the grasp constraints' forces)",
     "lateral_slip": "each platform's sideways speed [m/s] (the model has 0)",
     "tilt": "each platform's angle from level [rad] (the model has 0)",
+    "wheel_friction": "the friction coefficient each robot's wheels used, the larger |f_t|/f_n of the two",
+    "wheel_load": "the smaller normal force of each robot's wheels [N] (0: a wheel off the ground)",
+    "wheel_slip": "the larger ground speed of each robot's wheel contact points [m/s] (the model has 0)",
     "U_b": "the controller's internal-force input",
     "robot_base_estimate": "the force estimator's robot base parameters (force_law integral)",
 }
@@ -71,7 +74,8 @@ def mujoco_output_layout(structure: ClosedLoopStructure, estimates: int = 0) -> 
         layout.add(block, rows, cols)
     m, n_lambda = structure.m, structure.n_lambda
     layout.add("lambda_I_measured", n_lambda).add("F_e", N_OBJECT, m).add("lateral_slip", m)
-    layout.add("tilt", m).add("U_b", n_lambda)
+    layout.add("tilt", m).add("wheel_friction", m).add("wheel_load", m)
+    layout.add("wheel_slip", m).add("U_b", n_lambda)
     if estimates:
         layout.add("robot_base_estimate", estimates)
     return layout
@@ -133,7 +137,8 @@ class MujocoLoop:
         self._theta, self._x_od, self._dissipation = (s.slice(b) for b in ("theta_hat", "x_od", "dissipation"))
         self._sensed = {block: sensors[name][0] for block, name in (
             ("zeta_dot", "zeta_dot"), ("lambda_I_measured", "lambda_I"), ("F_e", "F_e"),
-            ("lateral_slip", "lateral_slip"), ("tilt", "tilt"))}
+            ("lateral_slip", "lateral_slip"), ("tilt", "tilt"), ("wheel_friction", "wheel_friction"),
+            ("wheel_load", "wheel_load"), ("wheel_slip", "wheel_slip"))}
         self._sensor_lambda = sensors["lambda_I"][0]
         self._y = {b: y.slice(b) for b in ("xddot_o", "lambda_I", "tau", "r", "U_b", "robot_base_estimate")
                    if b in y.blocks}

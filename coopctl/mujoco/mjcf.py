@@ -10,9 +10,14 @@ Each robot (bodies and frames as the symbolic model's):
   tips over as soon as the internal force is off by a few tens of newtons.)
 - ``r{i}_wheel_left`` / ``_right`` at (0, ±l, r), hinges about the platform's y axis. Each
   collides with the ground through a *sphere* of radius r: one contact point under the axle,
-  an ideal knife-edge wheel that rolls and turns on the spot without scrubbing. Friction
-  μ (default 10, elliptic cone) so that neither rolling nor the no-lateral-slip constraint
-  is broken by sliding; the remaining lateral slip is the soft contact's compliance.
+  an ideal knife-edge wheel that rolls and turns on the spot without scrubbing. The model's
+  wheels roll without slip, sideways or along, whatever the traction: it has no friction
+  limit. A contact realises that only while the traction stays inside its friction cone,
+  so μ (default :data:`NO_SLIP_FRICTION`, elliptic cone) stands for "no limit"; above what a
+  motion needs, the motion does not depend on it. A contact sensor per wheel
+  (``r{i}_wheel_{left,right}_contact``: found, normal and tangential force) shows the
+  friction a motion used and the wheel's load. The remaining slip is the soft contact's
+  compliance.
 - ``r{i}_link1``: hinge about z at the mount point (d, 0, 0); ``r{i}_link2``: hinge about y
   at (0, 0, 2 l_1) of link 1, its frame pre-rotated so that the hinge angle is the model's
   θ_2 (θ_2 = 0 points the link down, 3π/2 horizontal). Site ``r{i}_tip`` at (2 l_2, 0, 0).
@@ -48,6 +53,15 @@ from coopctl.model_format.inertial import Inertial
 BODIES = ("platform", "wheel", "link1", "link2")
 ACTUATORS = ("tau_left", "tau_right", "tau_1", "tau_2")
 """Actuator name suffixes, in the order of the model's τ_i = [τ_l, τ_r, τ_1, τ_2]."""
+WHEELS = ("left", "right")
+NO_SLIP_FRICTION = 1000.0
+"""The wheels' friction coefficient, for the model's rolling without slip, which has no
+friction limit. On these wheels (which share the weight with the corner supports) the
+scenarios' motions at K_p = 40 use |f_t|/f_n up to ≈ 13 (paper), 17 (``mixed_team``, the tall
+robot) and 29 (three robots, the one grasping the side), more than any tyre gives. With
+μ = 10 the traction of the latter two did not fit in the cone even with the load MuJoCo
+moves onto the wheels: their wheels lost the ground within 5–10 ms, the robot fell behind
+the model's motion at a constant acceleration and the grippers left their grasp points."""
 
 
 MJCF_HEADER = "<!-- written by coopctl"
@@ -88,7 +102,7 @@ class SceneOptions:
     time_constant: float = 0.001
     damping_ratio: float = 1.0
     solimp: tuple[float, ...] = (0.9, 0.95, 0.001, 0.5, 2.0)
-    friction: float = 10.0
+    friction: float = NO_SLIP_FRICTION
     tolerance: float = 1e-10
     iterations: int = 100
     min_mass: float = 1e-3
@@ -153,8 +167,8 @@ def _inertial_xml(inertial: Inertial) -> str:
 
 
 def _robot_xml(i: int, spec: SceneRobot, options: SceneOptions,
-               changes: list[str]) -> tuple[str, str]:
-    """The robot's body tree and its actuators."""
+               changes: list[str]) -> tuple[str, str, str]:
+    """The robot's body tree, its actuators and its wheels' contact sensors."""
     g = spec.geometry
     l, r, l1, l2, d = (float(g[k]) for k in ("l", "r", "l_1", "l_2", "d"))
     x, y, theta, theta1, theta2 = (float(v) for v in spec.q0)
@@ -169,7 +183,7 @@ def _robot_xml(i: int, spec: SceneRobot, options: SceneOptions,
     lever = options.yaw_lever if options.yaw_lever is not None else l2
     p = f"r{i}_"
     wheels = []
-    for side, sign in (("left", 1.0), ("right", -1.0)):
+    for side, sign in zip(WHEELS, (1.0, -1.0)):
         wheels.append(f"""
       <body name="{p}wheel_{side}" pos="{_f(0, sign * l, r)}">
         <joint name="{p}wheel_{side}" type="hinge" axis="0 1 0"/>
@@ -202,7 +216,9 @@ def _robot_xml(i: int, spec: SceneRobot, options: SceneOptions,
     </body>"""
     actuators = "".join(f'\n    <motor name="{p}{a}" joint="{p}{j}" gear="1"/>'
                         for a, j in zip(ACTUATORS, ("wheel_left", "wheel_right", "theta_1", "theta_2")))
-    return body, actuators
+    sensors = "".join(f'\n    <contact name="{p}wheel_{side}_contact" geom1="{p}wheel_{side}" geom2="ground" '
+                      'data="found force" num="1"/>' for side in WHEELS)
+    return body, actuators, sensors
 
 
 def _quat_x_half() -> tuple[float, float, float, float]:
@@ -260,7 +276,7 @@ def scene_mjcf(robots: Sequence[SceneRobot], obj: SceneObject | None = None,
     if obj is not None and any(r.grasp is None for r in robots):
         raise ValueError("with an object every robot needs a grasp")
     changes: list[str] = []
-    bodies, actuators = zip(*(_robot_xml(i, r, options, changes) for i, r in enumerate(robots)))
+    bodies, actuators, sensors = zip(*(_robot_xml(i, r, options, changes) for i, r in enumerate(robots)))
     solref = f'solref="{_f(options.time_constant, options.damping_ratio)}"'
     solimp = f'solimp="{_f(*options.solimp)}"'
     grasp, tendons = "", ""
@@ -293,6 +309,8 @@ def scene_mjcf(robots: Sequence[SceneRobot], obj: SceneObject | None = None,
   </worldbody>{tendons}{grasp}
   <actuator>{"".join(actuators)}
   </actuator>
+  <sensor>{"".join(sensors)}
+  </sensor>
 </mujoco>
 """
     return Scene(xml=xml, changes=tuple(changes), robots=len(robots), has_object=obj is not None,

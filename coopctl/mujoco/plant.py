@@ -20,6 +20,13 @@ forces of the last MuJoCo step: the ``connect`` force f_c on the tip and the yaw
 tension T along n = (A − B)/|A − B| at its gripper site A, so f = f_c + T n and
 τ_β = ((A − tip) × T n)_z. They are the forces MuJoCo applied over the last substep (a
 sensor's reading half a substep old), computed together with the positions used, vectorised.
+
+The model's wheels roll without slip at any traction. Per robot the plant reads what its
+two wheel contacts did over the last substep (their contact sensors): ``wheel_friction``,
+the larger |f_t|/f_n (0 for a wheel off the ground) — the friction coefficient the motion
+used at the scene's load distribution; ``wheel_load``, the smaller normal force (0: a wheel
+off the ground); and ``wheel_slip``, the larger ground speed of a wheel's contact point
+(the model has 0; soft contacts creep at about a mm/s).
 """
 from __future__ import annotations
 
@@ -31,7 +38,7 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from coopctl.mujoco.mjcf import ACTUATORS, Scene, object_body_inertia
+from coopctl.mujoco.mjcf import ACTUATORS, WHEELS, Scene, object_body_inertia
 
 WARNINGS: deque[str] = deque(maxlen=20)
 """MuJoCo's latest warning messages. MuJoCo would print them and append them to a
@@ -94,6 +101,9 @@ class Measurement:
     F_e: np.ndarray           # (m, 4) grasp wrenches [f_x, f_y, f_z, τ_β], last substep
     lateral_slip: np.ndarray  # (m,) platform's sideways speed [m/s], signed (left positive)
     tilt: np.ndarray          # (m,) platform's angle from level [rad] (the model has 0)
+    wheel_friction: np.ndarray  # (m,) largest |f_t|/f_n of the two wheel contacts
+    wheel_load: np.ndarray    # (m,) smallest normal force of the two wheel contacts [N] (0: off the ground)
+    wheel_slip: np.ndarray    # (m,) largest ground speed of the two wheels' contact points [m/s]
     lambda_I: np.ndarray | None = None   # −(WᵀW)⁻¹WᵀF_e, with a sensor map
 
 
@@ -173,6 +183,9 @@ class MujocoPlant:
             expected = [mujoco.mjtEq.mjEQ_CONNECT, mujoco.mjtEq.mjEQ_TENDON] * m
             if mdl.neq != 2 * m or eq_types != expected:
                 raise ValueError("scene equalities are not connect, tendon per robot")
+        self._wheel_contacts = np.array([[mdl.sensor_adr[mujoco.mj_name2id(
+            mdl, mujoco.mjtObj.mjOBJ_SENSOR, f"r{i}_wheel_{side}_contact")] for side in WHEELS]
+            for i in range(m)])
         self._heading = np.zeros(m)
         self._rows = np.zeros(4 * m)
         self.sensor_map = sensor_map
@@ -183,7 +196,8 @@ class MujocoPlant:
         self._ctrl = self.data.ctrl
         self._object_qacc = self.data.qacc[self._object_dofs] if self.has_object else np.zeros(4)
         shapes = {"x_o": (4,), "xdot_o": (4,), "q": (m, 5), "qdot": (m, 5), "zeta_dot": (m, 4),
-                  "F_e": (m, 4), "lateral_slip": (m,), "tilt": (m,)}
+                  "F_e": (m, 4), "lateral_slip": (m,), "tilt": (m,), "wheel_friction": (m,),
+                  "wheel_load": (m,), "wheel_slip": (m,)}
         if sensor_map is not None:
             shapes["lambda_I"] = (sensor_map.size1_out(0),)
         self._layout, offset = {}, 0
@@ -195,8 +209,8 @@ class MujocoPlant:
         self.t = 0.0
         self.sensor_vector = np.zeros(offset)
         self._sensors = BoundFunction(self._sensor_function(), [
-            self.data.qpos, self.data.qvel, self._rows, self.data.site_xpos.reshape(-1), self._heading],
-            [self.sensor_vector])
+            self.data.qpos, self.data.qvel, self._rows, self.data.site_xpos.reshape(-1), self._heading,
+            self.data.sensordata], [self.sensor_vector])
         self.measurement = Measurement(t=0.0, **{name: self.sensor_vector[sl].reshape(shape)
                                                  for name, (sl, shape) in self._layout.items()})
         self._headings_in_vector = self.sensor_vector[self._slices["q"]][2::5]     # a view
@@ -329,14 +343,16 @@ class MujocoPlant:
 
     # ---- read-out -------------------------------------------------------------------
     def _sensor_function(self) -> ca.Function:
-        """(qpos, qvel, grasp-row forces, site positions, previous headings) → every reading
-        as one flat vector (see :meth:`read`): one compiled evaluation instead of dozens of
-        small numpy operations."""
+        """(qpos, qvel, grasp-row forces, site positions, previous headings, sensor data) →
+        every reading as one flat vector (see :meth:`read`): one compiled evaluation instead
+        of dozens of small numpy operations."""
         mdl, m = self.model, self.m
         qpos, qvel = ca.SX.sym("qpos", mdl.nq), ca.SX.sym("qvel", mdl.nv)
         rows, sites = ca.SX.sym("rows", 4 * m), ca.SX.sym("sites", 3 * mdl.nsite)
         previous = ca.SX.sym("heading", m)
+        sensordata = ca.SX.sym("sensordata", mdl.nsensordata)
         q, qdot, zeta_dot, slip, tilt, wrench = [], [], [], [], [], []
+        friction, load, wheel_slip = [], [], []
         for i in range(m):
             pos = [qpos[int(j)] for j in self._qpos_index[i]]
             vel = [qvel[int(j)] for j in self._qvel_index[i]]
@@ -353,6 +369,16 @@ class MujocoPlant:
             slip.append(-s * vel[0] + c * vel[1])
             # cos(tilt) = R[2, 2]; asin of the horizontal part keeps small angles accurate
             tilt.append(ca.asin(ca.fmin(1, 2 * ca.sqrt(x * x + y * y) * ca.sqrt(w * w + z * z))))
+            used, normals = [], []
+            for adr in self._wheel_contacts[i]:
+                found, normal, t1, t2 = (sensordata[int(adr) + k] for k in range(4))
+                touching = ca.logic_and(found > 0, normal > 0)
+                # if_else evaluates both branches: no division by a zero normal force
+                used.append(ca.if_else(touching, ca.sqrt(t1 * t1 + t2 * t2) / ca.fmax(normal, 1e-300), 0))
+                normals.append(ca.if_else(touching, normal, 0))
+            friction.append(ca.fmax(*used))
+            load.append(ca.fmin(*normals))
+            wheel_slip.append(self._wheel_slip(i, pos, vel, qvel))
             if self.has_object:
                 def site(index):
                     return ca.vertcat(*(sites[3 * int(index) + k] for k in range(3)))
@@ -368,16 +394,35 @@ class MujocoPlant:
         else:
             x_o = xdot_o = [0.0] * 4
             wrench = [0.0] * (4 * m)
-        out = [*x_o, *xdot_o, *q, *qdot, *zeta_dot, *wrench, *slip, *tilt]
+        out = [*x_o, *xdot_o, *q, *qdot, *zeta_dot, *wrench, *slip, *tilt, *friction, *load, *wheel_slip]
         if self.sensor_map is not None:
             out += ca.vertsplit(ca.mtimes(self.sensor_map(ca.vertcat(*x_o)), ca.vertcat(*wrench)))
-        return ca.Function("sensors", [qpos, qvel, rows, sites, previous], [ca.vertcat(*out)],
-                           {"cse": True})
+        return ca.Function("sensors", [qpos, qvel, rows, sites, previous, sensordata],
+                           [ca.vertcat(*out)], {"cse": True})
+
+    def _wheel_slip(self, i: int, pos: list, vel: list, qvel: ca.SX) -> ca.SX:
+        """The larger ground speed of robot i's two wheels' contact points (the material
+        point of each wheel under its centre, r below it): v_centre + ω_wheel × (−r e_z),
+        horizontal part; zero when the wheels roll without slip."""
+        w, x, y, z = pos[3:7]
+        R = ca.vertcat(ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+                       ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+                       ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+        v, omega = ca.vertcat(*vel[0:3]), ca.vertcat(*vel[3:6])
+        l, r = float(self.half_axle[i]), float(self.wheel_radius[i])
+        speeds = []
+        for side, dof in zip((1.0, -1.0), self._wheel_v[i]):
+            centre = v + ca.mtimes(R, ca.cross(omega, ca.DM([0.0, side * l, r])))
+            spin = ca.mtimes(R, omega + ca.vertcat(0, qvel[int(dof)], 0))
+            point = centre + ca.cross(spin, ca.DM([0.0, 0.0, -r]))
+            speeds.append(ca.sqrt(point[0] ** 2 + point[1] ** 2))
+        return ca.fmax(*speeds)
 
     def read(self) -> Measurement:
         """Object and robot states now, grasp wrenches of the last substep, lateral slip,
-        tilt (and λ_I when the plant has a sensor map): :attr:`measurement`, whose
-        arrays are views of :attr:`sensor_vector`, refreshed in place by every read."""
+        tilt, the wheels' friction, load and slip (and λ_I when the plant has a sensor map):
+        :attr:`measurement`, whose arrays are views of :attr:`sensor_vector`, refreshed in
+        place by every read."""
         if self.has_object:
             self._rows[:] = self.data.efc_force[:self._grasp_rows]
         self._sensors.evaluate()

@@ -3,10 +3,13 @@ through the one rollout driver (:mod:`coopctl.rollout`), with the model plant's 
 metrics and what MuJoCo adds to them.
 
 The monitor also stops a run when MuJoCo found the simulation unstable (it then resets its
-data) and when a platform tilts beyond :data:`MAX_TILT` (it is tipping over, which the planar
-model excludes). The metrics add ``max_lateral_slip`` (the platforms' sideways speed, m/s),
-``max_tilt`` (rad) and ``max_e_I_measured_after_1s`` (the wrist sensors' internal-force
-error), over every step.
+data), when a platform tilts beyond :data:`MAX_TILT` (it is tipping over, which the planar
+model excludes) and when a wheel leaves the ground (it can no longer roll as the model's
+wheels do). The metrics add ``max_lateral_slip`` (the platforms' sideways speed, m/s),
+``max_tilt`` (rad), ``max_wheel_slip`` (m/s: the wheel contact points' ground speed, which
+the model has 0), ``max_wheel_friction`` (the friction coefficient the wheels used,
+|f_t|/f_n), ``min_wheel_load`` (N: the least normal force on a wheel) and
+``max_e_I_measured_after_1s`` (the wrist sensors' internal-force error), over every step.
 """
 from __future__ import annotations
 
@@ -34,28 +37,43 @@ PAPER_LAW_ON_MEASURED_FORCES = (
     "diverges. Use force_law = \"integral\" for measured forces (or --force model)")
 
 
+def wheels_off_the_ground(load: np.ndarray) -> np.ndarray:
+    """Per robot (last axis) whether one of its wheels is off the ground (``wheel_load`` 0)."""
+    with np.errstate(invalid="ignore"):
+        return load <= 0
+
+
 class MujocoMonitor:
     """The model plant's stop checks (:func:`coopctl.simulate.run_monitor`), MuJoCo's
-    instability as the cause of the records it spoiled, the tilt bound, and a diagnosis that
-    says why the paper's force law fails on measured forces."""
+    instability as the cause of the records it spoiled, the tilt bound, wheels off the
+    ground, and a diagnosis that says why the paper's force law fails on measured forces."""
 
     def __init__(self, base: Monitor, source: MujocoLoop, layout: Layout, explain: str | None):
         self.base, self.source, self.explain = base, source, explain
-        self._tilt = layout.slice("tilt")
+        self._tilt, self._load = layout.slice("tilt"), layout.slice("wheel_load")
 
     def first_problems(self, states: np.ndarray, outputs: np.ndarray) -> list[tuple[int, str] | None]:
         found = self.base.first_problems(states, outputs)
+
+        def first(flags: np.ndarray, cause) -> None:
+            for run in np.flatnonzero(flags.any(axis=1)):
+                index = int(np.argmax(flags[run]))
+                if found[run] is None or index < found[run][0]:
+                    found[run] = (index, cause(outputs[run, index]))
+
         with np.errstate(invalid="ignore"):
             tilted = outputs[..., self._tilt].max(axis=-1) > MAX_TILT
-        for run in np.flatnonzero(tilted.any(axis=1)):
-            index = int(np.argmax(tilted[run]))
-            if found[run] is None or index < found[run][0]:
-                found[run] = (index, f"a platform tilted beyond {MAX_TILT:g} rad: it is tipping over, "
-                                     "which the planar model excludes")
+        first(wheels_off_the_ground(outputs[..., self._load]).any(axis=-1), self._off_the_ground)
+        first(tilted, lambda _: f"a platform tilted beyond {MAX_TILT:g} rad: it is tipping over, "
+                                "which the planar model excludes")
         failure = self.source.failure
         if failure is not None and found[0] is not None and found[0][0] == failure[0]:
             found[0] = failure
         return found
+
+    def _off_the_ground(self, output: np.ndarray) -> str:
+        robots = ", ".join(f"robot {i + 1}" for i in np.flatnonzero(wheels_off_the_ground(output[self._load])))
+        return f"a wheel left the ground on {robots}: it no longer rolls as the model's wheels do"
 
     def diagnosis(self, state: np.ndarray, output: np.ndarray, at_start: bool) -> str:
         told = self.base.diagnosis(state, output, at_start)
@@ -68,8 +86,12 @@ class MujocoMetrics:
     def __init__(self, base: RunMetrics, layout: Layout):
         self.base, self.settle = base, base.windows.settle
         self._slip, self._tilt = layout.slice("lateral_slip"), layout.slice("tilt")
+        self._friction, self._load = layout.slice("wheel_friction"), layout.slice("wheel_load")
+        self._wheel_slip = layout.slice("wheel_slip")
         self._measured, self._desired = layout.slice("lambda_I_measured"), layout.slice("lambda_Id")
-        self.peaks = {"max_lateral_slip": -np.inf, "max_tilt": -np.inf, "max_e_I_measured_after_1s": -np.inf}
+        self.peaks = {"max_lateral_slip": -np.inf, "max_tilt": -np.inf, "max_wheel_slip": -np.inf,
+                      "max_wheel_friction": -np.inf, "max_e_I_measured_after_1s": -np.inf}
+        self.lowest = {"min_wheel_load": np.inf}
 
     def _peak(self, key: str, values: np.ndarray, mask: np.ndarray) -> None:
         self.peaks[key] = max(self.peaks[key], float(np.max(values, where=mask, initial=-np.inf)))
@@ -79,12 +101,17 @@ class MujocoMetrics:
         y, mask = outputs[0], valid[0]
         self._peak("max_lateral_slip", np.abs(y[:, self._slip]).max(axis=1), mask)
         self._peak("max_tilt", y[:, self._tilt].max(axis=1), mask)
+        self._peak("max_wheel_slip", y[:, self._wheel_slip].max(axis=1), mask)
+        self._peak("max_wheel_friction", y[:, self._friction].max(axis=1), mask)
+        self.lowest["min_wheel_load"] = min(self.lowest["min_wheel_load"], float(
+            np.min(y[:, self._load].min(axis=1), where=mask, initial=np.inf)))
         self._peak("max_e_I_measured_after_1s",
                    np.linalg.norm(y[:, self._measured] - y[:, self._desired], axis=1), mask & (t >= self.settle))
 
     def summary(self, run: int = 0) -> dict[str, object]:
         return {**self.base.summary(run),
-                **{key: float(v) if np.isfinite(v) else None for key, v in self.peaks.items()}}
+                **{key: float(v) if np.isfinite(v) else None
+                   for key, v in {**self.peaks, **self.lowest}.items()}}
 
 
 def simulate_mujoco(setup: Setup, force: str = "model", options: SceneOptions | None = None,
