@@ -9,7 +9,7 @@ parameters:
 
 Each monomial is built once along a trie of exponent prefixes, and each cofactor (a
 linear combination such as I_xx − I_zz, or a velocity form) once however many entries
-share it. On the regressor this takes 400 instructions to 256 against a flat sum of
+share it. On the paper robot's regressor this takes 400 instructions to 255 against a flat sum of
 monomials; CasADi's own ``cse`` option then removes what remains in common.
 """
 from __future__ import annotations
