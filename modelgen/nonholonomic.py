@@ -86,9 +86,8 @@ def reduced_dynamics(ring: TrigPolynomialRing, kin: RobotKinematics, lag: Lagran
 def gripper_jacobian_inverse(ring: TrigPolynomialRing, J_e: Array) -> tuple[Array, Poly]:
     """(J_e⁻¹, det J_e) in closed form: adj(J_e)/det J_e. For this robot class det J_e is a
     single term, −2 d l_2 sin θ2 (times csc θ for the paper's quasi-velocities, MODEL §1),
-    so its reciprocal is a trig polynomial again (with csc θ2): 49 instructions (the paper
-    robot) instead of
-    a general 4×4 solve."""
+    so its reciprocal is a trig polynomial again (with csc θ2): 49 instructions for the paper
+    robot instead of a general 4×4 solve."""
     zero = ring.ring.zero
     det = ring.reduce(determinant(J_e, zero))
     reciprocal = ring.reciprocal_of_term(det)
