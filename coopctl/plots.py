@@ -23,13 +23,14 @@ import numpy as np
 from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.text import Text
+from matplotlib.ticker import MaxNLocator
 
 from coopctl.figure_jobs import E_LABELS, Job, comparison_figure_jobs, plants_figure_jobs, run_figure_jobs
 
 DPI = 110
 ENVELOPE = 1500
 """Buckets of the min–max envelope: 2 × 1500 points per line at most."""
-
 
 
 def envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE) -> tuple[np.ndarray, np.ndarray]:
@@ -57,27 +58,62 @@ def _figure(width: float, height: float, **margins) -> Figure:
     return fig
 
 
+def _title(fig: Figure, text: str, fontsize: float = 12) -> Text:
+    """The figure's title in its top margin (a figure text needs no layout pass, an axes
+    title would: matplotlib places it from the axes' tight bounding box at every draw)."""
+    height = fig.get_figheight()
+    return fig.text(0.5, 1 - 0.08 / height, text, ha="center", va="top", fontsize=fontsize)
+
+
 def _save(fig: Figure, path: Path) -> Path:
+    """Write the figure as PNG; a few ticks per axis (most of a figure's drawing time goes
+    into making and laying out ticks)."""
+    for ax in fig.axes:
+        if not hasattr(ax, "_colorbar"):
+            ax.xaxis.set_major_locator(MaxNLocator(6))
+            ax.yaxis.set_major_locator(MaxNLocator(5))
     fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
     return Path(path)
+
+
+class _StackedFigure:
+    """The figure of :func:`stacked` for a number of panels, kept and redrawn with new data:
+    its axes, ticks and texts are made once per process, which is most of a figure's cost."""
+
+    def __init__(self, rows: int):
+        height = 1.6 * rows + 0.6
+        self.fig = _figure(7, height, top=1 - 0.35 / height, bottom=0.5 / height, hspace=0.12)
+        self.axes = np.atleast_1d(self.fig.subplots(rows, 1, sharex=True))
+        self.lines = [ax.plot([], [], lw=1)[0] for ax in self.axes]
+        self.references = [ax.plot([], [], "k--", lw=0.8, label="desired")[0] for ax in self.axes]
+        for ax in self.axes:
+            ax.grid(alpha=0.3)
+        self.axes[-1].set_xlabel("t [s]")
+        self.title = _title(self.fig, "")
+
+    def draw(self, t, columns, labels, title, path, references) -> Path:
+        for k, (ax, line, reference) in enumerate(zip(self.axes, self.lines, self.references)):
+            line.set_data(*envelope(t, columns[:, k]))
+            reference.set_visible(references is not None)
+            if references is not None:
+                reference.set_data(*envelope(t, references[:, k]))
+            ax.set_ylabel(labels[k])
+            ax.relim(visible_only=True)
+            ax.autoscale_view()
+        self.title.set_text(title)
+        return _save(self.fig, path)
+
+
+_STACKED: dict[int, _StackedFigure] = {}
 
 
 def stacked(t: np.ndarray, columns: np.ndarray, labels: Sequence[str], title: str, path: Path,
             references: np.ndarray | None = None) -> Path:
     """One panel per column over time (and the desired values, dashed)."""
     rows = len(labels)
-    height = 1.6 * rows + 0.6
-    fig = _figure(7, height, top=1 - 0.35 / height, bottom=0.5 / height, hspace=0.12)
-    axes = np.atleast_1d(fig.subplots(rows, 1, sharex=True))
-    for k, ax in enumerate(axes):
-        ax.plot(*envelope(t, columns[:, k]), lw=1)
-        if references is not None:
-            ax.plot(*envelope(t, references[:, k]), "k--", lw=0.8, label="desired")
-        ax.set_ylabel(labels[k])
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t [s]")
-    axes[0].set_title(title)
-    return _save(fig, path)
+    if rows not in _STACKED:
+        _STACKED[rows] = _StackedFigure(rows)
+    return _STACKED[rows].draw(t, columns, labels, title, path, references)
 
 
 def tracking_error(t: np.ndarray, e_o: np.ndarray, title: str, path: Path) -> Path:
@@ -88,7 +124,7 @@ def tracking_error(t: np.ndarray, e_o: np.ndarray, title: str, path: Path) -> Pa
     ax.plot(*envelope(t, np.linalg.norm(e_o, axis=1)), "k", lw=1.2, label="‖e_o‖")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("tracking error [m, rad]")
-    ax.set_title(f"Object tracking error, {title}")
+    _title(fig, f"Object tracking error, {title}")
     ax.grid(alpha=0.3)
     ax.legend(ncol=5, fontsize=8)
     return _save(fig, path)
@@ -101,7 +137,7 @@ def parameter_estimates(t: np.ndarray, theta_hat: np.ndarray, names: Sequence[st
     for k in range(theta_hat.shape[1]):
         ax.plot(*envelope(t, theta_hat[:, k]), lw=1, label=str(names[k]))
     ax.set_xlabel("t [s]")
-    ax.set_title(f"Parameter estimates ϑ̂ (coupled base set), {title}")
+    _title(fig, f"Parameter estimates ϑ̂ (coupled base set), {title}")
     ax.grid(alpha=0.3)
     ax.legend(ncol=2, fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _save(fig, path)
@@ -121,7 +157,7 @@ def top_view(x_o: np.ndarray, x_od: np.ndarray, q: np.ndarray, title: str, path:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"Top view (arrows: headings), {title}")
+    _title(fig, f"Top view (arrows: headings), {title}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
@@ -135,7 +171,7 @@ def errors_side_by_side(runs: Sequence[tuple[np.ndarray, np.ndarray, str]], titl
         ax.plot(*envelope(t, np.linalg.norm(e_o, axis=1)), lw=1, label=label)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("‖e_o‖")
-    ax.set_title(title)
+    _title(fig, title)
     ax.grid(alpha=0.3)
     ax.legend()
     return _save(fig, path)
@@ -151,7 +187,7 @@ def lateral_slip(t: np.ndarray, slip: np.ndarray, title: str, path: Path) -> Pat
         ax.plot(*envelope(t, speed[:, i]), lw=0.8, label=f"robot {i + 1}")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("lateral slip [mm/s]")
-    ax.set_title(f"Platforms' lateral slip (max {speed.max():.2f} mm/s), {title}", fontsize=9)
+    _title(fig, f"Platforms' lateral slip (max {speed.max():.2f} mm/s), {title}", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
@@ -168,7 +204,7 @@ def grasp_wrenches(t: np.ndarray, F_e: np.ndarray, title: str, path: Path) -> Pa
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    axes[0].set_title(f"Grasp wrenches F_e (the grasp constraints), {title}", fontsize=9)
+    _title(fig, f"Grasp wrenches F_e (the grasp constraints), {title}", fontsize=9)
     axes[-1].set_xlabel("t [s]")
     return _save(fig, path)
 
@@ -193,9 +229,25 @@ def plants_side_by_side(runs: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray,
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    axes[0].set_title(title)
+    _title(fig, title)
     axes[-1].set_xlabel("t [s]")
     return _save(fig, path)
+
+
+def warm_up(target, stacked_rows: Sequence[int] = (4, 5)) -> None:
+    """Draw a small figure with every kind of text the figures use into ``target`` (a file
+    or a buffer), and make the stacked figures of ``stacked_rows`` panels: what the first
+    figures of a process would otherwise pay for."""
+    for rows in stacked_rows:
+        _STACKED.setdefault(rows, _StackedFigure(rows))
+    fig = _figure(2, 2)
+    ax = fig.subplots()
+    ax.plot([0.0, 1.0], [0.0, 1.0], lw=1, label="λ_Ix ‖e_o‖ θ₂ ϑ̂")
+    _title(fig, "warm-up")
+    ax.set_xlabel("t [s]")
+    ax.legend(fontsize=6)
+    ax.grid(alpha=0.3)
+    fig.savefig(target, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
 
 
 def draw(job: Job) -> Path:
