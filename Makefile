@@ -14,6 +14,8 @@ export COOPCTL_CACHE := $(CURDIR)/.cache
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,mujoco,dask]'
+	# bytecode as a regular install has it, also where PYTHONDONTWRITEBYTECODE is set
+	$(PY) -m compileall -q coopctl > /dev/null
 	touch $(STAMP)
 
 generate: $(STAMP)

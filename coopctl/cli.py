@@ -199,10 +199,10 @@ def _exit_status(summaries: list[dict]) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from coopctl.rollout import sigint_stops
-
     started = time.perf_counter()
-    with Figures(not args.no_figures) as figures:
+    with Figures(not args.no_figures) as figures:       # first: the figure server starts at once
+        from coopctl.rollout import sigint_stops
+
         scenario = _load(args)
         out = Path(args.out) if args.out else RESULTS_DIR / _run_name(scenario, args.plant, args.force)
         folder = _folder(out, "run", bool(args.out))
