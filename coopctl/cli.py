@@ -24,9 +24,18 @@ RESULTS_DIR = Path("results")
 EXIT_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 2, 3, 130
 
 
+def _bar(**options):
+    """A tqdm bar on stderr, shown once it has lasted a second (``TQDM_DELAY`` seconds when
+    set: tqdm's own environment overrides give way to explicit arguments, so this one is
+    honoured here — a log or a test can ask for the bar at once)."""
+    from tqdm import tqdm
+
+    return tqdm(delay=float(os.environ.get("TQDM_DELAY", 1.0)), file=sys.stderr, **options)
+
+
 class Progress:
-    """A progress bar (tqdm) on stderr with the simulated time and an ETA, shown only for
-    runs that last longer than a second."""
+    """A progress bar on stderr with the simulated time and an ETA, shown only for runs that
+    last longer than a second."""
 
     def __init__(self, label: str):
         self.label = label
@@ -34,9 +43,7 @@ class Progress:
 
     def __call__(self, done: float, total: float) -> None:
         if self.bar is None:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, desc=self.label, unit="s", delay=1.0, file=sys.stderr,
+            self.bar = _bar(total=total, desc=self.label, unit="s",
                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} s "
                                        "simulated [{elapsed}<{remaining}]")
         self.bar.update(done - self.bar.n)
@@ -270,13 +277,11 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
 
 
 class RunsProgress:
-    """A progress bar (tqdm) on stderr of the runs of a sweep done, shown only for sweeps
-    that last longer than a second; told from any thread."""
+    """A progress bar on stderr of the runs of a sweep done, shown only for sweeps that last
+    longer than a second; told from any thread."""
 
     def __init__(self, label: str, total: int):
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=total, desc=label, unit="run", delay=1.0, file=sys.stderr)
+        self.bar = _bar(total=total, desc=label, unit="run")
         self.lock = threading.Lock()
 
     def __call__(self, runs: int) -> None:

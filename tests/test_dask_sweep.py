@@ -83,7 +83,8 @@ def test_a_sweep_on_a_running_cluster_equals_one_thread(scheduler, base, one_thr
     out = tmp_path / "sweep"
     result = subprocess.run([sys.executable, "-m", "coopctl", "sweep", "paper", "--n", str(RUNS),
                              "--seed", str(SEED), *QUICK, "--dask", scheduler, "--out", str(out)],
-                            capture_output=True, text=True, cwd=PROJECT)
+                            capture_output=True, text=True, cwd=PROJECT,
+                            env={**os.environ, "TQDM_DELAY": "0"})   # the bar however fast the sweep
     assert result.returncode == 0, result.stderr
     assert (out / "sweep.csv").read_text() == one_thread
     summary = json.loads((out / "summary.json").read_text())
