@@ -335,10 +335,12 @@ def _sweep_runs(args: argparse.Namespace, prepared, plan, stop, progress):
 def _sweep(args: argparse.Namespace) -> int:
     from coopctl.rollout import sigint_stops
     from coopctl.setup import setup
+    from coopctl.simulate import check_model_plant_law
     from coopctl.sweep import METRICS, sweep_summary, sweep_table
     from coopctl.sweep_grid import grid_summary
 
     grid, scenario, plan = _sweep_plan(args)
+    check_model_plant_law(scenario)
     name = grid.name if grid is not None else scenario.name
     out = Path(args.out) if args.out else RESULTS_DIR / f"{name}-sweep"
     folder = _folder(out, "sweep", bool(args.out))
@@ -459,9 +461,9 @@ def _plant_simulation(scenario, args: argparse.Namespace):
     plant = getattr(args, "plant", "model")
     force = _plant_force(plant, getattr(args, "force", None))
     if plant == "model":
-        from coopctl.simulate import require_model_plant_law, simulate
+        from coopctl.simulate import check_model_plant_law, simulate
 
-        require_model_plant_law(scenario)
+        check_model_plant_law(scenario)
         return simulate
     from coopctl.mujoco.chunk_source import check_force
 

@@ -21,7 +21,12 @@ State ``s = [x_o, ẋ_o, q_1 … q_m, ϑ̂, x_od, ∫ rᵀK_p r]``. Because U_b 
 object (Lᵀ J_eᵀ W = J_oᵀ W = 0), the state derivative needs neither the force loop nor κ,
 so the RK4 step evaluates the state derivative alone, four times, and the recorded
 outputs (λ_I, τ, closure residual, cond J_e, κ, …) are a separate function of a record's
-state. A chunk of steps is one generated function, a tower of unrolled loops of the
+state. The integral force law for measured forces (``force_law = "integral"``,
+:mod:`coopctl.force_law`) is the exception: its state z (and its estimator's π̂, P, Φ_f,
+y_f) follows the internal force, so its structure's state derivative also computes
+λ_I⁰ and F(π̂) (each robot's share then carries its internal-force terms, and the
+estimator's regressor blocks are a second per-robot call, once ẍ_o is known) and closes
+the loop e_I = (I + K_fp)⁻¹(λ_I⁰ + F − K_fi z); the paper law's structures are unchanged. A chunk of steps is one generated function, a tower of unrolled loops of the
 compiled step (10 × 10 × 5, like CasADi's ``mapaccum`` but with the parameter vector passed
 once rather than once per step); the outputs of a chunk's records follow, mostly on a
 second thread while the next chunk rolls out. Batches of runs map the chunk over runs.
@@ -42,6 +47,7 @@ from coopctl.compiled import CompiledFunctions, compile_for_key
 from coopctl.control_law import ControlLaw, Tracking, tracking
 from coopctl.coupled import (N_OBJECT, CoupledKinematics, ObjectGrasps, ObjectSpaceModel, RegressorTerms,
                              RobotTerms, Team, coupled_base_parameters, regressor_products, split_parameters)
+from coopctl.force_law import IntegralForceLaw
 from coopctl.kernels import Kernel
 from coopctl.layout import Layout
 from coopctl.model_format.errors import InputError
@@ -128,7 +134,10 @@ class ClosedLoopStructure:
     the same structure (sweeps, Γ studies, --no-adapt)."""
 
     def __init__(self, team: Team, grasps: Sequence[np.ndarray], kappa: str, desired: DesiredMotion,
-                 force_blocks: Sequence[Sequence[int]] | None = None):
+                 force_blocks: Sequence[Sequence[int]] | None = None, force_law: str = "paper",
+                 estimator: bool = False):
+        """``force_blocks``: the blocks of the force law's gains (K_f; K_fi and K_fp for the
+        integral law); ``force_law``, ``estimator``: the scenario's (:class:`coopctl.scenario.ForceLaw`)."""
         self.team = team
         self.m = team.m
         self.grasps = tuple(np.asarray(g, dtype=float) for g in grasps)
@@ -144,15 +153,23 @@ class ClosedLoopStructure:
         rows = [i for b in self.force_blocks for i in b for _ in b]
         self.force_sparsity = ca.Sparsity.triplet(self.n_lambda, self.n_lambda, rows,
                                                   [j for b in self.force_blocks for _ in b for j in b])
+        self.force_law = force_law
+        self.integral = (IntegralForceLaw(team, self.n_lambda, estimator, self.force_sparsity)
+                         if force_law == "integral" else None)
         self.state_layout = (Layout("s").add("x_o", n_o).add("xdot_o", n_o).add("q", n_q, m)
                       .add("theta_hat", n_theta).add("x_od", n_o).add("dissipation", 1))
         self.parameter_layout = (Layout("P").add("dt", 1).add("robot_true", dims.standard, m)
                        .add("robot_nominal", dims.standard, m).add("object_nominal", 2)
                        .add("disturbance", DISTURBANCE_SIZE * n_q + 2, m).add("K_p", n_o, n_o)
-                       .add("K_o", n_o, n_o).add("K_f", self.n_lambda, self.n_lambda, self.force_sparsity)
-                       .add("force_loop", self.n_lambda, self.n_lambda, self.force_sparsity)
-                       .add("gamma", n_theta).add("lambda_Id", self.n_lambda)
-                       .add("desired", desired.vector_size()))
+                       .add("K_o", n_o, n_o))
+        if self.integral is None:
+            (self.parameter_layout.add("K_f", self.n_lambda, self.n_lambda, self.force_sparsity)
+             .add("force_loop", self.n_lambda, self.n_lambda, self.force_sparsity))
+        else:
+            self.integral.add_parameters(self.parameter_layout)
+            self.integral.add_state(self.state_layout, step=False)
+        (self.parameter_layout.add("gamma", n_theta).add("lambda_Id", self.n_lambda)
+         .add("desired", desired.vector_size()))
         self.schedule_layout = Layout("u").add("object_true", 2)
         self.output_layout = (Layout("y").add("xdot_od", n_o).add("xddot_od", n_o).add("xddot_o", n_o)
                         .add("zeta_dot", n_zeta, m).add("lambda_I", self.n_lambda)
@@ -179,19 +196,26 @@ class ClosedLoopStructure:
                              f"got {len(g.Gamma)}")
         gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float) if scenario.adaptive else 0.0,
                                 (n_theta,))
-        loop = np.zeros_like(g.K_f)              # (I + K_f)⁻¹, block by block
-        for block in map(list, self.force_blocks):
-            loop[np.ix_(block, block)] = np.linalg.inv(np.eye(len(block)) + g.K_f[np.ix_(block, block)])
+        if self.integral is None:
+            force = {"K_f": g.K_f, "force_loop": self._loop_inverse(g.K_f)}
+        else:
+            force = self.integral.parameter_values(scenario, self._loop_inverse(scenario.force_law.K_fp))
         return self.parameter_layout.pack({
             "dt": scenario.dt,
             "robot_true": np.column_stack([r.true_parameters for r in scenario.robots]),
             "robot_nominal": np.column_stack([r.nominal_parameters for r in scenario.robots]),
             "object_nominal": scenario.object_nominal,
             "disturbance": np.column_stack([r.disturbance.vector() for r in scenario.robots]),
-            "K_p": g.K_p, "K_o": g.K_o, "K_f": g.K_f,
-            "force_loop": loop,
+            "K_p": g.K_p, "K_o": g.K_o, **force,
             "gamma": gamma, "lambda_Id": g.lambda_Id,
             "desired": scenario.desired.vector()})
+
+    def _loop_inverse(self, K: np.ndarray) -> np.ndarray:
+        """(I + K)⁻¹ of a gain with the structure's blocks, block by block."""
+        loop = np.zeros_like(K)
+        for block in map(list, self.force_blocks):
+            loop[np.ix_(block, block)] = np.linalg.inv(np.eye(len(block)) + K[np.ix_(block, block)])
+        return loop
 
     def theta_hat0(self, scenario: Scenario) -> np.ndarray:
         """ϑ̂(0): the nominal model on the coupled base set, biases 0."""
@@ -210,9 +234,11 @@ class ClosedLoopStructure:
 
     def initial_state(self, scenario: Scenario, q0: Sequence[np.ndarray]) -> np.ndarray:
         """s(0) from the scenario and the robots' initial configurations (which close the chain)."""
+        law = {} if self.integral is None else self.integral.initial_state(scenario, step=False)
         return self.state_layout.pack({
             "x_o": scenario.x_o0, "xdot_o": scenario.xdot_o0, "q": np.column_stack(q0),
-            "theta_hat": self.theta_hat0(scenario), "x_od": scenario.desired.x0, "dissipation": 0.0})
+            "theta_hat": self.theta_hat0(scenario), "x_od": scenario.desired.x0, "dissipation": 0.0,
+            **law})
 
     # ---- symbolic right-hand side --------------------------------------------------
     def kinematics(self, x_o: ca.SX, xdot_o: ca.SX, q: ca.SX) -> CoupledKinematics:
@@ -223,7 +249,9 @@ class ClosedLoopStructure:
     @cached_property
     def robot_functions(self) -> list[RobotFunctions]:
         """The per-robot functions of each distinct model (:attr:`Team.models` order)."""
-        return [RobotFunctions(rob, rob.dims.base, self.kappa != "off") for rob in self.team.models]
+        integral = self.integral is not None
+        return [RobotFunctions(rob, rob.dims.base, self.kappa != "off", integral, integral and self.integral.estimator)
+                for rob in self.team.models]
 
     @cached_property
     def robot_calls(self) -> list[tuple[int, tuple[int, ...]]]:
@@ -250,8 +278,10 @@ class ClosedLoopStructure:
                          "p": P["robot_true"][:, columns], "disturbance": P["disturbance"][:, columns],
                          "t": t, "xdot_or": trk.xdot_or, "xddot_or": trk.xddot_or, "r": trk.r,
                          "theta": theta_models[group], "theta_d": ca.horzcat(*(theta_d[i] for i in robots))}
-            if kind == "outputs" and functions.nominal:
+            if functions.nominal and (kind == "outputs" or functions.internal_force):
                 arguments["p_nominal"] = P["robot_nominal"][:, columns]
+            if functions.estimate:
+                arguments["p_estimate"] = self.integral.estimated_parameters(s["robot_base_estimate"], robots[0])
             # a function called once is inlined: nothing to share, and a call costs copies
             called_once = calls[group, len(robots)] == 1
             results = getattr(functions, kind)(len(robots)).call(arguments, called_once, not called_once)
@@ -290,11 +320,47 @@ class ClosedLoopStructure:
         _, YT_r = regressor_products(
             self.team, [RegressorTerms(Y_theta=y["Y_theta"], YT_Lr=y["YT_Lr"], H_Lr=y["H_Lr"]) for y in mo.shares],
             obj["Y_o"](trk.xddot_or), mo.theta_o, trk.r)
-        s_dot = self.state_layout.join({
-            "x_o": s["xdot_o"], "xdot_o": mo.xddot_o, "q": ca.horzcat(*(y["q_dot"] for y in mo.shares)),
-            "theta_hat": self.law.adaptation(P["gamma"], YT_r), "x_od": mo.xdot_od,
-            "dissipation": ca.mtimes([trk.r.T, P["K_p"], trk.r])})
+        rates = {"x_o": s["xdot_o"], "xdot_o": mo.xddot_o, "q": ca.horzcat(*(y["q_dot"] for y in mo.shares)),
+                 "theta_hat": self.law.adaptation(P["gamma"], YT_r), "x_od": mo.xdot_od,
+                 "dissipation": ca.mtimes([trk.r.T, P["K_p"], trk.r])}
+        if self.integral is not None:
+            rates.update(self._integral_rates(mo, s, P))
+        s_dot = self.state_layout.join(rates)
         return ca.Function("rhs_state", inputs, [s_dot], ["t", "s", "u", "P"], ["s_dot"], {"cse": True})
+
+    def _feedforward(self, mo: LoopMotion, s: dict, P: dict) -> tuple[ca.SX, ca.SX]:
+        """(F, κ) of the κ setting from the nominal model's terms in the robots' shares."""
+        nominal = None
+        if self.kappa != "off":
+            nominal = ObjectSpaceModel(mo.plant.grasps, [RobotTerms(*(y[name] for name in NOMINAL_OUTPUTS))
+                                                         for y in mo.shares],
+                                       self.team.robots[0].symbolic, s["xdot_o"], P["object_nominal"])
+        return self.law.internal_force_feedforward(nominal, mo.LT_U_a, mo.xddot_od, self.n_lambda)
+
+    def _integral_rates(self, mo: LoopMotion, s: dict, P: dict) -> dict[str, ca.SX]:
+        """ż = e_I = (I + K_P)⁻¹(λ_I⁰ + F(π̂) − K_I z) and the estimator's rates fed with the
+        plant's ζ̈ and y = λ_I − U_b = λ_I⁰ (:mod:`coopctl.force_law`)."""
+        integral = self.integral
+        F, _ = self._feedforward(mo, s, P)
+        lambda_0 = mo.plant.internal_force_of_motion(mo.xddot_o)
+        rates = {"force_integral": integral.loop_error(P, lambda_0 + F, s["force_integral"])}
+        if integral.estimator:
+            blocks: list[ca.SX] = [None] * self.m
+            calls = Counter((group, len(robots)) for group, robots in self.robot_calls)
+            for group, robots in self.robot_calls:
+                columns = list(robots)
+                arguments = {"q": s["q"][:, columns], "x_o": s["x_o"], "xdot_o": s["xdot_o"],
+                             "grasp": ca.SX(ca.DM(np.column_stack([self.grasps[i] for i in robots]))),
+                             "xddot_o": mo.xddot_o}
+                called_once = calls[group, len(robots)] == 1
+                value = self.robot_functions[group].force_regressor(len(robots)).call(
+                    arguments, called_once, not called_once)["force_regressor"]
+                width = value.shape[1] // len(robots)
+                for j, i in enumerate(robots):
+                    blocks[i] = value[:, j * width:(j + 1) * width]
+            Phi = integral.regressor(mo.plant.grasps, blocks)
+            rates.update(integral.estimator_rates(s, Phi, lambda_0, P))
+        return rates
 
     @cached_property
     def outputs_function(self) -> ca.Function:
@@ -304,16 +370,16 @@ class ClosedLoopStructure:
         inputs, (s, u, P) = self.symbols()
         mo = self.motion(inputs[0], s, u, P, "outputs")
         trk, grasps = mo.tracking, mo.plant.grasps
-        nominal = None
-        if self.kappa != "off":
-            nominal = ObjectSpaceModel(grasps, [RobotTerms(*(y[name] for name in NOMINAL_OUTPUTS)) for y in mo.shares],
-                                       self.team.robots[0].symbolic, s["xdot_o"], P["object_nominal"])
-        F, kappa = self.law.internal_force_feedforward(nominal, mo.LT_U_a, mo.xddot_od, self.n_lambda)
+        F, kappa = self._feedforward(mo, s, P)
         lambda_0 = mo.plant.internal_force_of_motion(mo.xddot_o)
         # the loop closed exactly (MODEL §5); (I + K_f)⁻¹ and K_f are sparse symbols with the
         # blocks of K_f, so the products cost their nonzeros
-        e_I = ca.mtimes(P["force_loop"], lambda_0 + F)
-        U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], e_I, F)
+        if self.integral is None:
+            e_I = ca.mtimes(P["force_loop"], lambda_0 + F)
+            U_b = self.law.internal_force_input(P["lambda_Id"], P["K_f"], e_I, F)
+        else:
+            e_I = self.integral.loop_error(P, lambda_0 + F, s["force_integral"])
+            U_b = self.integral.force_input(P, F, e_I, s["force_integral"])
         # U = U_a + J_eᵀ W U_b, robot by robot: u_i = J_ieᵀ f_i with the gripper wrench
         # f_i = ((J_oᵀ)⁺ Lᵀ U_a)_i + (W U_b)_i, and τ_i = (B¹_i)⁻¹ u_i (13)
         wrenches = [a + b for a, b in zip(grasps.distribution(mo.LT_U_a), grasps.internal_wrenches(U_b))]
@@ -356,18 +422,23 @@ class ClosedLoopStructure:
 
     def key(self) -> dict:
         """What this structure's generated code depends on besides the runtime's sources."""
-        return {"models": [rob.manifest["sources"] for rob in self.team.robots],
-                "grasps": [g.tolist() for g in self.grasps], "kappa": self.kappa,
-                "desired": self.desired.family, "chunk": list(CHUNK_LEVELS),
-                "force_blocks": [list(b) for b in self.force_blocks]}
+        key = {"models": [rob.manifest["sources"] for rob in self.team.robots],
+               "grasps": [g.tolist() for g in self.grasps], "kappa": self.kappa,
+               "desired": self.desired.family, "chunk": list(CHUNK_LEVELS),
+               "force_blocks": [list(b) for b in self.force_blocks]}
+        if self.integral is not None:
+            key["force_law"] = {"law": self.force_law, "estimator": self.integral.estimator}
+        return key
 
     def _functions(self) -> list[ca.Function]:
         step = self.step_function()
         return [repeated(step, CHUNK_LEVELS, "rollout"), step, self.rhs_state, self.outputs_function]
 
     def stem(self, kind: str) -> str:
-        """The file stem of this structure's generated code, ``kind_<models>_m<m>``."""
-        return f"{kind}_{'_'.join(rob.name for rob in self.team.models)}_m{self.m}"
+        """The file stem of this structure's generated code, ``kind_<models>_m<m>`` (and the
+        integral force law's ``_integral`` or ``_integral_estimator``)."""
+        law = "" if self.integral is None else "_integral" + ("_estimator" if self.integral.estimator else "")
+        return f"{kind}_{'_'.join(rob.name for rob in self.team.models)}_m{self.m}{law}"
 
     def outputs_over_steps(self, records: int = CHUNK, runs: int = 1) -> Kernel:
         """The recorded outputs of consecutive records (t 1×records, s and u stacked over the
@@ -392,14 +463,16 @@ _STRUCTURES_LOCK = threading.Lock()
 
 def closed_loop_structure(team: Team, grasps: Sequence[np.ndarray], kappa: str,
                           desired: DesiredMotion,
-                          force_blocks: Sequence[Sequence[int]] | None = None) -> ClosedLoopStructure:
+                          force_blocks: Sequence[Sequence[int]] | None = None,
+                          force_law: str = "paper", estimator: bool = False) -> ClosedLoopStructure:
     """The (cached) structure of a closed loop. Built once under a lock, so threads that
     ask for it together share one structure (and, through its own lock, one compilation)."""
     blocks = None if force_blocks is None else tuple(tuple(b) for b in force_blocks)
-    key = (team.robots, tuple(tuple(g) for g in grasps), kappa, desired.family, blocks)
+    estimator = estimator and force_law == "integral"
+    key = (team.robots, tuple(tuple(g) for g in grasps), kappa, desired.family, blocks, force_law, estimator)
     with _STRUCTURES_LOCK:
         if key not in _STRUCTURES:
-            _STRUCTURES[key] = ClosedLoopStructure(team, grasps, kappa, desired, blocks)
+            _STRUCTURES[key] = ClosedLoopStructure(team, grasps, kappa, desired, blocks, force_law, estimator)
         return _STRUCTURES[key]
 
 

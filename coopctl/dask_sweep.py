@@ -33,6 +33,7 @@ from pathlib import Path
 from coopctl.model_format.errors import CoopctlError, InputError
 from coopctl.scenario import Scenario
 from coopctl.setup import Setup, setup
+from coopctl.simulate import check_model_plant_law
 from coopctl.sweep import GROUP, BatchResult, GroupResult, PlantSpec, SweepPlan, run_specs
 
 LOCAL = "local"
@@ -206,6 +207,7 @@ def run_plan_on_cluster(client, setup: Setup, plan: SweepPlan, stop: threading.E
     of ``group`` runs. Setting ``stop`` cancels the groups not finished (their runs count
     as interrupted) and returns what finished."""
     distributed = _distributed()
+    check_model_plant_law(setup.scenario)
     _check_workers(client, setup.scenario)
     stop = stop or threading.Event()
     groups = plan.groups(group)

@@ -41,8 +41,17 @@ def run_figure_jobs(arrays: dict[str, np.ndarray], summary: dict, folder: Path) 
                                  folder / f"{tag_tau}joint_torques_robot{i + 1}.png")))
     jobs.append(("tracking_error", (t, arrays["e_o"], title, folder / "tracking_error.png")))
     jobs.append(("parameter_estimates", (t, arrays["theta_hat"], [str(n) for n in arrays["theta_names"]],
-                                         title, folder / "parameter_estimates.png")))
+                                         f"Parameter estimates ϑ̂ (coupled base set), {title}",
+                                         folder / "parameter_estimates.png")))
     jobs.append(("top_view", (arrays["x_o"], arrays["x_od"], arrays["q"], title, folder / "top_view.png")))
+    if "force_integral" in arrays:              # the integral force law
+        jobs.append(("stacked", (t, arrays["force_integral"], [f"∫ e_I,{k + 1}" for k in range(lam.shape[1])],
+                                 f"Internal-force integral z, {title}", folder / "force_integral.png")))
+    if "robot_base_estimate" in arrays:
+        jobs.append(("parameter_estimates", (t, arrays["robot_base_estimate"],
+                                             [str(n) for n in arrays["robot_base_names"]],
+                                             f"Robots' base parameters π̂ (force estimator), {title}",
+                                             folder / "robot_base_estimate.png")))
     if "lateral_slip" in arrays:                 # a run on MuJoCo
         jobs.append(("lateral_slip", (t, arrays["lateral_slip"], title, folder / "lateral_slip.png")))
         jobs.append(("grasp_wrenches", (t, arrays["F_e"], title, folder / "grasp_wrenches.png")))

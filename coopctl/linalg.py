@@ -40,6 +40,13 @@ def cholesky(A: ca.SX) -> ca.SX:
     return L
 
 
+def is_positive_definite(A: ca.SX) -> ca.SX:
+    """1 when the Cholesky factorisation of symmetric A succeeds (every pivot positive),
+    else 0 (a NaN pivot, after a non-positive one, counts as failed)."""
+    L = cholesky(A)
+    return ca.logic_all(ca.vertcat(*(L[j, j] > 0 for j in range(A.shape[0]))))
+
+
 def cholesky_solve(A: ca.SX, B: ca.SX) -> ca.SX:
     """A⁻¹ B for symmetric positive-definite A, by forward and back substitution."""
     L = cholesky(A)

@@ -96,12 +96,13 @@ def tracking_error(t: np.ndarray, e_o: np.ndarray, title: str, path: Path) -> Pa
 
 def parameter_estimates(t: np.ndarray, theta_hat: np.ndarray, names: Sequence[str], title: str,
                         path: Path) -> Path:
+    """Estimates over time, one line each (``title``: the whole title)."""
     fig = _figure(9, 4.5, left=0.08, right=0.72, bottom=0.12, top=0.92)
     ax = fig.subplots()
     for k in range(theta_hat.shape[1]):
         ax.plot(*envelope(t, theta_hat[:, k]), lw=1, label=str(names[k]))
     ax.set_xlabel("t [s]")
-    ax.set_title(f"Parameter estimates ϑ̂ (coupled base set), {title}")
+    ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(ncol=2, fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _save(fig, path)

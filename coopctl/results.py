@@ -44,11 +44,27 @@ def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
         "theta_names": np.array(result.structure.theta_names),
         "zeta_dot_names": np.array([rob.zeta_dot_names for rob in result.setup.team.robots]),
     }
+    # the integral force law's z and estimate π̂ (its covariance and filters stay internal)
+    if "force_integral" in s:
+        arrays["force_integral"] = s["force_integral"]
+    if "robot_base_estimate" in s:
+        arrays["robot_base_estimate"] = s["robot_base_estimate"]
+        arrays["robot_base_names"] = np.array(result.setup.team.parameter_names()[:s["robot_base_estimate"].shape[1]])
     # what another plant records beyond the model plant's outputs, under its own names
     for name in sorted(y.keys() - arrays.keys()):
         value = y[name]
         arrays[name] = value.transpose(robots_last) if value.ndim == 3 else value
     return arrays
+
+
+def _force_estimate(result: RunResult) -> dict:
+    """The integral law's estimate of the robots' base parameters at the last record."""
+    estimate = result.states.get("robot_base_estimate")
+    if estimate is None:
+        return {}
+    final = estimate[-1] if len(estimate) and np.all(np.isfinite(estimate[-1])) else None
+    return {"robot_base_names": result.setup.team.parameter_names()[:estimate.shape[1]],
+            "robot_base_estimate_final": None if final is None else final.tolist()}
 
 
 def summary(result: RunResult) -> dict:
@@ -68,6 +84,7 @@ def summary(result: RunResult) -> dict:
         "kappa": sc.kappa, "force_law": sc.force_law.law, "window_s": list(sc.window),
         **result.metrics,
         "theta_names": result.structure.theta_names,
+        **_force_estimate(result),
         "wall_time_s": result.wall_time_s,
         "stop_latency_s": result.stop_latency_s,
         "total_time_s": None,

@@ -24,6 +24,14 @@ Inputs of both functions (per robot i of this model, grasp g_i):
 Y_theta, wrench_map, wrench_offset (see :class:`~coopctl.coupled.RobotTerms`),
 torque_map (B¹_i)⁻¹J_ieᵀ, zeta_dot, closure (max |gripper pose − grasp pose|), cond_J_e,
 and the nominal model's inertia, force, wrench_map and wrench_offset (no disturbance).
+
+For the integral force law (:mod:`coopctl.force_law`), whose state derivative needs the
+internal force, ``state`` also takes ``p_nominal`` and returns wrench_map, wrench_offset and
+the nominal model's terms; with the estimator both functions take ``p_estimate`` (E π̂_k,
+this model's estimate on standard parameters) and the nominal model's terms are those of
+the guarded estimate (:func:`~coopctl.force_law.guarded_parameters`). ``force_regressor``
+(q, grasp, x_o, ẋ_o, ẍ_o) → J_ie⁻ᵀ Y_i(q_i, ζ̇_i, ζ̇_i, ζ̈_i), ζ̈_i = L_i ẍ_o + L̇_i ẋ_o: the
+estimator's regressor block, called once the object's acceleration is known.
 """
 from __future__ import annotations
 
@@ -33,6 +41,7 @@ from functools import lru_cache
 import casadi as ca
 
 from coopctl.coupled import N_OBJECT, GraspedRobot, RobotDynamics, robot_regressor_terms
+from coopctl.force_law import guarded_parameters, robot_force_regressor
 from coopctl.kernels import RobotModel
 from coopctl.linalg import condition_number
 
@@ -63,22 +72,28 @@ class RobotFunctions:
     (their sin, cos, square roots and divisions are independent), which makes a call of
     two about 10 % cheaper than two calls of one."""
 
-    def __init__(self, rob: RobotModel, n_base: int, nominal: bool):
+    def __init__(self, rob: RobotModel, n_base: int, nominal: bool, internal_force: bool = False,
+                 estimate: bool = False):
         """``n_base``: this model's base parameters; ``nominal``: whether the outputs need
-        the nominal model (κ other than ``off``)."""
+        the nominal model (κ other than ``off``); ``internal_force``: whether the state
+        derivative needs the internal force (the integral law); ``estimate``: whether the
+        nominal model is the guarded estimate (the integral law's estimator)."""
         self.rob = rob
         self.n_base = n_base
-        self.nominal = nominal
+        self.nominal = nominal or internal_force
+        self.internal_force = internal_force
+        self.estimate = estimate
         n_q = rob.dims.coordinates
         self.input_sizes = {"q": n_q, "grasp": N_OBJECT, "x_o": N_OBJECT, "xdot_o": N_OBJECT,
                             "p": rob.dims.standard, "disturbance": DISTURBANCE_SIZE * n_q + 2, "t": 1,
                             "xdot_or": N_OBJECT, "xddot_or": N_OBJECT, "r": N_OBJECT,
                             "theta": n_base, "theta_d": n_q}
+        self.nominal_sizes = ({"p_nominal": rob.dims.standard} if self.nominal else {}) | \
+                             ({"p_estimate": rob.dims.standard} if estimate else {})
 
-    def _function(self, kind: str, count: int, extra: dict[str, int],
+    def _function(self, kind: str, count: int, sizes: dict[str, int],
                   share: Callable[[dict[str, ca.SX]], dict[str, ca.SX]]) -> ca.Function:
-        """``share`` (one robot's inputs → its outputs) for ``count`` robots in one function."""
-        sizes = {**self.input_sizes, **extra}
+        """``share`` (one robot's inputs ``sizes`` → its outputs) for ``count`` robots in one function."""
         x = {name: ca.SX.sym(name, size, count if name in PER_ROBOT_INPUTS else 1)
              for name, size in sizes.items()}
         shares = [share({name: value[:, j] if name in PER_ROBOT_INPUTS else value
@@ -92,6 +107,16 @@ class RobotFunctions:
         d = disturbance(x["disturbance"], x["t"], self.rob.dims.coordinates)
         return robot, RobotDynamics(robot, x["p"], d)
 
+    def _nominal_terms(self, robot: GraspedRobot, x: dict[str, ca.SX]) -> dict[str, ca.SX]:
+        """The nominal model's terms (no disturbance): of ``p_nominal``, or of the guarded
+        estimate ``p_estimate``."""
+        p = x["p_nominal"]
+        if self.estimate:
+            p = guarded_parameters(self.rob, x["q"], x["p_estimate"], p)
+        nominal = RobotDynamics(robot, p, ca.SX.zeros(self.rob.dims.coordinates)).terms
+        return dict(zip(NOMINAL_OUTPUTS, (nominal.inertia, nominal.force, nominal.wrench_map,
+                                          nominal.wrench_offset)))
+
     @lru_cache(maxsize=None)
     def state(self, count: int = 1) -> ca.Function:
         """What the state derivative needs of ``count`` robots (see the module docstring)."""
@@ -99,9 +124,24 @@ class RobotFunctions:
             robot, plant = self._robot(x)
             terms = plant.terms
             regressor = robot_regressor_terms(robot, x["xdot_or"], x["xddot_or"], x["theta"], x["theta_d"], x["r"])
-            return {"inertia": terms.inertia, "force": terms.force, "Y_theta": regressor.Y_theta,
-                    "YT_Lr": regressor.YT_Lr, "H_Lr": regressor.H_Lr, "q_dot": robot.q_dot}
-        return self._function("state", count, {}, share)
+            y = {"inertia": terms.inertia, "force": terms.force, "Y_theta": regressor.Y_theta,
+                 "YT_Lr": regressor.YT_Lr, "H_Lr": regressor.H_Lr, "q_dot": robot.q_dot}
+            if self.internal_force:
+                y.update(wrench_map=terms.wrench_map, wrench_offset=terms.wrench_offset,
+                         **self._nominal_terms(robot, x))
+            return y
+        return self._function("state", count, self.input_sizes | (self.nominal_sizes if self.internal_force
+                                                                   else {}), share)
+
+    @lru_cache(maxsize=None)
+    def force_regressor(self, count: int = 1) -> ca.Function:
+        """The estimator's regressor blocks of ``count`` robots (see the module docstring)."""
+        def share(x):
+            robot = GraspedRobot.at(self.rob, x["q"], x["x_o"], x["xdot_o"], x["grasp"])
+            zeta_ddot = ca.mtimes(robot.L, x["xddot_o"]) + robot.L_dot_xdot_o
+            return {"force_regressor": robot_force_regressor(robot, zeta_ddot)}
+        sizes = {name: self.input_sizes[name] for name in ("q", "grasp", "x_o", "xdot_o")}
+        return self._function("regressor", count, sizes | {"xddot_o": N_OBJECT}, share)
 
     @lru_cache(maxsize=None)
     def outputs(self, count: int = 1) -> ca.Function:
@@ -119,9 +159,6 @@ class RobotFunctions:
                  "torque_map": robot.torque_map, "zeta_dot": robot.zeta_dot,
                  "closure": ca.mmax(ca.fabs(closure)), "cond_J_e": condition_number(robot.J_ie)}
             if self.nominal:
-                nominal = RobotDynamics(robot, x["p_nominal"], ca.SX.zeros(self.rob.dims.coordinates)).terms
-                y.update(zip(NOMINAL_OUTPUTS, (nominal.inertia, nominal.force, nominal.wrench_map,
-                                               nominal.wrench_offset)))
+                y.update(self._nominal_terms(robot, x))
             return y
-        return self._function("output", count, {"p_nominal": self.rob.dims.standard} if self.nominal else {},
-                              share)
+        return self._function("output", count, self.input_sizes | self.nominal_sizes, share)

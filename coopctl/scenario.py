@@ -204,11 +204,10 @@ class Gains:
 @dataclass(frozen=True)
 class ForceLaw:
     """``[controller] force_law`` and its settings. ``paper``: U_b = λ_Id − K_f e_I + F (17).
-    ``integral`` (for measured internal forces; the MuJoCo plant only, so far):
+    ``integral`` (for measured internal forces, on either plant and in the step API):
     U_b = λ_Id + F(π̂) − K_fp e_I − K_fi z, ż = e_I, with the κ ``model`` feed-forward F
-    evaluated with the robots' base parameters π̂ estimated online from the measured force
-    (``estimator``; the nominal ones without), see :mod:`coopctl.mujoco.force_law` and
-    :mod:`coopctl.mujoco.force_estimator`."""
+    evaluated with the robots' base parameters π̂ estimated online from the internal force
+    (``estimator``; the nominal ones without), see :mod:`coopctl.force_law`."""
 
     law: str = "paper"
     K_fi: np.ndarray | None = None         # n_λ × n_λ [1/s], integral gain

@@ -23,12 +23,30 @@ MODEL_PLANT = {"plant": "model", "force": "model"}
 """The model plant: the coupled model, its internal-force loop closed exactly (MODEL §5)."""
 
 
-def require_model_plant_law(scenario: Scenario) -> None:
-    """Refuse what the model plant cannot run yet: ``force_law = "integral"``."""
-    if scenario.force_law.law != "paper":
-        raise InputError(scenario.source, "controller.force_law",
-                         f'force_law = "{scenario.force_law.law}" is not yet on the model plant '
-                         "(it runs on MuJoCo: coopctl run --plant mujoco --force measured)")
+RK4_RATE_LIMIT = 2.0
+"""λ·dt up to which the model plant's RK4 step follows a decaying mode of rate λ (RK4 is
+stable on the negative real axis up to 2.79)."""
+
+
+def check_model_plant_law(scenario: Scenario) -> None:
+    """Refuse integral-law settings with modes faster than the model plant's RK4 step at dt
+    can follow: the estimator's (rate below 1/τ_e), its filter's (1/T_e) and the integral
+    loop's (the eigenvalues of (I + K_fp)⁻¹ K_fi)."""
+    law, dt = scenario.force_law, scenario.dt
+    if law.law != "integral":
+        return
+    rates = [("controller.K_fi", float(np.abs(np.linalg.eigvals(np.linalg.solve(np.eye(len(law.K_fp)) + law.K_fp,
+                                                                             law.K_fi))).max()))]
+    if law.estimator:
+        rates.append(("controller.estimator_time", 1 / law.estimator_time))
+        if law.estimator_filter > 0:
+            rates.append(("controller.estimator_filter", 1 / law.estimator_filter))
+    for key, rate in rates:
+        if rate * dt > RK4_RATE_LIMIT:
+            raise InputError(scenario.source, key,
+                             f"a mode of the integral force law decays at {rate:.4g} 1/s, too fast for the "
+                             f"model plant's RK4 step at dt = {dt:g} s (rate · dt = {rate * dt:.3g} > "
+                             f"{RK4_RATE_LIMIT:g}): make it slower or dt shorter")
 
 
 def run_monitor(setup: Setup) -> Monitor:
@@ -114,7 +132,7 @@ def simulate(setup: Setup, progress: Callable[[float, float], None] | None = Non
     every ``record_every``-th record is kept (and the last good one), the metrics count
     every step. With two threads the outputs of a chunk overlap the next chunk's rollout."""
     scenario, structure = setup.scenario, setup.structure
-    require_model_plant_law(scenario)
+    check_model_plant_law(scenario)
     check_record_memory(scenario, structure, record_every)
     n, dt = scenario.steps, scenario.dt
     t = CompiledClosedLoop.time_grid(n, dt)

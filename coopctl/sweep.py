@@ -39,7 +39,7 @@ from coopctl.model_format.inertial import body_parameters, inertial_from_standar
 from coopctl.rollout import drive
 from coopctl.scenario import ObjectSchedule, Scenario
 from coopctl.setup import Setup
-from coopctl.simulate import require_model_plant_law, run_metrics, run_monitor
+from coopctl.simulate import check_model_plant_law, run_metrics, run_monitor
 
 METRICS = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_abs_tau_after_1s")
 AXES = ("K_p", "K_f", "Gamma", "object_mass", "spread")
@@ -239,7 +239,7 @@ def run_batch(setup: Setup, plants: list[Scenario], threads: int = 2,
     metrics. Each group's result depends on its runs only, so the result is the same for
     any number of threads. Setting ``stop`` ends the runs under way as interrupted and
     starts no further group; ``progress(k)`` is told of each k runs done."""
-    require_model_plant_law(setup.scenario)
+    check_model_plant_law(setup.scenario)
     setups = [setup.for_plant(plant) for plant in plants]
     chunks = [setups[i:i + group] for i in range(0, len(setups), group)]
     return _on_threads([(len(c), lambda c=c: _run_group(c, stop)) for c in chunks], threads, stop, progress)
@@ -248,7 +248,7 @@ def run_batch(setup: Setup, plants: list[Scenario], threads: int = 2,
 def run_plan(setup: Setup, plan: SweepPlan, threads: int = 2, stop: threading.Event | None = None,
              group: int = GROUP, progress: Callable[[int], None] | None = None) -> BatchResult:
     """:func:`run_batch` of a plan's runs, each group's plants made on its thread."""
-    require_model_plant_law(setup.scenario)
+    check_model_plant_law(setup.scenario)
     return _on_threads([(len(runs), lambda runs=runs: run_specs(setup, [plan.spec(r) for r in runs], stop))
                         for runs in plan.groups(group)], threads, stop, progress)
 

@@ -79,6 +79,9 @@ class SweepGrid:
         if "Gamma" in names and not scenario.adaptive:
             raise InputError(self.source, "axes.Gamma", "the runs are non-adaptive (Γ = 0): a Gamma "
                                                         "axis would change nothing")
+        if "K_f" in names and scenario.force_law.law != "paper":
+            raise InputError(self.source, "axes.K_f", f'scenario {scenario.name} has force_law = '
+                                                      f'"{scenario.force_law.law}", which does not use K_f')
 
 
 def is_sweep_file(name_or_path: str | Path) -> bool:

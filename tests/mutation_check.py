@@ -36,7 +36,7 @@ wheel test, which builds from the git checkout a scratch copy does not have."""
 MODELS = ("paper", "tall")
 FIRST = ("test_dynamics_oracle.py", "test_compiled_vs_symbolic.py", "test_object.py", "test_regressor.py",
          "test_kinematics.py", "test_skew_symmetry.py", "test_energy.py", "test_coupled.py",
-         "test_team_loop.py", "test_reference.py", "test_controller.py", "test_simulation.py")
+         "test_team_loop.py", "test_reference.py", "test_controller.py", "test_force_law.py", "test_simulation.py")
 """The property tests, model first, then closed loop: they run first, so that the test named
 as catching a mutation is the most specific one."""
 

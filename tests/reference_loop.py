@@ -35,6 +35,12 @@ Conventions, identical to the compiled loop's (README "The closed loop"):
 
 Only two robots grasping on the object's long axis from either side (MODEL §2's grasps
 [−l_c1, 0, 0, 0] and [+l_c2, 0, 0, π]) are supported: W is then MODEL §2's table.
+
+The integral force law for measured forces (``force_law = "integral"``, MODEL §5) is written
+out too: on the rigid loop, its state z and the estimator's π̂, P (full, symmetric), Φ_f, y_f
+follow the state (ż = e_I = (I + K_fp)⁻¹(λ_I⁰ + F(π̂) − K_fi z), the normalised filtered
+least squares in continuous time fed with ζ̈ = L ẍ_o + L̇ ẋ_o and y = λ_I⁰), and
+:class:`ReferenceIntegralStep` is the controller's discrete law, call by call.
 """
 from __future__ import annotations
 
@@ -255,6 +261,10 @@ class ReferenceLoop:
         # Controller's nominal model (MODEL §5): nominal inertials, nominal object, D̂ = 0.
         self.robot_nominal = np.asarray(scenario.robots[0].nominal_parameters, dtype=float)
         self.object_nominal = np.asarray(scenario.object_nominal, dtype=float)
+        # The integral force law and its estimator (MODEL §5).
+        self.law = scenario.force_law
+        self.integral = self.law.law == "integral"
+        self.estimator = self.integral and self.law.estimator
 
         # The coupled base set (MODEL §4): full set [robot base (shared); m_o, I_o; d_1; d_2],
         # reduced to the columns `kept`, ϑ = P_c ϑ_full.
@@ -269,6 +279,8 @@ class ReferenceLoop:
         full_nominal = np.concatenate([robot_map @ self.robot_nominal, self.object_nominal,
                                        np.zeros(N_Q * self.m)])
         self.theta_hat0 = base.matrix() @ full_nominal      # ϑ̂(0): nominal model, biases 0
+        self.robot_base_nominal = robot_map @ self.robot_nominal    # π̂(0)
+        self.n_base = len(self.robot_base_nominal)
 
         # State layout.
         self.sl_x = slice(0, 4)
@@ -278,6 +290,14 @@ class ReferenceLoop:
         self.sl_xod = slice(self.sl_theta.stop, self.sl_theta.stop + 4)
         self.i_diss = self.sl_xod.stop
         self.size = self.i_diss + 1
+        n_l, n_b = len(self.lambda_Id), self.n_base
+        self.law_slices = {}
+        if self.integral:
+            sizes = {"z": n_l} | ({"pi_hat": n_b, "P": n_b * n_b, "Phi_f": n_l * n_b, "y_f": n_l}
+                                  if self.estimator else {})
+            for name, size in sizes.items():
+                self.law_slices[name] = slice(self.size, self.size + size)
+                self.size += size
 
     # ---- state -------------------------------------------------------------------------
     def initial_state(self) -> np.ndarray:
@@ -288,7 +308,16 @@ class ReferenceLoop:
         s[self.sl_q] = np.concatenate(self.q0)
         s[self.sl_theta] = self.theta_hat0
         s[self.sl_xod] = sc.desired.x0
+        if self.estimator:
+            s[self.law_slices["pi_hat"]] = self.robot_base_nominal
+            s[self.law_slices["P"]] = (self.law.estimator_prior * np.eye(self.n_base)).ravel()
         return s
+
+    def law_state(self, s: np.ndarray) -> dict[str, np.ndarray]:
+        """The integral law's blocks of a state: z, π̂, P (n_b × n_b), Φ_f (n_λ × n_b), y_f."""
+        n_b = self.n_base
+        shapes = {"P": (n_b, n_b), "Phi_f": (len(self.lambda_Id), n_b)}
+        return {name: s[sl].reshape(shapes.get(name, (-1,))) for name, sl in self.law_slices.items()}
 
     def disturbance(self, i: int, t: float) -> np.ndarray:
         """d_i(t) = bias + amplitude ∘ sin(ω t + ϕ), q coordinates (MODEL §6)."""
@@ -365,6 +394,83 @@ class ReferenceLoop:
         biases = [L.T @ H.T for L, H in zip(kin.L, kin.H_bar)]
         return np.hstack([shared, Y_o, *biases])[:, self.coupled_kept]
 
+    # ---- the integral force law (MODEL §5) -------------------------------------------
+    def robot_parameters_of(self, pi_hat: np.ndarray) -> np.ndarray:
+        """Standard parameters with the dynamics of base parameters π̂: each on the standard
+        parameter leading it (the manifest's kept index), the rest zero."""
+        p = np.zeros(len(self.robot_nominal))
+        p[list(self.f.robot_base_kept)] = pi_hat
+        return p
+
+    def feedforward_robots(self, qs, zeta_dots, pi_hat) -> list[np.ndarray]:
+        """Each robot's parameters for F: the estimate where its M¹(q) is positive definite
+        (numpy's Cholesky succeeds), else the nominal ones; the nominal ones without estimator."""
+        if pi_hat is None:
+            return [self.robot_nominal] * self.m
+        estimate = self.robot_parameters_of(pi_hat)
+        robots = []
+        for q, zd in zip(qs, zeta_dots):
+            try:
+                np.linalg.cholesky(self.f.robot_dynamics(q, zd, estimate)["M1"])
+                robots.append(estimate)
+            except np.linalg.LinAlgError:
+                robots.append(self.robot_nominal)
+        return robots
+
+    def force_regressor(self, kin: Robots, qs, zeta_dots, zeta_ddots, W: np.ndarray) -> np.ndarray:
+        """Φ = −(WᵀW)⁻¹ Wᵀ [J_ie⁻ᵀ Y_i(q_i, ζ̇_i, ζ̇_i, ζ̈_i)]_i (n_λ × n_b), Y_i over the base set."""
+        blocks = [np.linalg.solve(J.T, self.f.robot_regressor(q, zd, zd, zdd)["Y"])
+                  for J, q, zd, zdd in zip(kin.J_e, qs, zeta_dots, zeta_ddots)]
+        return -np.linalg.solve(W.T @ W, W.T @ np.vstack(blocks))
+
+    def estimator_rates(self, law: dict, Phi: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
+        """dπ̂/dt = w P Φ_fᵀ(y_f − Φ_f π̂)/n², dP/dt = −w P Φ_fᵀΦ_f P/n², T_e dΦ_f/dt = Φ − Φ_f,
+        T_e dy_f/dt = y − y_f, n² = 1 + w τ_e tr(Φ_f P Φ_fᵀ) (Φ_f = Φ, y_f = y for T_e = 0)."""
+        g = self.law
+        T_e, w, tau = g.estimator_filter, g.estimator_weight, g.estimator_time
+        Phi_f, y_f = (law["Phi_f"], law["y_f"]) if T_e > 0 else (Phi, y)
+        P = law["P"]
+        n2 = 1 + w * tau * np.trace(Phi_f @ P @ Phi_f.T)
+        rates = {"pi_hat": w * P @ Phi_f.T @ (y_f - Phi_f @ law["pi_hat"]) / n2,
+                 "P": -w * P @ Phi_f.T @ Phi_f @ P / n2}
+        rates["Phi_f"] = (Phi - law["Phi_f"]) / T_e if T_e > 0 else np.zeros_like(Phi)
+        rates["y_f"] = (y - law["y_f"]) / T_e if T_e > 0 else np.zeros_like(y)
+        return rates
+
+    def motion(self, t, x_o, xdot_o, qs, theta_hat, x_od) -> dict:
+        """Tracking (MODEL §5): e_o, ẋ_or = ẋ_od − K_o e_o, ẍ_or = ẍ_od − K_o ė_o, r = ė_o + K_o e_o,
+        and the adaptive motion law (16), (18): Lᵀ U_a = −K_p r + 𝒴 ϑ̂, ϑ̂̇ = −Γ 𝒴ᵀ r."""
+        xdot_od, xddot_od = self.desired(t)
+        kin = self.kinematics(x_o, xdot_o, qs)
+        e_o, e_o_dot = x_o - x_od, xdot_o - xdot_od
+        xdot_or = xdot_od - self.K_o @ e_o
+        xddot_or = xddot_od - self.K_o @ e_o_dot
+        r = e_o_dot + self.K_o @ e_o
+        Y = self.regressor(kin, qs, xdot_or, xddot_or)
+        return {"kin": kin, "xdot_od": xdot_od, "xddot_od": xddot_od, "e_o": e_o, "r": r,
+                "LT_U_a": -self.K_p @ r + Y @ theta_hat, "theta_hat_dot": -self.gamma * (Y.T @ r)}
+
+    def feedforward(self, kin: Robots, x_o, xdot_o, qs, U_a, W, xddot_od, robots) -> tuple[np.ndarray, float]:
+        """F of the κ setting from the nominal model (MODEL §5), with ``robots``' parameters."""
+        if self.kappa_setting == "off":
+            return np.zeros(len(self.lambda_Id)), 0.0
+        nominal = self.coupled(kin, x_o, xdot_o, qs, robots, self.object_nominal, [np.zeros(N_Q)] * self.m)
+        hat = self.robot_space(kin, nominal, W)
+        if self.kappa_setting == "paper":
+            # κ = λ_max(ℳ̂) ‖Ẑ (Lᵀ)⁺‖₂ (17), F = −κ ẍ_od.
+            kappa = (np.linalg.eigvalsh(nominal["M"]).max()
+                     * np.linalg.norm(hat["Z"] @ hat["LT_pinv"], 2))
+            return -kappa * xddot_od, kappa
+        if self.kappa_setting == "model":
+            # F = −Ẑ (U_a − Ĉ* ẋ_o − Ĝ* − D̂), D̂ = 0.
+            return -hat["Z"] @ (U_a - hat["C_star"] @ xdot_o - hat["G_star"]), 0.0
+        raise NotImplementedError(f"kappa setting {self.kappa_setting!r}")
+
+    def torques(self, kin: Robots, U_a, U_b, W) -> np.ndarray:
+        """U = U_a + J_eᵀ W U_b, τ_i = (B¹_i)⁻¹ u_i (13)."""
+        U = U_a + _blockdiag(kin.J_e).T @ W @ U_b
+        return np.array([np.linalg.solve(B1, U[4 * i:4 * i + 4]) for i, B1 in enumerate(kin.B1)])
+
     # ---- right-hand side ---------------------------------------------------------------
     def evaluate(self, t: float, s: np.ndarray, p_o: np.ndarray, outputs: bool = False):
         """ṡ at (t, s) with true object parameters p_o; with ``outputs`` also the recorded
@@ -372,22 +478,11 @@ class ReferenceLoop:
         x_o, xdot_o = s[self.sl_x], s[self.sl_xd]
         qs = [s[self.sl_q][N_Q * i:N_Q * (i + 1)] for i in range(self.m)]
         theta_hat, x_od = s[self.sl_theta], s[self.sl_xod]
-        xdot_od, xddot_od = self.desired(t)
+        mo = self.motion(t, x_o, xdot_o, qs, theta_hat, x_od)
+        kin, LT_U_a, r, xddot_od = mo["kin"], mo["LT_U_a"], mo["r"], mo["xddot_od"]
 
-        kin = self.kinematics(x_o, xdot_o, qs)
         disturbances = [self.disturbance(i, t) for i in range(self.m)]
         plant = self.coupled(kin, x_o, xdot_o, qs, self.robot_true, p_o, disturbances)
-
-        # Tracking (MODEL §5): e_o, ẋ_or = ẋ_od − K_o e_o, ẍ_or = ẍ_od − K_o ė_o, r = ė_o + K_o e_o.
-        e_o, e_o_dot = x_o - x_od, xdot_o - xdot_od
-        xdot_or = xdot_od - self.K_o @ e_o
-        xddot_or = xddot_od - self.K_o @ e_o_dot
-        r = e_o_dot + self.K_o @ e_o
-
-        # Adaptive motion law (16), (18): Lᵀ U_a = −K_p r + 𝒴 ϑ̂, ϑ̂̇ = −Γ 𝒴ᵀ r.
-        Y = self.regressor(kin, qs, xdot_or, xddot_or)
-        LT_U_a = -self.K_p @ r + Y @ theta_hat
-        theta_hat_dot = -self.gamma * (Y.T @ r)
 
         # Plant (10): ℳ ẍ_o = Lᵀ U − 𝒞 ẋ_o − 𝒢 − 𝒟, and Lᵀ U = Lᵀ U_a since Lᵀ J_eᵀ W = J_oᵀ W = 0.
         xddot_o = np.linalg.solve(plant["M"], LT_U_a - plant["C"] @ xdot_o - plant["G"] - plant["D"])
@@ -396,10 +491,10 @@ class ReferenceLoop:
         s_dot[self.sl_x] = xdot_o
         s_dot[self.sl_xd] = xddot_o
         s_dot[self.sl_q] = np.concatenate([H @ zd for H, zd in zip(kin.H_bar, kin.zeta_dot)])
-        s_dot[self.sl_theta] = theta_hat_dot
-        s_dot[self.sl_xod] = xdot_od
+        s_dot[self.sl_theta] = mo["theta_hat_dot"]
+        s_dot[self.sl_xod] = mo["xdot_od"]
         s_dot[self.i_diss] = r @ self.K_p @ r
-        if not outputs:
+        if not outputs and not self.integral:
             return s_dot, None
 
         # ---- internal forces (11), (17) and torques (13) ------------------------------------
@@ -408,43 +503,40 @@ class ReferenceLoop:
         U_a = true["LT_pinv"] @ LT_U_a                                    # (Lᵀ)⁺ Lᵀ U_a
         # λ_I⁰ = Z (U_a − C* ẋ_o − G* − D), the true plant's internal force under U_a alone.
         lambda_0 = true["Z"] @ (U_a - true["C_star"] @ xdot_o - true["G_star"] - true["D"])
+        law = self.law_state(s)
+        robots = self.feedforward_robots(qs, kin.zeta_dot, law.get("pi_hat"))
+        F, kappa = self.feedforward(kin, x_o, xdot_o, qs, U_a, W, xddot_od, robots)
 
-        # Feed-forward F of the κ setting, from the nominal model (MODEL §5).
-        kappa = 0.0
-        if self.kappa_setting == "off":
-            F = np.zeros(len(self.lambda_Id))
-        else:
-            nominal = self.coupled(kin, x_o, xdot_o, qs, [self.robot_nominal] * self.m,
-                                   self.object_nominal, [np.zeros(N_Q)] * self.m)
-            hat = self.robot_space(kin, nominal, W)
-            if self.kappa_setting == "paper":
-                # κ = λ_max(ℳ̂) ‖Ẑ (Lᵀ)⁺‖₂ (17), F = −κ ẍ_od.
-                kappa = (np.linalg.eigvalsh(nominal["M"]).max()
-                         * np.linalg.norm(hat["Z"] @ hat["LT_pinv"], 2))
-                F = -kappa * xddot_od
-            elif self.kappa_setting == "model":
-                # F = −Ẑ (U_a − Ĉ* ẋ_o − Ĝ* − D̂), D̂ = 0.
-                F = -hat["Z"] @ (U_a - hat["C_star"] @ xdot_o - hat["G_star"])
-            else:
-                raise NotImplementedError(f"kappa setting {self.kappa_setting!r}")
-
-        # The force loop closed exactly (MODEL §5): λ_I = λ_I⁰ + U_b with
-        # U_b = λ_Id − K_f e_I + F and e_I = λ_I − λ_Id  ⇒  e_I = (I + K_f)⁻¹ (λ_I⁰ + F).
         n_lambda = len(self.lambda_Id)
-        e_I = np.linalg.solve(np.eye(n_lambda) + self.K_f, lambda_0 + F)
-        U_b = self.lambda_Id - self.K_f @ e_I + F
-        U = U_a + true["J_e"].T @ W @ U_b                                 # (13)
-        tau = np.array([np.linalg.solve(B1, U[4 * i:4 * i + 4]) for i, B1 in enumerate(kin.B1)])
+        if self.integral:
+            # the rigid loop λ_I = λ_I⁰ + U_b with U_b = λ_Id + F − K_fp e_I − K_fi z:
+            # e_I = (I + K_fp)⁻¹ (λ_I⁰ + F − K_fi z), ż = e_I
+            e_I = np.linalg.solve(np.eye(n_lambda) + self.law.K_fp, lambda_0 + F - self.law.K_fi @ law["z"])
+            U_b = self.lambda_Id + F - self.law.K_fp @ e_I - self.law.K_fi @ law["z"]
+            s_dot[self.law_slices["z"]] = e_I
+            if self.estimator:
+                zeta_ddot = [L @ xddot_o + Ld @ xdot_o for L, Ld in zip(kin.L, kin.L_dot)]
+                Phi = self.force_regressor(kin, qs, kin.zeta_dot, zeta_ddot, W)
+                for name, rate in self.estimator_rates(law, Phi, lambda_0).items():
+                    s_dot[self.law_slices[name]] = rate.ravel()
+        else:
+            # The force loop closed exactly (MODEL §5): λ_I = λ_I⁰ + U_b with
+            # U_b = λ_Id − K_f e_I + F and e_I = λ_I − λ_Id  ⇒  e_I = (I + K_f)⁻¹ (λ_I⁰ + F).
+            e_I = np.linalg.solve(np.eye(n_lambda) + self.K_f, lambda_0 + F)
+            U_b = self.lambda_Id - self.K_f @ e_I + F
+        if not outputs:
+            return s_dot, None
+        tau = self.torques(kin, U_a, U_b, W)
 
         closure = []
         for fk, pose in zip(kin.fk, kin.pose):
             e = fk - pose
             closure.extend([*np.abs(e[:3]), abs(np.arctan2(np.sin(e[3]), np.cos(e[3])))])
-        out = {"lambda_I": self.lambda_Id + e_I, "tau": tau, "e_o": e_o, "r": r,
-               "xdot_od": xdot_od, "xddot_od": xddot_od, "xddot_o": xddot_o,
+        out = {"lambda_I": self.lambda_Id + e_I, "tau": tau, "e_o": mo["e_o"], "r": r,
+               "xdot_od": mo["xdot_od"], "xddot_od": xddot_od, "xddot_o": xddot_o,
                "zeta_dot": np.array(kin.zeta_dot), "kappa": kappa,
                "closure_residual": max(closure),
-               "rMr": r @ plant["M"] @ r}
+               "rMr": r @ plant["M"] @ r, "U_b": U_b}
         return s_dot, out
 
     # ---- RK4 ---------------------------------------------------------------------------
@@ -481,9 +573,74 @@ class ReferenceLoop:
                "q": S[:, self.sl_q].reshape(n + 1, self.m, N_Q),
                "theta_hat": S[:, self.sl_theta], "x_od": S[:, self.sl_xod],
                "dissipation": S[:, self.i_diss]}
+        for name in self.law_slices:
+            rec[name] = np.array([self.law_state(x)[name] for x in S])
         for key in outputs[0]:
             rec[key] = np.array([o[key] for o in outputs])
         return rec
+
+
+class ReferenceIntegralStep:
+    """The controller's integral force law call by call (MODEL §5, coopctl.force_law's
+    docstring), in numpy: h = t − the last sample's time; 0 < h ≤ 10 dt advances z ← z + h e_I
+    and one normalised filtered least-squares update with ζ̈ = (ζ̇ − ζ̇_prev)/h and
+    y = λ_I − U_b,prev; the first call and a call after a longer gap only take the sample;
+    a call at or before the sample's time changes nothing. Then F with the estimate (or the
+    nominal robots where its M¹ is not positive definite), U_b = λ_Id + F − K_fp e_I − K_fi z
+    and τ. x_od is given (the desired motion's quadrature is tested on its own)."""
+
+    GAP_PERIODS = 10
+
+    def __init__(self, scenario):
+        self.loop = ReferenceLoop(scenario)
+        lp = self.loop
+        n_l, n_b = len(lp.lambda_Id), lp.n_base
+        self.state = {"z": np.zeros(n_l), "t": 0.0, "sampled": False}
+        if lp.estimator:
+            self.state.update(pi_hat=lp.robot_base_nominal.copy(), P=lp.law.estimator_prior * np.eye(n_b),
+                              Phi_f=np.zeros((n_l, n_b)), y_f=np.zeros(n_l), zeta_dot=np.zeros((lp.m, N_QUASI)),
+                              U_b=np.zeros(n_l))
+
+    def _update(self, Phi, y, h):
+        """One normalised, filtered recursive least-squares update over h."""
+        st, g = self.state, self.loop.law
+        alpha = h / (g.estimator_filter + h)
+        st["Phi_f"] = st["Phi_f"] + alpha * (Phi - st["Phi_f"])
+        st["y_f"] = st["y_f"] + alpha * (y - st["y_f"])
+        n = np.sqrt(1 + g.estimator_weight * g.estimator_time * np.trace(st["Phi_f"] @ st["P"] @ st["Phi_f"].T))
+        H, eta, P = st["Phi_f"] / n, st["y_f"] / n, st["P"]
+        wh = g.estimator_weight * h
+        K = wh * P @ H.T @ np.linalg.inv(np.eye(len(y)) + wh * H @ P @ H.T)
+        st["pi_hat"] = st["pi_hat"] + K @ (eta - H @ st["pi_hat"])
+        st["P"] = P - K @ H @ P
+
+    def step(self, t, x_o, xdot_o, q, theta_hat, lambda_I, zeta_dot, x_od) -> dict[str, np.ndarray]:
+        lp, st = self.loop, self.state
+        qs = list(np.asarray(q, dtype=float))
+        mo = lp.motion(t, x_o, xdot_o, qs, theta_hat, x_od)
+        kin = mo["kin"]
+        W = lp.f.internal_force_basis(x_o, lp.lever_arms)["W"]
+        e_I = lambda_I - lp.lambda_Id
+        h = t - st["t"]
+        advance = st["sampled"] and 0 < h <= self.GAP_PERIODS * lp.dt
+        latest = not st["sampled"] or h > 0
+        if advance:
+            st["z"] = st["z"] + h * e_I
+            if lp.estimator:
+                zeta_ddot = (zeta_dot - st["zeta_dot"]) / h
+                Phi = lp.force_regressor(kin, qs, list(zeta_dot), list(zeta_ddot), W)
+                self._update(Phi, lambda_I - st["U_b"], h)
+        robots = lp.feedforward_robots(qs, kin.zeta_dot, st.get("pi_hat"))
+        U_a = _blockdiag(kin.J_e).T @ np.vstack(kin.J_o) @ np.linalg.solve(
+            np.vstack(kin.J_o).T @ np.vstack(kin.J_o), mo["LT_U_a"])     # (Lᵀ)⁺ = J_eᵀ J_o (J_oᵀJ_o)⁻¹
+        F, _ = lp.feedforward(kin, x_o, xdot_o, qs, U_a, W, mo["xddot_od"], robots)
+        U_b = lp.lambda_Id + F - lp.law.K_fp @ e_I - lp.law.K_fi @ st["z"]
+        if latest:
+            st["t"], st["sampled"] = t, True
+            if lp.estimator:
+                st["zeta_dot"], st["U_b"] = np.array(zeta_dot, dtype=float), U_b
+        return {"tau": lp.torques(kin, U_a, U_b, W), "U_b": U_b, "U_a": U_a, "F": F,
+                **{k: np.copy(v) for k, v in st.items() if k in ("z", "pi_hat", "P", "Phi_f", "y_f")}}
 
 
 def run_reference(scenario, duration: float | None = None) -> dict[str, np.ndarray]:

@@ -48,6 +48,26 @@ def test_run_writes_trajectory_summary_and_figures(tmp_path):
     assert replot.returncode == 0 and (out / "top_view.png").exists()
 
 
+def test_integral_law_on_the_model_plant(tmp_path):
+    """``force_law = "integral"`` runs on the model plant: its z and estimate are in the
+    trajectory and figures, the estimate's final value in the summary; sweeps run it too."""
+    out = tmp_path / "integral"
+    result = coopctl("run", "paper_measured_forces", "--duration", "1.2", "--window", "0.5", "1.2", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["force_law"] == "integral" and summary["plant"] == "model" and summary["completed"]
+    with np.load(out / "trajectory.npz") as npz:
+        assert npz["force_integral"].shape == (1201, 4) and npz["robot_base_estimate"].shape == (1201, 14)
+        assert list(npz["robot_base_names"]) == summary["robot_base_names"]
+        assert np.array_equal(npz["robot_base_estimate"][-1], summary["robot_base_estimate_final"])
+    for figure in ("force_integral.png", "robot_base_estimate.png", *FIGURES):
+        assert (out / figure).stat().st_size > 1000, figure
+    sweep = coopctl("sweep", "paper_measured_forces", "--n", "2", "--duration", "1.2", "--window", "0.5", "1.2",
+                    "--out", str(tmp_path / "sweep"))
+    assert sweep.returncode == 0, sweep.stderr
+    assert json.loads((tmp_path / "sweep" / "summary.json").read_text())["completed"] == 2
+
+
 def test_no_adapt_freezes_the_estimate(tmp_path):
     out = tmp_path / "noadapt"
     result = coopctl("run", "paper", "--duration", "0.5", "--window", "0", "0.5", "--no-adapt", "--out", str(out))

@@ -107,6 +107,20 @@ def test_the_papers_law_on_measured_forces_stops_and_says_why(tmp_path, capsys, 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["stopped"]
 
 
+def test_compare_plants_with_the_integral_law(tmp_path, capsys):
+    """The integral law on the model plant (its rigid force loop) and on MuJoCo (measured
+    forces), side by side: the same tracking, and the estimate in both records."""
+    status, _, err = _run(capsys, "compare", "paper_measured_forces", "--plants", "model,mujoco", "--force",
+                          "measured", *QUICK, "--out", str(tmp_path))
+    assert status == 0, err
+    data = json.loads((tmp_path / "paper_measured_forces-plants" / "comparison.json").read_text())
+    assert data["summaries"]["mujoco"]["force"] == "measured"
+    assert 0.9 < data["ratio_to_model"]["mujoco"]["max_e_o_window"] < 1.1
+    for run in ("paper_measured_forces", "paper_measured_forces-mujoco-measured"):
+        with np.load(tmp_path / run / "trajectory.npz") as npz:
+            assert npz["robot_base_estimate"].shape == (301, 14) and npz["force_integral"].shape == (301, 4)
+
+
 def test_compare_plants_side_by_side(tmp_path, capsys):
     status, stdout, err = _run(capsys, "compare", "paper", "--plants", "model,mujoco", *QUICK, "--out", str(tmp_path))
     assert status == 0, err
@@ -121,11 +135,9 @@ def test_compare_plants_side_by_side(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, message", [
     (["run", "paper", "--force", "measured"], "--force measured needs --plant mujoco"),
-    (["run", "paper_measured_forces"], "not yet on the model plant"),
     (["run", "paper_measured_forces", "--plant", "mujoco"], "run it with --force measured"),
     (["compare", "paper", "--no-adapt"], "--no-adapt goes with --plants"),
     (["compare", "paper", "--plants", "model,model"], "two or more distinct plants"),
-    (["sweep", "paper_measured_forces", "--n", "2"], "not yet on the model plant"),
 ])
 def test_what_a_plant_cannot_run_is_refused_before_running(args, message, tmp_path, capsys):
     status, _, err = _run(capsys, *args, *QUICK, "--out", str(tmp_path / "out"))

@@ -200,6 +200,8 @@ BAD_KEYS = [
      "[heatmap.statistic]", "expected one of"),
     ('scenario = "paper_mass_switch"\nruns_per_point = 2\n[axes]\nobject_mass = [1.0]', "[axes.object_mass]",
      "schedule"),
+    ('scenario = "paper_measured_forces"\nruns_per_point = 2\n[axes]\nK_f = [100.0]', "[axes.K_f]",
+     'force_law = "integral", which does not use K_f'),
     ('scenario = "missing.toml"\nruns_per_point = 2\n[axes]\nK_p = [1.0]', "[scenario]", "missing.toml does not"),
     ('scenario = "paper"\nruns_per_point = 2\n[axes]\nK_p = [1.0]\n[axes', "grid.toml", "TOML syntax error"),
 ]

@@ -4,7 +4,7 @@
 steps and measures it, :mod:`~coopctl.mujoco.from_scenario` maps a set-up scenario onto
 those inputs, :mod:`~coopctl.mujoco.chunk_source` closes the step-API controller on it as a
 chunk source of the one rollout driver and :mod:`~coopctl.mujoco.simulate` runs it (monitor,
-metrics, results as the model plant's). :mod:`~coopctl.mujoco.force_law` and
-:mod:`~coopctl.mujoco.force_estimator` are the internal-force law for measured forces. Only
-this subpackage imports ``mujoco`` (the scene writer does not need it).
+metrics, results as the model plant's). The internal-force law for measured forces is the
+controller's (:mod:`coopctl.force_law`). Only this subpackage imports ``mujoco`` (the scene
+writer does not need it).
 """

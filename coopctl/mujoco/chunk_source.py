@@ -15,16 +15,15 @@ as a digital controller does. The controller is given
   with the true parameters and disturbances — the rigid force loop closed exactly, as on the
   model plant (MODEL §5): one call of the model plant's compiled outputs function per step;
 - ``force="measured"``: the wrist sensors' λ_I = −(WᵀW)⁻¹WᵀF_e from MuJoCo's grasp
-  constraint forces, with the paper's law; or, with ``force_law = "integral"``, the integral
-  law's correction through the step API's force input: λ_in = λ_Id − K_f⁻¹(−K_fp e_I − K_fi z)
-  makes the controller's U_b = λ_Id + F − K_fp e_I − K_fi z exactly, and the feed-forward F
-  (κ ``model``) is evaluated with the robots estimated online, written into the nominal
-  robot parameters of the controller's parameter vector each step
-  (:mod:`coopctl.mujoco.force_law`, :mod:`coopctl.mujoco.force_estimator`).
+  constraint forces, with the scenario's force law: the paper's, or the integral law with
+  its online estimate of the robots (:mod:`coopctl.force_law`), which the controller's step
+  runs itself from the measured λ_I.
 
 Records. The state record is the model plant's [x_o, ẋ_o, q (MuJoCo's), ϑ̂ (the
-controller's), x_od, ∫rᵀK_p r]; x_od is integrated by Simpson's rule on ẋ_od, which is what
-the model plant's RK4 step does with it, and ∫rᵀK_p r by the trapezoidal rule. The output
+controller's), x_od, ∫rᵀK_p r] and, with the integral law, the law's state as the
+controller's step left it (z, and the estimator's π̂, P, Φ_f, y_f); x_od is integrated by
+Simpson's rule on ẋ_od, which is what the model plant's RK4 step does with it, and
+∫rᵀK_p r by the trapezoidal rule. The output
 record is the model plant's outputs function at the measured state (ẋ_od, ẍ_od, e_o, r, the
 closure residual, cond J_e, κ, rᵀℳr), with what MuJoCo measured or the controller applied in
 place of the model's: ζ̇ (measured), ẍ_o (MuJoCo's acceleration at t_k under τ_k), λ_I (the
@@ -38,14 +37,13 @@ import casadi as ca
 import numpy as np
 
 from coopctl.closed_loop import CHUNK, ClosedLoopStructure
-from coopctl.controller import STEP_INPUTS, Controller
+from coopctl.controller import Controller
 from coopctl.coupled import N_OBJECT
+from coopctl.force_law import SHARED_STATE
 from coopctl.kernels import Kernel
 from coopctl.layout import Layout
 from coopctl.model_format.errors import InputError
-from coopctl.mujoco.force_estimator import InternalForceParameterEstimator
-from coopctl.mujoco.force_law import IntegralForceLaw
-from coopctl.mujoco.from_scenario import scenario_plant, sensor_map
+from coopctl.mujoco.from_scenario import scenario_plant
 from coopctl.mujoco.mjcf import SceneOptions
 from coopctl.scenario import Scenario
 from coopctl.setup import Setup
@@ -57,23 +55,19 @@ MUJOCO_RECORDS = {
     "lateral_slip": "each platform's sideways speed [m/s] (the model has 0)",
     "tilt": "each platform's angle from level [rad] (the model has 0)",
     "U_b": "the controller's internal-force input",
-    "robot_base_estimate": "the force estimator's robot base parameters (force_law integral)",
 }
 """The output records of the MuJoCo plant beyond the model plant's."""
 
 
-def mujoco_output_layout(structure: ClosedLoopStructure, estimates: int = 0) -> Layout:
+def mujoco_output_layout(structure: ClosedLoopStructure) -> Layout:
     """The model plant's output layout (same blocks, same offsets: the monitor and the
-    metrics read it unchanged) followed by :data:`MUJOCO_RECORDS` (``estimates`` entries of
-    ``robot_base_estimate``, none without the estimator)."""
+    metrics read it unchanged) followed by :data:`MUJOCO_RECORDS`."""
     layout = Layout("y_mujoco")
     for block, (_, (rows, cols)) in structure.output_layout.blocks.items():
         layout.add(block, rows, cols)
     m, n_lambda = structure.m, structure.n_lambda
     layout.add("lambda_I_measured", n_lambda).add("F_e", N_OBJECT, m).add("lateral_slip", m)
     layout.add("tilt", m).add("U_b", n_lambda)
-    if estimates:
-        layout.add("robot_base_estimate", estimates)
     return layout
 
 
@@ -87,16 +81,11 @@ def check_force(scenario: Scenario, force: str) -> None:
                          "with --force measured")
 
 
-def controller_parameters(controller: Controller) -> np.ndarray:
-    """The parameter vector P bound to the controller's compiled step, to write the force
-    estimator's robots into (the step API has no input of its own for them yet)."""
-    return controller._step.inputs[STEP_INPUTS.index("P")]
-
-
 class MujocoLoop:
     """The chunk source (see the module docstring): one run, CHUNK control steps a chunk.
     ``controller``: any object with the controller's allocation-free step (``theta_hat0``,
-    ``input``, ``evaluate(t)``, ``output``), default the set-up's. After each chunk,
+    ``input``, ``evaluate(t)``, ``output``; with the integral law also ``state`` and
+    ``state_layout``), default the set-up's. After each chunk,
     :attr:`failure` is (record within the chunk, cause) when MuJoCo found the simulation
     unstable there (its records from there on are NaN)."""
 
@@ -110,18 +99,7 @@ class MujocoLoop:
         self.plant = plant = scenario_plant(setup, options)
         self.controller = controller or Controller(setup)
         self.theta_hat = np.array(self.controller.theta_hat0, dtype=float)
-        law = sc.force_law
-        self.estimator = None
-        self.integral = None
-        if law.law == "integral":
-            self.integral = IntegralForceLaw(law, sc.dt)
-            self._K_f_inv = np.linalg.inv(sc.gains.K_f)
-            if law.estimator:
-                self.estimator = InternalForceParameterEstimator(
-                    setup.team, sensor_map(setup), [r.nominal_parameters for r in sc.robots], sc.dt, law)
-                self._nominal = controller_parameters(self.controller)[
-                    structure.parameter_layout.slice("robot_nominal")]
-        self.layout = mujoco_output_layout(structure, 0 if self.estimator is None else len(self.estimator.b))
+        self.layout = mujoco_output_layout(structure)
         self.widths = (structure.state_layout.size, self.layout.size)
         self.failure: tuple[int, str] | None = None
 
@@ -131,15 +109,18 @@ class MujocoLoop:
         if sensors["q"][0].stop != self._lead or s.slice("x_o").start != 0:
             raise AssertionError("sensor and state layouts disagree")
         self._theta, self._x_od, self._dissipation = (s.slice(b) for b in ("theta_hat", "x_od", "dissipation"))
+        # the integral law's state: the same blocks, in the same order, in both layouts
+        law = [b for b in SHARED_STATE if b in s.blocks]
+        self._law = slice(s.slice(law[0]).start, s.slice(law[-1]).stop) if law else None
+        self._controller_law = (slice(self.controller.state_layout.slice(law[0]).start,
+                                      self.controller.state_layout.slice(law[-1]).stop) if law else None)
         self._sensed = {block: sensors[name][0] for block, name in (
             ("zeta_dot", "zeta_dot"), ("lambda_I_measured", "lambda_I"), ("F_e", "F_e"),
             ("lateral_slip", "lateral_slip"), ("tilt", "tilt"))}
         self._sensor_lambda = sensors["lambda_I"][0]
-        self._y = {b: y.slice(b) for b in ("xddot_o", "lambda_I", "tau", "r", "U_b", "robot_base_estimate")
-                   if b in y.blocks}
+        self._y = {b: y.slice(b) for b in ("xddot_o", "lambda_I", "tau", "r", "U_b")}
         self._model_width = structure.output_layout.size
         self._K_p = sc.gains.K_p
-        self._lambda_Id = np.array(sc.gains.lambda_Id, dtype=float)
         self._P = setup.parameters
 
         n_s, n_theta = s.size, self._theta.stop - self._theta.start
@@ -150,10 +131,9 @@ class MujocoLoop:
         self._fed = np.zeros((n, structure.n_lambda))
         self._U_b = np.zeros((n, structure.n_lambda))
         self._accelerations = np.zeros((n, N_OBJECT))
-        self._estimates = np.zeros((n, len(self.estimator.b))) if self.estimator is not None else None
+        self._law_states = None if self._law is None else np.zeros((n, self._law.stop - self._law.start))
         self._model_outputs = np.zeros((n, self._model_width))
         self._states = np.zeros((n, n_s))
-        self._previous_U_b = self._lambda_Id.copy()
 
         if force == "model":
             self._outputs_now = Kernel(structure.compiled["outputs"])
@@ -210,12 +190,16 @@ class MujocoLoop:
         are good (count, or fewer when MuJoCo found the simulation unstable)."""
         plant, controller, dt, last = self.plant, self.controller, self.dt, self.steps
         meas, sensed = plant.measurement, plant.sensor_vector
-        x_o, xdot_o, q = meas.x_o, meas.xdot_o, meas.q
+        x_o, xdot_o, q, zeta_dot = meas.x_o, meas.xdot_o, meas.q, meas.zeta_dot
         given, told = controller.input, controller.output
+        zeta_given = getattr(given, "zeta_dot", None)
         rows, fed, thetas, taus, U_b = self._rows, self._fed, self._thetas, self._taus, self._U_b
         accelerations, acceleration = self._accelerations, plant.object_acceleration
         measured = sensed[self._sensor_lambda]
         model = self.force == "model"
+        law_states = self._law_states
+        if law_states is not None:
+            law_state = controller.state[self._controller_law]
         if model:
             now = self._outputs_now
             t_in, s_in, u_in = now.inputs[0], now.inputs[1], now.inputs[2]
@@ -241,17 +225,19 @@ class MujocoLoop:
                 now.evaluate()
                 modelled[j] = y_now
                 lam = model_lambda
-            elif self.integral is not None:
-                lam = self._integral_law(j, measured)
             else:
                 lam = measured
             fed[j] = lam
             given.x_o[:], given.xdot_o[:], given.q[:] = x_o, xdot_o, q
+            if zeta_given is not None:
+                zeta_given[:] = zeta_dot
             given.theta_hat[:], given.lambda_I[:] = theta, lam
             controller.evaluate(t)
             thetas[j] = theta
             taus[j] = told.tau.ravel()
             U_b[j] = told.U_b
+            if law_states is not None:
+                law_states[j] = law_state
             if k == last:                      # the last record: nothing is stepped from it
                 accelerations[j] = plant.accelerate(told.tau)
                 break
@@ -267,21 +253,6 @@ class MujocoLoop:
         self.theta_hat = theta
         return count
 
-    def _integral_law(self, j: int, measured: np.ndarray) -> np.ndarray:
-        """The force input that makes the controller's U_b the integral law's (module
-        docstring), the estimator stepped and its robots written into the controller."""
-        correction = self.integral.correction(measured - self._lambda_Id)
-        if self.estimator is not None:
-            meas = self.plant.measurement
-            b = self.estimator.update(meas.x_o, meas.q, meas.zeta_dot, measured, self._U_b_applied(j))
-            self._estimates[j] = b
-            self.estimator.write_standard_parameters(self._nominal)
-        return self._lambda_Id - self._K_f_inv @ correction
-
-    def _U_b_applied(self, j: int) -> np.ndarray:
-        """The internal-force input of the period the measurement covers (the previous step's)."""
-        return self._U_b[j - 1] if j else self._previous_U_b
-
     def _assemble(self, begin: int, done: int, x_od: np.ndarray, objects: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
         """State and output records of the chunk's first ``done`` records (see the module
@@ -292,6 +263,8 @@ class MujocoLoop:
         states[:, self._theta] = self._thetas
         states[:, self._x_od] = x_od[:CHUNK]
         states[:, self._dissipation] = 0.0
+        if self._law is not None:
+            states[:, self._law] = self._law_states
         outputs = np.empty((CHUNK, self.layout.size))
         if self.force == "model":
             outputs[:, :self._model_width] = self._model_outputs
@@ -303,12 +276,9 @@ class MujocoLoop:
         for block, columns in self._sensed.items():
             outputs[:, self.layout.slice(block)] = rows[:, columns]
         outputs[:, y["xddot_o"]] = self._accelerations
-        outputs[:, y["lambda_I"]] = (self._fed if self.force == "model" or self.integral is None
-                                     else rows[:, self._sensor_lambda])
+        outputs[:, y["lambda_I"]] = self._fed
         outputs[:, y["tau"]] = self._taus
         outputs[:, y["U_b"]] = self._U_b
-        if self._estimates is not None:
-            outputs[:, y["robot_base_estimate"]] = self._estimates
         # ∫ rᵀK_p r by the trapezoidal rule over the records
         r = outputs[:done, y["r"]]
         power = np.einsum("ki,ij,kj->k", r, self._K_p, r)
@@ -324,5 +294,4 @@ class MujocoLoop:
             states[:done, self._dissipation] = dissipated[:, None]
         if done:
             self._dissipated, self._last_power = float(dissipated[-1]), float(power[-1])
-            self._previous_U_b = self._U_b[done - 1].copy()
         return states.copy(), outputs
