@@ -49,6 +49,12 @@ def compare(scenario, duration: float) -> dict[str, float]:
         "xddot_o": (ref["xddot_o"], res.outputs["xddot_o"]),
         "kappa": (ref["kappa"], res.outputs["kappa"]),
     }
+    for name, block in (("z", "force_integral"), ("pi_hat", "robot_base_estimate"),
+                        ("Phi_f", "estimator_regressor"), ("y_f", "estimator_force")):
+        if name in ref:
+            pairs[name] = (ref[name], res.states[block])
+    if "P" in ref:
+        pairs["P"] = (np.tril(ref["P"]), res.states["estimator_covariance"])      # its lower triangle
     errors = {name: scaled_difference(a, b) for name, (a, b) in pairs.items()}
     assert np.max(ref["closure_residual"]) < 1e-9
     bad = {k: v for k, v in errors.items() if not v <= TOLERANCE}
@@ -83,3 +89,10 @@ def test_mass_switch_schedule(paper):
     (period shortened so a switch falls inside the run)."""
     sc = load_scenario("paper_mass_switch", {"object": {"schedule": {"period": 0.1}}})
     compare(sc, 0.25)
+
+
+@pytest.mark.parametrize("controller", [{}, {"force_estimator": False, "K_fp": 0.3}])
+def test_integral_force_law(controller):
+    """The integral law for measured forces on the rigid loop (z, and the estimator's π̂, P,
+    Φ_f, y_f in the state)."""
+    compare(load_scenario("paper_measured_forces", {"controller": controller}), 0.3)
