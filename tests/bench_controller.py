@@ -38,38 +38,63 @@ def per_call(calls_of: dict, calls: int = 2000, repeats: int = 7) -> dict:
                    "ratio": float(np.median(np.array(t) / first))} for name, t in times.items()}
 
 
-def bench_controller(dt: float = 1e-3, records: int = 100) -> dict:
-    scenario = load_scenario("paper", {"duration": 1.0, "metrics": {"window": [0.5, 1.0]}})
-    prepared = setup(scenario)
+def _recorded(name: str, records: int) -> tuple:
+    """A set-up of scenario ``name`` and the measurements of its first records (with ζ̇)."""
+    prepared = setup(load_scenario(name, {"duration": 1.0, "metrics": {"window": [0.5, 1.0]}}))
     run = simulate(prepared)
     s = run.states
     measured = [(s["x_o"][k], s["xdot_o"][k], np.ascontiguousarray(s["q"][k].T), s["theta_hat"][k],
-                 run.outputs["lambda_I"][k]) for k in range(records)]
+                 run.outputs["lambda_I"][k], np.ascontiguousarray(run.outputs["zeta_dot"][k].T))
+                for k in range(records)]
+    return prepared, measured
+
+
+def bench_controller(dt: float = 1e-3, records: int = 100) -> dict:
+    prepared, measured = _recorded("paper", records)
+    scenario = prepared.scenario
     controller = Controller(prepared)
     rob = load_robot("paper")
     q, zeta = measured[0][2][0], np.array([0.3, -0.2, 0.1, 0.4])
     clock = iter(range(1, 1 << 40))
 
     def step(k: int) -> None:
-        controller.step(next(clock) * dt, *measured[k % records])
+        controller.step(next(clock) * dt, *measured[k % records][:5])
 
     inputs = controller.input
 
     def evaluate(k: int) -> None:
         inputs.x_o[:], inputs.xdot_o[:], inputs.q[:], inputs.theta_hat[:], inputs.lambda_I[:] = \
-            measured[k % records]
+            measured[k % records][:5]
         controller.evaluate(next(clock) * dt)
 
-    timed = per_call({"rob_Y": lambda k: rob.Y(q, zeta, zeta, zeta), "step": step, "evaluate": evaluate})
+    laws = {}
+    for label, overrides in (("integral", {"force_estimator": False}), ("integral_estimator", {})):
+        laws_setup = setup(load_scenario("paper_measured_forces", {
+            "duration": 1.0, "metrics": {"window": [0.5, 1.0]}, "controller": overrides}))
+        integral = Controller(laws_setup)
+        given = integral.input
+
+        def law_step(k: int, integral=integral, given=given) -> None:
+            x_o, xdot_o, q_k, theta_hat, lambda_I, zeta_dot = measured[k % records]
+            given.x_o[:], given.xdot_o[:], given.q[:], given.theta_hat[:], given.lambda_I[:] = \
+                x_o, xdot_o, q_k, theta_hat, lambda_I
+            if given.zeta_dot is not None:
+                given.zeta_dot[:] = zeta_dot
+            integral.evaluate(next(clock) * dt)
+        laws[f"evaluate_{label}"] = law_step
+
+    timed = per_call({"rob_Y": lambda k: rob.Y(q, zeta, zeta, zeta), "step": step, "evaluate": evaluate, **laws})
 
     functions = controller_step_functions(prepared.structure)
     library = compile_functions(prepared.structure.stem("controller"), functions).library
     state = controller.state_layout.pack({"t": 0.5, "x_od": scenario.desired.x0})
     in_c = time_in_c(library, "controller_step", [state, np.array([0.501]), *measured[0][:2],
-                                                  measured[0][2].ravel(), *measured[0][3:],
+                                                  measured[0][2].ravel(), *measured[0][3:5],
                                                   prepared.parameters])
     return {**timed, "ratio": timed["step"]["ratio"], "compiled_step_c_ns": in_c["median_ns"],
-            "n_instructions": functions[0].n_instructions()}
+            "n_instructions": functions[0].n_instructions(),
+            "n_instructions_integral_estimator": controller_step_functions(
+                laws_setup.structure)[0].n_instructions()}
 
 
 def print_controller(c: dict) -> None:
@@ -83,3 +108,8 @@ def print_controller(c: dict) -> None:
           f"{c['evaluate']['ratio']:.2f} × rob.Y (measurements written into the bound arrays)")
     print(f"  compiled step in C  {c['compiled_step_c_ns'] / 1e3:6.2f} µs ({c['n_instructions']} instructions: "
           f"desired motion and law)")
+    for label, what in (("integral", "nominal robots"), ("integral_estimator", "estimated robots")):
+        e = c[f"evaluate_{label}"]
+        print(f"  Controller.evaluate, integral force law with the {what}: {e['median_us']:6.2f} / "
+              f"{e['min_us']:6.2f} µs = {e['ratio']:.2f} × rob.Y")
+    print(f"  (the step with the estimator: {c['n_instructions_integral_estimator']} instructions)")
