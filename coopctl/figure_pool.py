@@ -85,9 +85,12 @@ def _draw_all(jobs: list, workers: int) -> list[Path]:
 
 def _serve(connection, workers: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from coopctl.plots import warm_up
+    from coopctl.plots import warm_up_steps
 
-    warm_up(io.BytesIO())
+    for step in warm_up_steps(io.BytesIO()):           # only while the parent computes: once
+        if connection.poll():                          # jobs wait, warming up costs more than
+            break                                      # it saves
+        step()
     while True:
         jobs = connection.recv()
         if jobs is None:

@@ -16,7 +16,8 @@ level: an eighth of the time of pyplot's defaults, the same picture.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -235,20 +236,24 @@ def plants_side_by_side(runs: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray,
     return _save(fig, path)
 
 
-def warm_up(target, stacked_rows: Sequence[int] = (4, 5)) -> None:
-    """Draw a small figure with every kind of text the figures use into ``target`` (a file
-    or a buffer), and make the stacked figures of ``stacked_rows`` panels: what the first
-    figures of a process would otherwise pay for."""
-    for rows in stacked_rows:
+def warm_up_steps(target, stacked_rows: Sequence[int] = (4, 5)) -> list[Callable[[], None]]:
+    """What the first figures of a process would otherwise pay for, as steps to take while
+    there is time: make the stacked figures of ``stacked_rows`` panels, and draw a small
+    figure with every kind of text the figures use into ``target`` (a file or a buffer)."""
+    def small_figure() -> None:
+        fig = _figure(2, 2)
+        ax = fig.subplots()
+        ax.plot([0.0, 1.0], [0.0, 1.0], lw=1, label="λ_Ix ‖e_o‖ θ₂ ϑ̂")
+        _title(fig, "warm-up")
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=6)
+        ax.grid(alpha=0.3)
+        fig.savefig(target, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
+
+    def stacked_figure(rows: int) -> None:
         _STACKED.setdefault(rows, _StackedFigure(rows))
-    fig = _figure(2, 2)
-    ax = fig.subplots()
-    ax.plot([0.0, 1.0], [0.0, 1.0], lw=1, label="λ_Ix ‖e_o‖ θ₂ ϑ̂")
-    _title(fig, "warm-up")
-    ax.set_xlabel("t [s]")
-    ax.legend(fontsize=6)
-    ax.grid(alpha=0.3)
-    fig.savefig(target, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
+
+    return [small_figure, *(partial(stacked_figure, rows) for rows in stacked_rows)]
 
 
 def draw(job: Job) -> Path:
