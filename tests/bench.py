@@ -175,24 +175,17 @@ def main() -> int:
     started = time.perf_counter()
     scenario = load_scenario("paper")
     report = {"machine": {"compiler": compiler_version(), "python": sys.version.split()[0]}}
-    print("generation ...", flush=True)
-    report["generation"] = bench_generation()
-    print("kernels ...", flush=True)
-    report["kernels"] = bench_kernels()
-    print("closed loop ...", flush=True)
-    report["closed_loop"] = bench_closed_loop(scenario)
-    print("paper scenario ...", flush=True)
-    report["paper_scenario"] = bench_scenario(scenario)
-    print("reference path ...", flush=True)
-    report["reference"] = bench_reference(scenario, report["paper_scenario"]["adaptive"]["wall_s"]["median"])
-    print("batch ...", flush=True)
-    report["batch"] = bench_batch(scenario)
-    print("controller step ...", flush=True)
-    report["controller"] = bench_controller()
-    print("whole command ...", flush=True)
-    report["command"] = bench_command()
-    print("dask ...", flush=True)
-    report["dask"] = bench_dask(scenario)
+    sections = (("generation", "generation", bench_generation), ("kernels", "kernels", bench_kernels),
+                ("closed_loop", "closed loop", lambda: bench_closed_loop(scenario)),
+                ("paper_scenario", "paper scenario", lambda: bench_scenario(scenario)),
+                ("reference", "reference path", lambda: bench_reference(
+                    scenario, report["paper_scenario"]["adaptive"]["wall_s"]["median"])),
+                ("batch", "batch", lambda: bench_batch(scenario)),
+                ("controller", "controller step", bench_controller),
+                ("command", "whole command", bench_command), ("dask", "dask", lambda: bench_dask(scenario)))
+    for key, title, bench in sections:
+        print(f"{title} ...", flush=True)
+        report[key] = bench()
     report["bench_time_s"] = time.perf_counter() - started
     print_report(report)
     from bench_mujoco import bench_mujoco, print_mujoco  # the MuJoCo plant (the mujoco extra)
