@@ -106,13 +106,16 @@ class Figures:
         from coopctl.figure_pool import FigurePool
         self.pool = FigurePool()
 
-    def of_run(self, arrays: dict, summary: dict, folder: Path) -> list[Path]:
-        from coopctl.figure_jobs import run_figure_jobs
-        return self.pool.draw(run_figure_jobs(arrays, summary, folder))
+    def draw(self, jobs: list) -> None:
+        _drawn_or_noticed(lambda: self.pool.draw(jobs))
 
-    def of_comparison(self, adaptive: dict, baseline: dict, name: str, folder: Path) -> list[Path]:
+    def of_run(self, arrays: dict, summary: dict, folder: Path) -> None:
+        from coopctl.figure_jobs import run_figure_jobs
+        self.draw(run_figure_jobs(arrays, summary, folder))
+
+    def of_comparison(self, adaptive: dict, baseline: dict, name: str, folder: Path) -> None:
         from coopctl.figure_jobs import comparison_figure_jobs
-        return self.pool.draw(comparison_figure_jobs(adaptive, baseline, name, folder))
+        self.draw(comparison_figure_jobs(adaptive, baseline, name, folder))
 
     def __enter__(self) -> Figures:
         return self
@@ -120,6 +123,16 @@ class Figures:
     def __exit__(self, *exc) -> None:
         if self.pool is not None:
             self.pool.close()
+
+
+def _drawn_or_noticed(draw) -> None:
+    """Run a figure-drawing call; its failure is a notice, not a lost run: the numbers are
+    written all the same (``coopctl plot`` redraws a run's or a comparison's figures)."""
+    try:
+        draw()
+    except Exception as error:
+        from coopctl.model_format.errors import notice
+        notice(f"figures not drawn ({error}); the results are written without them")
 
 
 def _figures(name: str, required: bool = False):
@@ -368,9 +381,9 @@ def _sweep(args: argparse.Namespace) -> int:
         (tmp / "sweep.csv").write_text(sweep_table(result, plan))
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
         if sweep_histograms is not None:
-            sweep_histograms(result.metrics, summary, tmp)
+            _drawn_or_noticed(lambda: sweep_histograms(result.metrics, summary, tmp))
         if sweep_heatmap is not None:
-            sweep_heatmap(summary, tmp)
+            _drawn_or_noticed(lambda: sweep_heatmap(summary, tmp))
 
     folder.write(write)
     spread = (f"spread {', '.join(f'{s:g}' for s in summary['axes']['spread'])}"
@@ -541,7 +554,7 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
     def write(folder: Path) -> None:
         (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
         if figures.pool is not None:
-            figures.pool.draw(plants_figure_jobs(
+            figures.draw(plants_figure_jobs(
                 {_plants_label(runs[p]): read_results(folders[p].path)[0] for p in args.plants},
                 scenario.name, folder))
 

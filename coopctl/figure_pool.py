@@ -12,6 +12,7 @@ means, and the server ends with the pool.
 """
 from __future__ import annotations
 
+import gc
 import io
 import multiprocessing
 import os
@@ -22,20 +23,53 @@ from pathlib import Path
 WORKERS = 2
 
 
-def _cost(job) -> int:
-    """A figure's drawing cost, roughly in panels."""
+STACKED_FIRST_MS = 85
+"""What the first stacked figure of a number of panels costs a process beyond the later
+ones (its axes made, its texts laid out), in ms on this project's machine, as the costs
+below: only their ratios matter."""
+COST_MS = {"tracking_error": 60, "top_view": 65, "lateral_slip": 50, "grasp_wrenches": 110}
+"""Drawing costs of figures made afresh; ``stacked`` costs 12 ms a panel + 5, estimates
+(one line and one legend entry each) 40 + 4 a line, others 65."""
+
+
+def _cost(job) -> float:
+    """A figure's drawing cost when its kind is already warm in the process (ms, roughly)."""
     function, args = job
-    return len(args[2]) if function == "stacked" else 4
+    if function == "stacked":
+        return 12.0 * len(args[2]) + 5.0
+    if function == "parameter_estimates":
+        return 40.0 + 4.0 * len(args[2])
+    return COST_MS.get(function, 65.0)
 
 
 def _shares(jobs: list, workers: int) -> list[list[int]]:
-    """The jobs' indices split into ``workers`` shares of about equal cost."""
+    """The jobs' indices split into ``workers`` shares of about equal cost. Stacked figures
+    of one number of panels go to one share as a bundle (its first costs the process
+    ``STACKED_FIRST_MS`` more), split into equal parts only where a bundle alone would cost
+    more than a share should; then the bundles and the other figures, the costliest first,
+    each to the share that has the least so far."""
+    groups: dict[object, list[int]] = {}
+    for index, (function, args) in enumerate(jobs):
+        groups.setdefault(("stacked", len(args[2])) if function == "stacked" else index, []).append(index)
+
+    def cost(indices: list[int]) -> float:
+        first = STACKED_FIRST_MS if jobs[indices[0]][0] == "stacked" else 0.0
+        return first + sum(_cost(jobs[i]) for i in indices)
+
+    fair = sum(cost(g) for g in groups.values()) / workers
+    bundles = []
+    for indices in groups.values():
+        parts = 1
+        while parts < len(indices) and cost(indices[:-(-len(indices) // parts)]) > fair:
+            parts += 1
+        size = -(-len(indices) // parts)
+        bundles += [indices[k:k + size] for k in range(0, len(indices), size)]
     shares: list[list[int]] = [[] for _ in range(workers)]
-    load = [0] * workers
-    for index in sorted(range(len(jobs)), key=lambda i: -_cost(jobs[i])):
+    load = [0.0] * workers
+    for bundle in sorted(bundles, key=lambda b: -cost(b)):
         lightest = load.index(min(load))
-        shares[lightest].append(index)
-        load[lightest] += _cost(jobs[index])
+        shares[lightest] += bundle
+        load[lightest] += cost(bundle)
     return shares
 
 
@@ -51,8 +85,10 @@ def _draw_all(jobs: list, workers: int) -> list[Path]:
         if not share:
             continue
         read, write = os.pipe()
+        gc.freeze()                # the collector would touch, so copy, every page inherited
         pid = os.fork()
         if pid == 0:                                   # the helper
+            gc.disable()
             os.close(read)
             try:
                 answer = "\n".join(str(draw(jobs[index])) for index in share)
@@ -87,10 +123,13 @@ def _serve(connection, workers: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     from coopctl.plots import warm_up_steps
 
-    for step in warm_up_steps(io.BytesIO()):           # only while the parent computes: once
-        if connection.poll():                          # jobs wait, warming up costs more than
-            break                                      # it saves
-        step()
+    try:
+        for step in warm_up_steps(io.BytesIO()):       # only while the parent computes: once
+            if connection.poll():                      # jobs wait, warming up costs more than
+                break                                  # it saves
+            step()
+    except Exception:                                  # drawing the jobs will say what fails
+        pass
     while True:
         jobs = connection.recv()
         if jobs is None:
@@ -113,8 +152,12 @@ class FigurePool:
 
     def draw(self, jobs: list) -> list[Path]:
         """Draw the jobs; their paths, in the jobs' order."""
-        self._connection.send(jobs)
-        ok, answer = self._connection.recv()
+        try:
+            self._connection.send(jobs)
+            ok, answer = self._connection.recv()
+        except (OSError, EOFError) as error:
+            raise RuntimeError(f"the figure server ended ({type(error).__name__}, exit code "
+                               f"{self._server.exitcode})") from None
         if not ok:
             raise RuntimeError(f"drawing the figures failed: {answer}")
         return answer

@@ -10,26 +10,33 @@ histograms of its metrics.
 Each figure is a job (:mod:`coopctl.figure_jobs`: the name of a function of this module and
 its arguments, plain arrays), so that a :class:`~coopctl.figure_pool.FigurePool` can draw
 them in worker processes. Figures are drawn without pyplot (an Agg canvas per figure), with fixed margins
-instead of a layout pass, lines reduced to a min–max envelope of at most ``ENVELOPE`` points
-(every peak kept: a line is a few hundred pixels wide), and written as PNG at a low zlib
-level: an eighth of the time of pyplot's defaults, the same picture.
+instead of a layout pass and axis labels at fixed places, lines reduced to a min–max envelope
+of at most ``ENVELOPE`` points (every peak kept: a line is a few hundred pixels wide), and
+written as unfiltered PNG at zlib level 1: a five-panel figure, its axes kept from the
+process's first, takes ≈ 60 ms of CPU, the same through pyplot with ``tight_layout`` 210.
 """
 from __future__ import annotations
 
+import struct
+import zlib
 from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 
 import numpy as np
-from matplotlib import colormaps
+from matplotlib import colormaps, rcParams
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties
 from matplotlib.text import Text
 from matplotlib.ticker import MaxNLocator
+from matplotlib.transforms import offset_copy
 
 from coopctl.figure_jobs import E_LABELS, Job, comparison_figure_jobs, plants_figure_jobs, run_figure_jobs
 
 DPI = 110
+LABEL_MARGIN_PT = 3.0
+"""The room between a y label and the figure's edge, and above an x label."""
 ENVELOPE = 1500
 """Buckets of the min–max envelope: 2 × 1500 points per line at most."""
 
@@ -67,14 +74,52 @@ def _title(fig: Figure, text: str, fontsize: float = 12) -> Text:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    """Write the figure as PNG; a few ticks per axis (most of a figure's drawing time goes
-    into making and laying out ticks)."""
+    """Write the figure as PNG (``path`` may also be a binary file); a few ticks per axis and
+    axis labels at fixed places (most of a figure's drawing time goes into making, laying
+    out and measuring ticks)."""
     for ax in fig.axes:
         if not hasattr(ax, "_colorbar"):
             ax.xaxis.set_major_locator(MaxNLocator(6))
             ax.yaxis.set_major_locator(MaxNLocator(5))
-    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
-    return Path(path)
+            _place_labels(ax)
+    _write_png(fig, path)
+    return path if hasattr(path, "write") else Path(path)
+
+
+def _place_labels(ax) -> None:
+    """The y label against the figure's left edge (axes of the first column), the x label a
+    tick label's height below the axes — instead of matplotlib's placement from the tick
+    labels' extents, which it measures anew at every draw (a fifth of a figure's drawing)."""
+    fig = ax.figure
+    spec = ax.get_subplotspec()
+    if spec is None or spec.is_first_col():
+        left = ax.get_position().x0 * fig.get_figwidth() * 72 - LABEL_MARGIN_PT
+        ax.yaxis.set_label_coords(0, 0.5, transform=offset_copy(
+            ax.transAxes, fig, x=-(left - 1.25 * ax.yaxis.label.get_size()), units="points"))
+    tick = FontProperties(size=rcParams["xtick.labelsize"]).get_size_in_points()
+    below = rcParams["xtick.major.size"] + rcParams["xtick.major.pad"] + 1.25 * tick + LABEL_MARGIN_PT
+    ax.xaxis.set_label_coords(0.5, 0, transform=offset_copy(ax.transAxes, fig, y=-below, units="points"))
+
+
+def _write_png(fig: Figure, target) -> None:
+    """The figure's pixels as an 8-bit RGB PNG into ``target`` (a path or a binary file),
+    unfiltered at zlib level 1: half the time of Pillow at its fastest setting for the same
+    pixels (figures are mostly flat colour: filters gain little)."""
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    height, width, _ = rgba.shape
+    rows = np.zeros((height, 1 + 3 * width), np.uint8)          # each row: filter type 0, RGB
+    rows[:, 1:] = rgba[:, :, :3].reshape(height, 3 * width)
+    per_metre = round(fig.dpi / 0.0254)
+    chunks = ((b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)),
+              (b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),
+              (b"IDAT", zlib.compress(rows.tobytes(), 1)), (b"IEND", b""))
+    data = b"\x89PNG\r\n\x1a\n" + b"".join(struct.pack(">I", len(body)) + tag + body +
+                                          struct.pack(">I", zlib.crc32(tag + body)) for tag, body in chunks)
+    if hasattr(target, "write"):
+        target.write(data)
+    else:
+        Path(target).write_bytes(data)
 
 
 class _StackedFigure:
@@ -248,7 +293,7 @@ def warm_up_steps(target, stacked_rows: Sequence[int] = (4, 5)) -> list[Callable
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=6)
         ax.grid(alpha=0.3)
-        fig.savefig(target, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
+        _save(fig, target)
 
     def stacked_figure(rows: int) -> None:
         _STACKED.setdefault(rows, _StackedFigure(rows))
