@@ -1,9 +1,11 @@
 """The command line: run, compare, plot write what the README says."""
 import json
+import os
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from conftest import PROJECT
 
@@ -110,6 +112,29 @@ SHORT = ["--duration", "1.0", "--window", "0.5", "1.0", "--no-figures"]
 
 def _summary(folder):
     return json.loads((folder / "summary.json").read_text())
+
+
+@pytest.mark.parametrize("failure", ["a figure raises", "the figure server dies"])
+def test_a_figure_failure_keeps_the_run(tmp_path, capsys, monkeypatch, failure):
+    import coopctl.figure_pool as figure_pool
+    import coopctl.plots as plots                     # imported here: the forked server inherits it
+
+    def broken(*args, **kwargs):
+        raise ValueError("no figure today")
+
+    if failure == "a figure raises":
+        monkeypatch.setattr(plots, "stacked", broken)
+    else:
+        monkeypatch.setattr(figure_pool, "_serve", lambda connection, workers: os._exit(1))
+    out = tmp_path / "paper"
+    status, stdout, stderr = _in_process(capsys, "run", "paper", *SHORT[:-1], "--out", str(out))
+    assert status == 0 and "results in" in stdout
+    assert "figures not drawn" in stderr and "the results are written" in stderr
+    assert ("no figure today" in stderr) == (failure == "a figure raises")
+    summary = _summary(out)
+    assert summary["completed"] and summary["max_e_o_window"] > 0
+    with np.load(out / "trajectory.npz") as npz:
+        assert np.isclose(npz["t"][-1], 1.0)
 
 
 def test_gamma_kappa_dt_and_no_adapt_change_what_they_say(tmp_path, capsys):
