@@ -109,7 +109,7 @@ def _write_png(fig: Figure, target) -> None:
     rgba = np.asarray(fig.canvas.buffer_rgba())
     height, width, _ = rgba.shape
     rows = np.zeros((height, 1 + 3 * width), np.uint8)          # each row: filter type 0, RGB
-    rows[:, 1:] = rgba[:, :, :3].reshape(height, 3 * width)
+    rows[:, 1:].reshape(height, width, 3)[...] = rgba[:, :, :3]  # a view: one strided copy
     per_metre = round(fig.dpi / 0.0254)
     chunks = ((b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)),
               (b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),
