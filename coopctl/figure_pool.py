@@ -147,6 +147,7 @@ class FigurePool:
         context = multiprocessing.get_context("fork")
         self._connection, theirs = context.Pipe()
         self._server = context.Process(target=_serve, args=(theirs, workers), daemon=True)
+        gc.freeze()       # no collection in either process touches, so copies, the pages they share
         self._server.start()
         theirs.close()
 
