@@ -130,7 +130,8 @@ def test_ctrl_c_cancels_the_cluster_runs_and_writes_what_finished(tmp_path):
     process = subprocess.Popen([sys.executable, "-m", "coopctl", "sweep", "paper", "--n", "800",
                                 "--duration", "2", "--window", "1", "2", "--dask", "local", "--workers", "2",
                                 "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               cwd=PROJECT, start_new_session=True)
+                               cwd=PROJECT, start_new_session=True,
+                               env={**os.environ, "TQDM_DELAY": "0"})   # the bar from the first group
     seen = b""
     deadline = time.monotonic() + 60
     while f"{GROUP}/800".encode() not in seen and time.monotonic() < deadline:
