@@ -181,13 +181,26 @@ def parameter_estimates(t: np.ndarray, theta_hat: np.ndarray, names: Sequence[st
     """Estimates over time, one line each (``title``: the whole title)."""
     fig = _figure(9, 4.5, left=0.08, right=0.72, bottom=0.12, top=0.92)
     ax = fig.subplots()
-    for k in range(theta_hat.shape[1]):
-        ax.plot(*envelope(t, theta_hat[:, k]), lw=1, label=str(names[k]))
+    lines = [ax.plot(*envelope(t, theta_hat[:, k]), lw=1)[0] for k in range(theta_hat.shape[1])]
     ax.set_xlabel("t [s]")
     _title(fig, title)
     ax.grid(alpha=0.3)
-    ax.legend(ncol=2, fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    _names_beside(fig, ax, lines, [str(n) for n in names])
     return _save(fig, path)
+
+
+def _names_beside(fig: Figure, ax, lines: Sequence, names: Sequence[str], fontsize: float = 6) -> None:
+    """Each line's name in its colour, in columns right of the axes: what a legend shows,
+    without a legend's boxes, whose layout was 40 % of this figure's drawing."""
+    box = ax.get_position()
+    pitch = 1.4 * fontsize / (72 * fig.get_figheight())           # a row, in figure heights
+    columns = max(2, -(-len(lines) // int(box.height / pitch)))
+    rows = -(-len(lines) // columns)
+    width = (1 - box.x1 - 0.01) / columns
+    for k, (line, name) in enumerate(zip(lines, names)):
+        column, row = divmod(k, rows)
+        fig.text(box.x1 + 0.01 + column * width, box.y1 - row * pitch, f"— {name}", color=line.get_color(),
+                 fontsize=fontsize, va="top")
 
 
 def top_view(x_o: np.ndarray, x_od: np.ndarray, q: np.ndarray, title: str, path: Path) -> Path:
