@@ -1,12 +1,13 @@
 """Folders coopctl writes its results into: checked before any work, replaced atomically.
 
-A results folder carries a marker file of its own, ``.coopctl-results``, written by coopctl.
-A folder may be (re)written only when it does not exist, is empty, or carries the marker:
-a user's folder, a file, the current folder or a path below a file is refused before the
-run starts, so a refusal never costs a simulation. The new content is written into a
-hidden temporary folder beside the target and renamed into place, so a reader never sees
-half a result, an interrupted write leaves the previous result as it was, and nothing is
-left behind.
+A results folder carries a marker file of its own, ``.coopctl-results``, written by coopctl,
+which records the files coopctl put there. A folder may be (re)written only when it does not
+exist, is empty, or carries the marker and holds nothing but the files it records: a user's
+folder, a user's file inside a results folder, a file, the current folder or a path below a
+file is refused before the run starts, so a refusal never costs a simulation. The new content
+is written into a hidden temporary folder beside the target and renamed into place, so a
+reader never sees half a result, an interrupted write leaves the previous result as it was,
+and nothing is left behind.
 """
 from __future__ import annotations
 
@@ -17,27 +18,48 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from coopctl.model_format.errors import InputError
-from coopctl.model_format.files import existing_ancestor
+from coopctl.model_format.errors import InputError, notice
+from coopctl.model_format.files import existing_ancestor, write_atomically
 
 MARKER = ".coopctl-results"
 
 
-def is_results_folder(path: Path, kinds: tuple[str, ...] | None = None) -> bool:
-    """Whether ``path`` is a folder coopctl wrote (of one of ``kinds``, if given)."""
+def _marker(path: Path) -> dict | None:
+    """The marker of a folder coopctl wrote, or None."""
     try:
         marker = json.loads((Path(path) / MARKER).read_text())
     except (OSError, ValueError):
-        return False
-    return (isinstance(marker, dict) and marker.get("written_by") == "coopctl"
-            and (kinds is None or marker.get("kind") in kinds))
+        return None
+    return marker if isinstance(marker, dict) and marker.get("written_by") == "coopctl" else None
+
+
+def _write_marker(folder: Path, kind: str, files: list[str]) -> None:
+    write_atomically(folder / MARKER, (json.dumps({"written_by": "coopctl", "kind": kind,
+                                                   "files": sorted(files)}) + "\n").encode())
+
+
+def is_results_folder(path: Path, kinds: tuple[str, ...] | None = None) -> bool:
+    """Whether ``path`` is a folder coopctl wrote (of one of ``kinds``, if given)."""
+    marker = _marker(path)
+    return marker is not None and (kinds is None or marker.get("kind") in kinds)
+
+
+def foreign_entries(path: Path) -> list[str]:
+    """What a results folder holds that its marker does not record as coopctl's (all of
+    it when the marker records no files)."""
+    marker = _marker(path) or {}
+    recorded = set(marker.get("files") or ())
+    return sorted(name for name in os.listdir(path) if name != MARKER and name not in recorded)
 
 
 def _remove_own(folder: Path) -> None:
-    """Delete a folder only if coopctl wrote it (marker) or it is empty."""
-    if is_results_folder(folder):
+    """Delete a results folder only if it holds nothing but what coopctl recorded writing;
+    otherwise leave it where it is and say so."""
+    if is_results_folder(folder) and not foreign_entries(folder):
         shutil.rmtree(folder)
-    elif folder.is_dir() and not any(folder.iterdir()):
+    elif any(folder.iterdir()):
+        notice(f"{folder} kept: it holds files coopctl did not write")
+    else:
         folder.rmdir()
 
 
@@ -66,10 +88,16 @@ class OutputFolder:
         if path.is_symlink() or (path.exists() and not path.is_dir()):
             raise self._refuse("is a file, not a folder; coopctl never replaces a file with "
                                "its results: choose another path")
-        if path.is_dir() and any(path.iterdir()) and not is_results_folder(path):
-            raise self._refuse(f"exists and was not written by coopctl (it has no {MARKER} "
-                               "marker); coopctl never replaces a folder it did not write: "
-                               "choose another path, or delete or empty that folder yourself")
+        if path.is_dir() and any(path.iterdir()):
+            if not is_results_folder(path):
+                raise self._refuse(f"exists and was not written by coopctl (it has no {MARKER} "
+                                   "marker); coopctl never replaces a folder it did not write: "
+                                   "choose another path, or delete or empty that folder yourself")
+            foreign = foreign_entries(path)
+            if foreign:
+                raise self._refuse(f"holds files coopctl did not write ({', '.join(foreign[:5])}"
+                                   f"{', …' if len(foreign) > 5 else ''}); coopctl never deletes "
+                                   "them: move them out, or choose another path")
         ancestor = existing_ancestor(path.parent)
         if not ancestor.is_dir():
             raise self._refuse(f"lies below {ancestor}, which is a file, not a folder")
@@ -84,8 +112,8 @@ class OutputFolder:
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.coopctl-new-", dir=path.parent))
         old = None
         try:
-            (tmp / MARKER).write_text(json.dumps({"written_by": "coopctl", "kind": self.kind}) + "\n")
             writer(tmp)
+            _write_marker(tmp, self.kind, os.listdir(tmp))
             os.chmod(tmp, 0o755)
             self.check()                          # it may have changed while we wrote
             if path.exists():
@@ -100,27 +128,36 @@ class OutputFolder:
                 os.rename(tmp, path)
         finally:
             if tmp.exists():
-                _remove_own(tmp)
+                shutil.rmtree(tmp)                # made by this call: all of it is ours
             if old is not None:
                 if (old / "previous").exists():
-                    _remove_own(old / "previous")
-                _remove_own(old)
+                    _remove_own(old / "previous")     # checked just before the rename
+                if not any(old.iterdir()):
+                    old.rmdir()
         return path
 
     def update(self, writer: Callable[[Path], None]) -> list[Path]:
         """Add or replace files of an existing results folder: ``writer(folder)`` writes
-        them into a hidden folder inside it, then each is renamed into place."""
-        if not is_results_folder(self.path):
+        them into a hidden folder inside it, then each is renamed into place (a file there
+        that coopctl did not write is never replaced)."""
+        marker = _marker(self.path)
+        if marker is None:
             raise self._refuse(f"is not a results folder written by coopctl (no {MARKER} marker)")
         staging = Path(tempfile.mkdtemp(prefix=".coopctl-new-", dir=self.path))
         try:
-            (staging / MARKER).write_text(json.dumps({"written_by": "coopctl", "kind": "staging"}) + "\n")
             writer(staging)
+            items = sorted(item for item in staging.iterdir() if item.is_file())
+            foreign = set(foreign_entries(self.path))
+            taken = [item.name for item in items if item.name in foreign]
+            if taken:
+                raise self._refuse(f"holds files coopctl did not write ({', '.join(taken)}); "
+                                   "coopctl never replaces them: move them out first")
+            _write_marker(self.path, marker.get("kind", ""), [*marker.get("files", []),
+                                                             *(item.name for item in items)])
             placed = []
-            for item in sorted(staging.iterdir()):
-                if item.name != MARKER and item.is_file():
-                    os.replace(item, self.path / item.name)
-                    placed.append(self.path / item.name)
+            for item in items:
+                os.replace(item, self.path / item.name)
+                placed.append(self.path / item.name)
             return placed
         finally:
-            _remove_own(staging)
+            shutil.rmtree(staging)                    # made by this call: all of it is ours

@@ -27,7 +27,7 @@ import numpy as np
 from coopctl.model_format.build import COMPILER, KERNEL_FLAGS, generate_c
 from coopctl.model_format.files import write_atomically
 from coopctl.model_format.identifiability import BaseParameters, find_base_parameters
-from coopctl.model_format.manifest import MANIFEST, MANIFEST_VERSION
+from coopctl.model_format.manifest import MANIFEST, MANIFEST_VERSION, kernels_stem
 from modelgen.kinematics import COORDINATES, VELOCITIES
 from modelgen.nonholonomic import QUASI_VELOCITY_MEANING, ZETA_DOT
 from modelgen.object_model import (GRASP, LEVER_ARMS, OBJECT_COORDINATES, OBJECT_PARAMETERS,
@@ -192,7 +192,7 @@ def write_model(out: Path, model: SymbolicRobotModel, object_model: SymbolicObje
     descriptions = {**robot_fs.descriptions, **object_fs.descriptions}
 
     t = time.perf_counter()
-    stem = f"{description.name}_kernels"
+    stem = kernels_stem(description.name)
     c_source = generate_c(stem, functions)
     write_atomically(out / f"{stem}.c", c_source)
     with tempfile.TemporaryDirectory() as tmp:

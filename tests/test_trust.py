@@ -3,6 +3,7 @@ any long work (exit 2, naming the option or file and key), a stopped or interrup
 what it computed, and cached compiled code is verified before it is used."""
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -75,12 +76,27 @@ def test_own_results_are_rewritten_whole_and_nothing_is_left_behind(tmp_path, ca
     assert _run(capsys, "run", "paper", *QUICK, "--out", str(out))[0] == 0
     assert (out / MARKER).exists()
     first = json.loads((out / "summary.json").read_text())
-    (out / "stale.png").write_bytes(b"from an earlier version")      # inside our own folder
-    assert _run(capsys, "run", "paper", "--duration", "0.3", "--window", "0", "0.3", "--out", str(out))[0] == 0
+    stale = out / "top_view.png"                                  # coopctl's, from the first run
+    assert stale.exists() and "top_view.png" in json.loads((out / MARKER).read_text())["files"]
+    assert _run(capsys, "run", "paper", "--duration", "0.3", "--window", "0", "0.3", "--no-figures",
+                "--out", str(out))[0] == 0
     second = json.loads((out / "summary.json").read_text())
     assert first["steps"] == 200 and second["steps"] == 300
-    assert not (out / "stale.png").exists()                      # replaced whole, not merged
+    assert not stale.exists()                                     # replaced whole, not merged
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no temporary folders
+
+
+def test_a_users_file_inside_a_results_folder_is_never_deleted(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert _run(capsys, "run", "paper", *QUICK, "--no-figures", "--out", str(out))[0] == 0
+    (out / "notes.txt").write_text("keep me")                     # the user's, in coopctl's folder
+    (out / "top_view.png").write_bytes(b"the user's picture")     # a name coopctl also writes
+    before = _tree(tmp_path)
+    for command in (["run", "paper", *QUICK, "--out", str(out)], ["plot", str(out)]):
+        status, _, err = _run(capsys, *command)
+        assert status == 2 and str(out) in err and "did not write" in err, err
+        assert _tree(tmp_path) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
 def test_default_results_never_leave_results(tmp_path, capsys, monkeypatch):
@@ -227,6 +243,18 @@ def test_generate_out_refuses_a_users_folder(tmp_path):
     result = _modelgen("generate", str(ROBOTS / "paper.toml"), "--out", str(mine))
     assert result.returncode == 2 and "holds no generated model" in result.stderr
     assert _tree(mine) == {"notes.md": b"mine"}
+    (mine / "manifest.json").write_text('{"name": "another tool\'s manifest"}')
+    result = _modelgen("generate", str(ROBOTS / "paper.toml"), "--out", str(mine))
+    assert result.returncode == 2 and "holds no generated model" in result.stderr
+
+
+def test_generate_out_never_replaces_a_file_its_manifest_does_not_record(tmp_path):
+    model = tmp_path / "model"
+    shutil.copytree(PROJECT / "generated" / "paper", model)
+    (model / "tall_kernels.c").write_text("/* the user's */")
+    result = _modelgen("generate", str(ROBOTS / "tall.toml"), "--out", str(model))
+    assert result.returncode == 2 and "tall_kernels.c" in result.stderr and "does not record" in result.stderr
+    assert (model / "tall_kernels.c").read_text() == "/* the user's */"
 
 
 # ---- the compiled-artifact cache -------------------------------------------------------

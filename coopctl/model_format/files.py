@@ -17,10 +17,14 @@ from coopctl.model_format.errors import InputError
 def write_atomically(path: Path, data: bytes, mode: int = 0o644) -> None:
     """Write through a temporary file in the same folder and rename it into place."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "wb") as handle:
-        handle.write(data)
-    os.chmod(tmp, mode)
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):                   # made by this call: ours to remove
+            os.unlink(tmp)
 
 
 def existing_ancestor(path: Path) -> Path:

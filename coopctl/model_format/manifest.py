@@ -24,6 +24,11 @@ MANIFEST_VERSION = 2
 REGENERATE = "run `python -m modelgen generate ROBOT.toml` (`make generate` for the paper robot)"
 
 
+def kernels_stem(robot: str) -> str:
+    """The name, without suffix, of a model's generated C and serialized functions."""
+    return f"{robot}_kernels"
+
+
 def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
