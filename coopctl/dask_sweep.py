@@ -31,6 +31,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from coopctl.model_format.errors import CoopctlError, InputError
+from coopctl.model_format.manifest import MANIFEST, sha256
 from coopctl.scenario import Scenario
 from coopctl.setup import Setup, setup
 from coopctl.simulate import check_model_plant_law
@@ -131,7 +132,7 @@ def _model_digests(models: Sequence[str]) -> dict[str, str | None]:
     out = {}
     for folder in models:
         try:
-            out[folder] = hashlib.sha256((Path(folder) / "manifest.json").read_bytes()).hexdigest()
+            out[folder] = sha256(Path(folder) / MANIFEST)
         except OSError:
             out[folder] = None
     return out

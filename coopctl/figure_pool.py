@@ -1,9 +1,10 @@
 """A figure server: the figures of a command drawn in parallel, while the command computes.
 
 A command that will draw figures starts the server first: one process, forked at once
-(when the parent has imported little), that imports matplotlib, draws a warm-up figure and
-makes the stacked figures it will reuse — all on the other core while the parent loads,
-sets up and simulates; the parent itself never imports matplotlib. When the figures of a
+(when the parent has imported little), that imports matplotlib on the other core while the
+parent loads, sets up and simulates and, if the parent is still computing then, draws a
+warm-up figure and makes the stacked figures it will reuse; the parent itself never imports
+matplotlib. When the figures of a
 run are ready to be drawn (:mod:`coopctl.figure_jobs`: a function name and plain arrays
 each), the server forks helpers of itself, which inherit everything it has imported and
 made, splits the jobs among them and itself by their cost, and answers when all are
@@ -21,15 +22,13 @@ import traceback
 from pathlib import Path
 
 WORKERS = 2
-
-
 STACKED_FIRST_MS = 85
 """What the first stacked figure of a number of panels costs a process beyond the later
 ones (its axes made, its texts laid out), in ms on this project's machine, as the costs
 below: only their ratios matter."""
 COST_MS = {"tracking_error": 60, "top_view": 65, "lateral_slip": 50, "grasp_wrenches": 110}
 """Drawing costs of figures made afresh; ``stacked`` costs 12 ms a panel + 5, estimates
-(one line and one legend entry each) 40 + 4 a line, others 65."""
+(one line and one name each) 40 + 4 a line, others 65."""
 
 
 def _cost(job) -> float:

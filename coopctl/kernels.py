@@ -35,7 +35,7 @@ import numpy as np
 from coopctl.model_format.build import load_functions
 from coopctl.model_format.errors import InputError, StaleModelError
 from coopctl.model_format.inertial import body_parameters, parse_inertial
-from coopctl.model_format.manifest import MANIFEST, REGENERATE, load_manifest, sha256
+from coopctl.model_format.manifest import MANIFEST, REGENERATE, kernels_stem, load_manifest, sha256
 
 SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
 """The models shipped with the package (in a checkout, the project's ``generated/``)."""
@@ -328,7 +328,7 @@ class RobotModel(_RobotKernelCalls):
     def symbolic(self) -> dict[str, ca.Function]:
         """The same functions as SX (deserialized), to inline into larger CasADi expressions
         such as the closed loop; keys as the kernel methods (``"M1"``, ``"J_io"``, …)."""
-        functions = ca.FileDeserializer(str(self.directory / f"{self.name}_kernels.casadi")).unpack()
+        functions = ca.FileDeserializer(str(self.directory / f"{kernels_stem(self.name)}.casadi")).unpack()
         return {f.name()[len(self.name) + 1:]: f for f in functions}
 
     # ---- parameters ------------------------------------------------------------------

@@ -54,7 +54,7 @@ def _generate(args: argparse.Namespace) -> int:
     _model_folder(out, "--out" if args.out else None, kernels_stem(description.name))
     problem = "--force" if args.force else stale_reason(out, description.source)
     if not args.force and problem is None:
-        library = compile_library(out / f"{description.name}_kernels.c")
+        library = compile_library(out / f"{kernels_stem(description.name)}.c")
         print(f"{out}: up to date ({library.name}); {time.perf_counter() - start:.2f} s")
         return 0
     if problem:

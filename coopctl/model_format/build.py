@@ -22,6 +22,7 @@ import casadi as ca
 
 from coopctl.model_format.errors import CoopctlError, notice
 from coopctl.model_format.files import write_atomically
+from coopctl.model_format.manifest import sha256
 
 COMPILER = os.environ.get("CC", "gcc")
 # -fno-semantic-interposition lets gcc inline CasADi's small helpers (casadi_sq, …) inside
@@ -62,10 +63,6 @@ def library_path(source: Path, flags: tuple[str, ...], build_dir: Path | None = 
     return folder / f"{source.stem}.{digest.hexdigest()[:16]}.so"
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def _digest_file(library: Path) -> Path:
     """The file beside a library that records the hash of the library as it was built."""
     return library.with_name(library.name + ".sha256")
@@ -75,7 +72,7 @@ def _verified(library: Path) -> bool:
     """A cached library is used only when its bytes hash to what its build recorded."""
     record = _digest_file(library)
     try:
-        return library.exists() and record.read_text().strip() == _sha256(library)
+        return library.exists() and record.read_text().strip() == sha256(library)
     except OSError:
         return False
 
@@ -101,7 +98,7 @@ def compile_library(source: Path, flags: tuple[str, ...] = KERNEL_FLAGS,
         if result.returncode != 0:
             raise BuildError(f"{COMPILER} failed on {source}:\n{result.stderr.strip()[:2000]}")
         os.chmod(partial, 0o755)
-        write_atomically(_digest_file(target), _sha256(Path(partial)).encode() + b"\n")
+        write_atomically(_digest_file(target), sha256(Path(partial)).encode() + b"\n")
         os.replace(partial, target)
     finally:
         if os.path.exists(partial):
