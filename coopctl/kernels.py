@@ -99,7 +99,6 @@ class Dimensions:
 
     coordinates: int         # q = [x, y, θ, θ1, θ2]
     quasi_velocities: int    # ζ̇ = [η̇; θ̇1; θ̇2]
-    pose: int                # gripper pose [x, y, z, β] = object coordinates [x, y, z, φ]
     standard: int            # standard parameters π (10 per body, 3 for the wheels)
     base: int                # base parameters b = P π
 
@@ -296,7 +295,6 @@ class RobotModel(_RobotKernelCalls):
         self.base_map = np.array(m["base_parameters"]["map"])
         self._base_kept = list(m["base_parameters"]["kept"])
         self.dims = Dimensions(coordinates=len(self.coordinates), quasi_velocities=len(self.zeta_dot_names),
-                               pose=m["functions"][f"{self.name}_fk"]["outputs"][0]["shape"][0],
                                standard=len(self.standard_names), base=len(self.base_names))
         compiled, self.library = load_functions(self.directory / m["library"]["source"],
                                                 list(m["functions"]), tuple(m["library"]["flags"]))

@@ -146,7 +146,7 @@ class MujocoLoop:
         else:
             self._outputs_chunk = structure.outputs_over_steps(CHUNK)
         t, p = ca.SX.sym("t"), ca.DM(sc.desired.vector())
-        xdot_od, _ = sc.desired.symbolic(t, p)
+        xdot_od = sc.desired.velocity(t, p)
         # ẋ_od at every half step of a chunk and the next chunk's start: Simpson's rule
         self._desired_velocity = Kernel(ca.Function("xdot_od", [t], [ca.densify(xdot_od)])
                                         .map(2 * CHUNK + 1))

@@ -84,9 +84,6 @@ class Disturbances:
     frequency: np.ndarray     # (m,)
     phase: np.ndarray         # (m,)
 
-    def at(self, t: float) -> np.ndarray:
-        return self.bias + self.amplitude * np.sin(self.frequency * t + self.phase)[:, None]
-
 
 @dataclass
 class Measurement:
@@ -205,7 +202,6 @@ class MujocoPlant:
             size = int(np.prod(shape))
             self._layout[name] = (slice(offset, offset + size), shape)
             offset += size
-        self._slices = {name: sl for name, (sl, _) in self._layout.items()}
         self.t = 0.0
         self.sensor_vector = np.zeros(offset)
         self._sensors = BoundFunction(self._sensor_function(), [
@@ -213,7 +209,7 @@ class MujocoPlant:
             self.data.sensordata], [self.sensor_vector])
         self.measurement = Measurement(t=0.0, **{name: self.sensor_vector[sl].reshape(shape)
                                                  for name, (sl, shape) in self._layout.items()})
-        self._headings_in_vector = self.sensor_vector[self._slices["q"]][2::5]     # a view
+        self._headings_in_vector = self.sensor_vector[self._layout["q"][0]][2::5]     # a view
 
     # ---- state ---------------------------------------------------------------------
     def set_object_inertials(self, mass: float, inertia: float) -> None:
@@ -288,8 +284,7 @@ class MujocoPlant:
         simulation unstable (see :attr:`unstable`) and reset its data."""
         self._ctrl[:] = np.ravel(tau)
         if self._disturbance_forces is not None:
-            self._now[0] = self.t + self.control_period / 2
-            self._disturbance_forces.evaluate()
+            self.apply_disturbances(self.t + self.control_period / 2)
         mujoco.mj_step(self.model, self.data)
         self.object_acceleration[:] = self._object_qacc
         if self.substeps > 1:
