@@ -66,15 +66,12 @@ class RunMetrics:
         self._cond = outputs.slice("cond_J_e")
         q = state.slice("q")
         self._heading = np.arange(q.start + 2, q.stop, state.blocks["q"][1][0])     # θ_i
-        self._theta = state.slice("theta_hat")
         self.e_o_half, self.e_o_window = _Peak(runs), _Peak(runs)
         self.rms_half, self.rms_window = _Rms(runs), _Rms(runs)
         self.e_I, self.e_I_settled = _Peak(runs), _Peak(runs)
         self.tau, self.tau_settled = _Peak(runs, (4 * m,)), _Peak(runs, (4 * m,))
         self.closure, self.cond = _Peak(runs), _Peak(runs)
         self.sin_heading = _Peak(runs)               # of −|sin θ_i|: a running minimum
-        self.theta_final = np.full((runs, self._theta.stop - self._theta.start), np.nan)
-        self.records = np.zeros(runs, dtype=np.int64)
 
     def add(self, t: np.ndarray, states: np.ndarray, outputs: np.ndarray,
             valid: np.ndarray) -> None:
@@ -103,12 +100,6 @@ class RunMetrics:
         self.closure.add(outputs[..., self._closure][..., 0], valid)
         self.cond.add(outputs[..., self._cond].max(axis=-1), valid)
         self.sin_heading.add(-np.abs(np.sin(states[..., self._heading])).min(axis=-1), valid)
-        counted = valid.sum(axis=1)
-        last = np.flatnonzero(counted)
-        if last.size:
-            index = counted[last] - 1                 # valid records come first in a chunk
-            self.theta_final[last] = states[last, index, self._theta]
-        self.records += counted
 
     def summary(self, run: int = 0) -> dict[str, object]:
         """The metrics of one run as plain numbers (None where no record counted)."""
@@ -130,8 +121,6 @@ class RunMetrics:
             "max_closure_residual": number(self.closure.result()[run]),
             "max_cond_J_e": number(self.cond.result()[run]),
             "min_abs_sin_heading": number(-self.sin_heading.result()[run]),
-            "theta_hat_final": None if not np.all(np.isfinite(self.theta_final[run]))
-            else self.theta_final[run].tolist(),
         }
 
     def sweep_metrics(self) -> dict[str, np.ndarray]:

@@ -57,14 +57,19 @@ def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
     return arrays
 
 
+def _last(records: np.ndarray) -> list[float] | None:
+    """A block's value at the run's last kept record — the last good one, which the rollout
+    always keeps — or None (no record, or not finite)."""
+    return records[-1].tolist() if len(records) and np.all(np.isfinite(records[-1])) else None
+
+
 def _force_estimate(result: RunResult) -> dict:
     """The integral law's estimate of the robots' base parameters at the last record."""
     estimate = result.states.get("robot_base_estimate")
     if estimate is None:
         return {}
-    final = estimate[-1] if len(estimate) and np.all(np.isfinite(estimate[-1])) else None
     return {"robot_base_names": result.setup.team.parameter_names()[:estimate.shape[1]],
-            "robot_base_estimate_final": None if final is None else final.tolist()}
+            "robot_base_estimate_final": _last(estimate)}
 
 
 def summary(result: RunResult) -> dict:
@@ -83,6 +88,7 @@ def summary(result: RunResult) -> dict:
         "Gamma": sc.gains.Gamma if np.isscalar(sc.gains.Gamma) else list(map(float, sc.gains.Gamma)),
         "kappa": sc.kappa, "force_law": sc.force_law.law, "window_s": list(sc.window),
         **result.metrics,
+        "theta_hat_final": _last(result.states["theta_hat"]),
         "theta_names": result.structure.theta_names,
         **_force_estimate(result),
         "wall_time_s": result.wall_time_s,
