@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import threading
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
@@ -177,7 +177,7 @@ class ClosedLoopStructure:
                         .add("r", n_o).add("closure_residual", 1).add("cond_J_e", m)
                         .add("kappa", 1).add("rMr", 1))
         self._lock = threading.Lock()
-        self._compiled: CompiledFunctions | None = None
+        self._compiled: dict[str, CompiledFunctions] = {}
 
     @property
     def theta_names(self) -> list[str]:
@@ -410,15 +410,21 @@ class ClosedLoopStructure:
 
     @property
     def compiled(self) -> CompiledFunctions:
-        """rollout (CHUNK steps), rk4_step, rhs_state and outputs, compiled (cached by source
-        hash, and by a key of what the code depends on, so that a warm start builds no
-        expressions); built once, under the structure's lock, whichever thread asks first."""
+        """rollout (CHUNK steps), rk4_step, rhs_state and outputs, compiled (see
+        :meth:`compiled_once`)."""
+        return self.compiled_once("closed_loop", ["rollout", "rk4_step", "rhs_state", "outputs"],
+                                  self._functions)
+
+    def compiled_once(self, part: str, names: list[str],
+                      build: Callable[[], Sequence[ca.Function]]) -> CompiledFunctions:
+        """The functions ``names`` of this structure's ``part`` compiled from ``build()`` —
+        cached by source hash, and by a key of what the code depends on, so that a warm
+        start builds no expressions — and loaded once per structure, under its lock,
+        whichever thread asks first."""
         with self._lock:
-            if self._compiled is None:
-                self._compiled = compile_for_key(self.stem("closed_loop"), self.key(),
-                                                 ["rollout", "rk4_step", "rhs_state", "outputs"],
-                                                 self._functions)
-            return self._compiled
+            if part not in self._compiled:
+                self._compiled[part] = compile_for_key(self.stem(part), self.key(), names, build)
+            return self._compiled[part]
 
     def key(self) -> dict:
         """What this structure's generated code depends on besides the runtime's sources."""

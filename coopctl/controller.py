@@ -30,7 +30,6 @@ import casadi as ca
 import numpy as np
 
 from coopctl.closed_loop import ClosedLoopStructure
-from coopctl.compiled import compile_for_key
 from coopctl.control_law import tracking
 from coopctl.coupled import N_OBJECT
 from coopctl.force_law import LAW_GAP_PERIODS, robot_force_regressor
@@ -213,9 +212,8 @@ class Controller:
         self.setup = setup
         self.scenario = setup.scenario
         structure = setup.structure
-        compiled = compile_for_key(structure.stem("controller"), structure.key(),
-                                   ["controller_step", "desired_panel"],
-                                   lambda: controller_step_functions(structure))
+        compiled = structure.compiled_once("controller", ["controller_step", "desired_panel"],
+                                           lambda: controller_step_functions(structure))
         self._step = Kernel(compiled["controller_step"])
         self._panel = Kernel(compiled["desired_panel"])
         self.state_layout = controller_state_layout(structure)
