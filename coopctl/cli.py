@@ -13,6 +13,7 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -167,7 +168,8 @@ def _folder(path: Path, kind: str, from_option: bool):
 
 
 def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop,
-             figures: Figures) -> tuple[dict, object]:
+             figures: Figures) -> tuple[dict, dict]:
+    """Set up, simulate and write one run; its summary and the arrays written."""
     from coopctl.results import write_results
     from coopctl.setup import setup
 
@@ -178,16 +180,24 @@ def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop,
         result = simulate(prepared, progress=bar, record_every=args.record_every, stop=stop)
     finally:
         bar.close()
-    data = write_results(result, folder, started,
-                         figures=figures.of_run if figures.pool is not None else None,
-                         report=lambda summary: _print_summary(summary, folder.path))
+    data, arrays = write_results(result, folder, started,
+                                 figures=figures.of_run if figures.pool is not None else None,
+                                 report=lambda summary: _print_summary(summary, folder.path))
     print(f"  {'whole command, figures included [s]':<34} {data['total_time_s']:.4g}")
-    return data, result
+    return data, arrays
+
+
+def _fmt(value) -> str:
+    return "—" if value is None else f"{value:.4g}"
+
+
+def _ratios(runs: dict, first, keys: Sequence[str]) -> dict:
+    """Each run's metrics ``keys`` over the run ``first``'s (None where either is missing)."""
+    return {run: {key: (data[key] / runs[first][key] if data[key] is not None and runs[first][key] else None)
+                  for key in keys} for run, data in runs.items() if run != first}
 
 
 def _print_summary(data: dict, out: Path) -> None:
-    def fmt(v):
-        return "—" if v is None else f"{v:.4g}"
     print(f"{data['scenario']} ({'adaptive, Γ = ' + str(data['Gamma']) if data['adaptive'] else 'non-adaptive'}"
           f", κ {data['kappa']}): {data['message']}")
     w0, w1 = data["window_s"]
@@ -201,7 +211,7 @@ def _print_summary(data: dict, out: Path) -> None:
             ("rollout wall time [s]", data["wall_time_s"]),
             ("simulated s per wall s", data["sim_seconds_per_wall_second"])]
     for label, value in rows + _plant_rows(data):
-        print(f"  {label:<34} {fmt(value)}")
+        print(f"  {label:<34} {_fmt(value)}")
     settled = data["max_abs_tau_after_1s"] is not None
     tau = np.array(data["max_abs_tau_after_1s"] if settled else data["max_abs_tau"] or [])
     when = "after 1 s" if settled else "(whole run)"
@@ -240,7 +250,6 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _compare_with(args: argparse.Namespace, started: float, figures: Figures) -> int:
-    from coopctl.results import read_results
     from coopctl.rollout import sigint_stops
 
     if args.plants or args.no_adapt:
@@ -252,19 +261,18 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
                                  bool(args.out)) for adaptive in (True, False)}
     compare_folder = _folder(root / f"{_run_name(scenarios[True], args.plant, args.force)}-compare", "compare",
                              bool(args.out))
-    runs = {}
+    runs, arrays = {}, {}
     with sigint_stops() as stop:
         for adaptive in (True, False):
             if stop.is_set():
                 break
-            data, _ = _run_one(scenarios[adaptive], folders[adaptive], started, args, stop, figures)
-            runs[adaptive] = data
+            runs[adaptive], arrays[adaptive] = _run_one(scenarios[adaptive], folders[adaptive], started,
+                                                        args, stop, figures)
     if len(runs) < 2:
         return _exit_status(list(runs.values()))
     a, b = runs[True], runs[False]
-    ratio = {key: (a[key] / b[key] if a[key] is not None and b[key] else None)
-             for key in ("max_e_o_last_half", "rms_e_o_last_half", "max_e_o_window", "rms_e_o_window",
-                         "max_e_I_after_1s")}
+    ratio = _ratios(runs, False, ("max_e_o_last_half", "rms_e_o_last_half", "max_e_o_window",
+                                  "rms_e_o_window", "max_e_I_after_1s"))[True]
     comparison = {"scenario": name,
                   "adaptive": os.path.relpath(folders[True].path, compare_folder.path),
                   "non_adaptive": os.path.relpath(folders[False].path, compare_folder.path),
@@ -274,18 +282,14 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
     def write(folder: Path) -> None:
         (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
         if figures.pool is not None:
-            figures.of_comparison(read_results(folders[True].path)[0],
-                                  read_results(folders[False].path)[0], name, folder)
+            figures.of_comparison(arrays[True], arrays[False], name, folder)
 
     compare_folder.write(write)
     w0, w1 = a["window_s"]
-
-    def fmt(v):
-        return "—" if v is None else f"{v:.4g}"
     print(f"{name}: adaptive / non-adaptive over [{w0:g}, {w1:g}] s: "
-          f"RMS ‖e_o‖ {fmt(a['rms_e_o_window'])} / {fmt(b['rms_e_o_window'])} = "
-          f"{fmt(ratio['rms_e_o_window'])}, max ‖e_o‖ {fmt(a['max_e_o_window'])} / "
-          f"{fmt(b['max_e_o_window'])} = {fmt(ratio['max_e_o_window'])}; figures in {compare_folder.path}")
+          f"RMS ‖e_o‖ {_fmt(a['rms_e_o_window'])} / {_fmt(b['rms_e_o_window'])} = "
+          f"{_fmt(ratio['rms_e_o_window'])}, max ‖e_o‖ {_fmt(a['max_e_o_window'])} / "
+          f"{_fmt(b['max_e_o_window'])} = {_fmt(ratio['max_e_o_window'])}; figures in {compare_folder.path}")
     return _exit_status([a, b])
 
 
@@ -518,7 +522,6 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
     """``compare --plants A,B``: the scenario on each plant, and one figure of them all."""
     from coopctl.figure_jobs import plants_figure_jobs
     from coopctl.model_format.errors import InputError
-    from coopctl.results import read_results
     from coopctl.rollout import sigint_stops
 
     if not args.plants:
@@ -533,13 +536,13 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
                for plant in args.plants}
     compare_folder = _folder(root / f"{_run_name(scenario, 'model', None)}-plants", "plants", bool(args.out))
     runs: dict[str, dict] = {}
+    arrays: dict[str, dict] = {}
     with sigint_stops() as stop:
         for plant in args.plants:
             if stop.is_set():
                 break
             run_args = argparse.Namespace(**{**vars(args), "plant": plant, "force": forces[plant]})
-            data, _ = _run_one(scenario, folders[plant], started, run_args, stop, figures)
-            runs[plant] = data
+            runs[plant], arrays[plant] = _run_one(scenario, folders[plant], started, run_args, stop, figures)
     if len(runs) < len(args.plants):
         return _exit_status(list(runs.values()))
     first = args.plants[0]
@@ -547,25 +550,20 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
     comparison = {
         "scenario": scenario.name, "kind": "plants",
         "plants": {plant: os.path.relpath(folders[plant].path, compare_folder.path) for plant in args.plants},
-        f"ratio_to_{first}": {plant: {key: (runs[plant][key] / runs[first][key]
-                                            if runs[plant][key] is not None and runs[first][key] else None)
-                                      for key in keys} for plant in args.plants[1:]},
+        f"ratio_to_{first}": _ratios(runs, first, keys),
         "summaries": runs}
     def write(folder: Path) -> None:
         (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
         if figures.pool is not None:
             figures.draw(plants_figure_jobs(
-                {_plants_label(runs[p]): read_results(folders[p].path)[0] for p in args.plants},
+                {_plants_label(runs[p]): arrays[p] for p in args.plants},
                 scenario.name, folder))
 
     compare_folder.write(write)
-
-    def fmt(v):
-        return "—" if v is None else f"{v:.4g}"
     w0, w1 = runs[first]["window_s"]
     print(f"{scenario.name} on " + ", ".join(_plants_label(runs[p]) for p in args.plants)
-          + f": max ‖e_o‖ over [{w0:g}, {w1:g}] s " + " / ".join(fmt(runs[p]["max_e_o_window"]) for p in args.plants)
-          + ", max ‖e_I‖ after 1 s " + " / ".join(fmt(runs[p]["max_e_I_after_1s"]) for p in args.plants)
+          + f": max ‖e_o‖ over [{w0:g}, {w1:g}] s " + " / ".join(_fmt(runs[p]["max_e_o_window"]) for p in args.plants)
+          + ", max ‖e_I‖ after 1 s " + " / ".join(_fmt(runs[p]["max_e_I_after_1s"]) for p in args.plants)
           + f"; figure in {compare_folder.path}")
     return _exit_status(list(runs.values()))
 

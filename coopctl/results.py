@@ -100,11 +100,11 @@ def summary(result: RunResult) -> dict:
 
 def write_results(result: RunResult, folder: OutputFolder, started: float | None = None,
                   figures: Callable[[dict, dict, Path], object] | None = None,
-                  report: Callable[[dict], None] | None = None) -> dict:
+                  report: Callable[[dict], None] | None = None) -> tuple[dict, dict[str, np.ndarray]]:
     """trajectory.npz, the figures (``figures(arrays, summary, folder)``, when given) and
     summary.json into ``folder``; ``report(summary)`` runs first (the printed summary comes
     before the figures); ``total_time_s`` counts from ``started`` (``time.perf_counter()``) to
-    the summary, figures included."""
+    the summary, figures included. Returns the summary and the arrays written."""
     arrays = trajectory_arrays(result)
     data = summary(result)
     if report is not None:
@@ -119,7 +119,7 @@ def write_results(result: RunResult, folder: OutputFolder, started: float | None
         (tmp / SUMMARY).write_text(json.dumps(data, indent=1) + "\n")
 
     folder.write(write)
-    return data
+    return data, arrays
 
 
 def read_results(folder: Path) -> tuple[dict[str, np.ndarray], dict]:
