@@ -11,10 +11,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coopctl.closed_loop import ClosedLoopStructure, CompiledClosedLoop
+from coopctl.layout import Layout
 from coopctl.metrics import RunMetrics, Windows
 from coopctl.model_format.errors import InputError, notice
 from coopctl.monitor import Monitor
-from coopctl.rollout import drive, kept_records
+from coopctl.rollout import Rollout, drive, kept_records
 from coopctl.scenario import Scenario
 from coopctl.setup import Setup
 
@@ -82,6 +83,21 @@ class RunResult:
     """What closed the loop, for the summary: ``plant`` and ``force`` (where the controller's
     λ_I came from), and whatever else that plant reports."""
 
+    @classmethod
+    def of_rollout(cls, setup: Setup, rollout: Rollout, outputs: Layout,
+                   schedule: Callable[[np.ndarray], np.ndarray], record_every: int,
+                   plant: Mapping[str, object] | None = None) -> RunResult:
+        """The run of one rollout (:func:`coopctl.rollout.drive`, run 0) whose outputs have
+        the layout ``outputs``; ``schedule(index)`` gives the true object at kept records."""
+        index = rollout.index
+        return cls(setup=setup, t=index * setup.scenario.dt,
+                   states=setup.structure.state_layout.unpack(rollout.states),
+                   outputs=outputs.unpack(rollout.outputs), schedule=schedule(index),
+                   metrics=rollout.metrics.summary(0), completed=bool(rollout.completed[0]),
+                   interrupted=rollout.interrupted, message=rollout.messages[0],
+                   wall_time_s=rollout.wall_time_s, record_every=record_every,
+                   stop_latency_s=rollout.stop_latency_s, plant=plant or dict(MODEL_PLANT))
+
     @property
     def scenario(self) -> Scenario:
         return self.setup.scenario
@@ -141,10 +157,5 @@ def simulate(setup: Setup, progress: Callable[[float, float], None] | None = Non
                             schedule, n, dt, pipeline=threads > 1) as source:
         rollout = drive(source, n, dt, run_monitor(setup), run_metrics(setup, 1), record_every,
                         progress, stop)
-    index = rollout.index
-    return RunResult(setup=setup, t=index * dt, states=structure.state_layout.unpack(rollout.states),
-                     outputs=structure.output_layout.unpack(rollout.outputs),
-                     schedule=schedule[0][:, index].T, metrics=rollout.metrics.summary(0),
-                     completed=bool(rollout.completed[0]), interrupted=rollout.interrupted,
-                     message=rollout.messages[0], wall_time_s=rollout.wall_time_s,
-                     record_every=record_every, stop_latency_s=rollout.stop_latency_s)
+    return RunResult.of_rollout(setup, rollout, structure.output_layout,
+                                lambda index: schedule[0][:, index].T, record_every)

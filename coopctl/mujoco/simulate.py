@@ -130,14 +130,9 @@ def simulate_mujoco(setup: Setup, force: str = "model", options: SceneOptions | 
     monitor = MujocoMonitor(run_monitor(setup), source, source.layout, explain)
     metrics = MujocoMetrics(run_metrics(setup, 1), source.layout)
     rollout = drive(source, sc.steps, sc.dt, monitor, metrics, record_every, progress, stop)
-    index = rollout.index
     plant = source.plant
-    return RunResult(
-        setup=setup, t=index * sc.dt, states=structure.state_layout.unpack(rollout.states),
-        outputs=source.layout.unpack(rollout.outputs), schedule=sc.object_true.at(index * sc.dt),
-        metrics=rollout.metrics.summary(0), completed=bool(rollout.completed[0]),
-        interrupted=rollout.interrupted, message=rollout.messages[0], wall_time_s=rollout.wall_time_s,
-        record_every=record_every, stop_latency_s=rollout.stop_latency_s,
+    return RunResult.of_rollout(
+        setup, rollout, source.layout, lambda index: sc.object_true.at(index * sc.dt), record_every,
         plant={"plant": "mujoco", "force": force,
                "mujoco": {"version": mujoco.__version__, "timestep_s": plant.timestep,
                           "substeps": plant.substeps, "scene_changes": list(plant.scene.changes)}})
