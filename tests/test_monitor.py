@@ -4,9 +4,8 @@ and the command line exits 3 with its partial results written."""
 import json
 
 import numpy as np
-import pytest
 
-from conftest import PROJECT, ROBOTS, scenario_text, write_scenario
+from conftest import PROJECT, scenario_text, write_scenario
 from coopctl.cli import main
 from coopctl.scenario import load_scenario
 from coopctl.setup import setup

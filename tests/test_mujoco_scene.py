@@ -9,7 +9,7 @@ from conftest import COMMITTED_MODELS, random_q
 from coopctl.kernels import load_robot
 from coopctl.mujoco.from_scenario import robot_inertials, scenario_plant, scenario_scene
 from coopctl.mujoco.mjcf import MJCF_HEADER, SceneRobot, scene_mjcf
-from coopctl.mujoco.plant import MujocoPlant
+from coopctl.mujoco.plant import RESET_PENETRATION, MujocoPlant
 from coopctl.scenario import load_scenario
 from coopctl.setup import setup
 from mujoco_support import internal_force_reading, three_robot_scenario
@@ -67,7 +67,7 @@ def test_frames_agree_with_the_model(name):
         q = random_q(rob, rng)
         plant.reset(q)
         fk = rob.fk(q)
-        assert np.allclose(plant.data.site_xpos[tip] - [0, 0, -1e-6], fk[:3], atol=1e-12)
+        assert np.allclose(plant.data.site_xpos[tip] - [0, 0, -RESET_PENETRATION], fk[:3], atol=1e-12)
         x_axis = plant.data.xmat[link2].reshape(3, 3)[:, 0]
         assert abs(np.sin(np.arctan2(x_axis[1], x_axis[0]) - fk[3])) < 1e-9
         assert np.allclose(plant.read().q, q[None], atol=1e-12)

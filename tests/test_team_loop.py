@@ -200,7 +200,7 @@ def test_structured_loop_equals_the_dense_formulas(case, kappa, dense_gain, tmp_
     inputs, (s, u, P) = structure.symbols()
     motion = structure.motion(inputs[0], s, u, P, "state")
     model = ca.Function("model", inputs, [motion.plant.inertia, motion.plant.force])
-    rng = np.random.default_rng(abs(hash((case, kappa, dense_gain))) % 2**32)
+    rng = np.random.default_rng(2 * CASES.index((case, kappa)) + int(dense_gain))   # the same samples every run
     for _ in range(SAMPLES):
         P_value = _random_values(structure, sc, rng, dense_gain)
         t, s_value, u_value = _random_state(structure, sc, rng)

@@ -188,7 +188,6 @@ def finished_run(tmp_path_factory):
 
 
 def test_plot_refuses_truncated_and_garbage_files(finished_run, tmp_path, capsys):
-    import shutil
     for name, damage in (("trajectory.npz", lambda p: p.write_bytes(p.read_bytes()[:1000])),
                          ("summary.json", lambda p: p.write_text("{not json"))):
         copy = tmp_path / name
