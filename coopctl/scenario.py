@@ -440,6 +440,30 @@ def _robot(entry: Section, top: Section, folders: list[Path], cache: dict,
     return spec
 
 
+def read_toml(source: Path, what: str) -> dict:
+    """The TOML file ``source`` (a ``what`` file) as a table; any failure to read or parse
+    it is an :class:`InputError` naming the file."""
+    try:
+        return tomllib.loads(source.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise InputError(source, None, f"TOML syntax error: {error}") from None
+    except UnicodeDecodeError as error:
+        raise InputError(source, None, f"not UTF-8 text: {error}") from None
+    except OSError as error:
+        raise InputError(source, None, f"cannot read the {what} file: {error.strerror}") from None
+
+
+def results_name(top: Section) -> str:
+    """A file's ``name`` (default: the file name), which names its results folder: a safe
+    identifier, so that ``results/<name>/`` stays inside ``results/``."""
+    name = top.text("name", top.source.stem)
+    if not NAME_PATTERN.fullmatch(name):
+        raise top.error("name", f"expected a lower-case identifier of at most 64 characters "
+                                f"([a-z][a-z0-9_]*: it names the results folder), got {name[:80]!r}"
+                        + ("" if top.has("name") else " (the file name; give a name key)"))
+    return name
+
+
 def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
                   origins: Mapping[str, str] | None = None) -> Scenario:
     """Read and validate a scenario into plain data; ``overrides`` (nested like the file,
@@ -447,20 +471,8 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
     validation, and ``origins`` names the command-line option each override came from (by
     dotted key). Reads the robot files and their models' manifests; compiles nothing."""
     source = find_scenario(name_or_path)
-    try:
-        data = tomllib.loads(source.read_text())
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(source, None, f"TOML syntax error: {error}") from None
-    except UnicodeDecodeError as error:
-        raise InputError(source, None, f"not UTF-8 text: {error}") from None
-    except OSError as error:
-        raise InputError(source, None, f"cannot read the scenario file: {error.strerror}") from None
-    top = Section(_merge(data, overrides or {}), source, "", origins)
-    name = top.text("name", source.stem)
-    if not NAME_PATTERN.fullmatch(name):
-        raise top.error("name", f"expected a lower-case identifier of at most 64 characters "
-                                f"([a-z][a-z0-9_]*: it names the results folder), got {name[:80]!r}"
-                        + ("" if top.has("name") else " (the file name; give a name key)"))
+    top = Section(_merge(read_toml(source, "scenario"), overrides or {}), source, "", origins)
+    name = results_name(top)
     description = top.text("description", "")
     models = top.raw("models", [])
     if isinstance(models, str):

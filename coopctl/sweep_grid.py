@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from coopctl.model_format.errors import InputError
-from coopctl.scenario import MAX_FORCE_GAIN, NAME_PATTERN, Scenario, Section
+from coopctl.scenario import MAX_FORCE_GAIN, Scenario, Section, read_toml, results_name
 from coopctl.sweep import AXES, METRICS, BatchResult, SweepPlan, metric_statistics
 
 STATISTICS = ("median", "p95")
@@ -127,18 +127,8 @@ def _axis(section: Section, name: str) -> tuple[float, ...]:
 def load_sweep_file(path: str | Path) -> SweepGrid:
     """Read and validate a sweep file (see the module docstring)."""
     source = Path(path)
-    try:
-        data = tomllib.loads(source.read_text())
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(source, None, f"TOML syntax error: {error}") from None
-    except (UnicodeDecodeError, OSError) as error:
-        raise InputError(source, None, f"cannot read the sweep file: {error}") from None
-    top = Section(data, source, "")
-    name = top.text("name", source.stem)
-    if not NAME_PATTERN.fullmatch(name):
-        raise top.error("name", f"expected a lower-case identifier of at most 64 characters "
-                                f"([a-z][a-z0-9_]*: it names the results folder), got {name[:80]!r}"
-                        + ("" if top.has("name") else " (the file name; give a name key)"))
+    top = Section(read_toml(source, "sweep"), source, "")
+    name = results_name(top)
     reference = top.text("scenario")
     scenario = (source.parent / reference) if reference.endswith(".toml") else reference
     if isinstance(scenario, Path) and not scenario.is_file():
