@@ -148,8 +148,9 @@ def _environment(models: Sequence[str]) -> dict:
     return {"coopctl": version("coopctl"), "casadi": version("casadi"), "models": _model_digests(models)}
 
 
-def _check_workers(client, scenario: Scenario) -> None:
-    """Refuse a cluster whose workers would not compute what this process computes."""
+def _check_workers(client, scenario: Scenario) -> dict:
+    """Refuse a cluster whose workers would not compute what this process computes; this
+    process's environment (:func:`_environment`)."""
     models = sorted({str(spec.model) for spec in scenario.robots})
     mine = _environment(models)
     for worker, theirs in sorted(client.run(_environment, models).items()):
@@ -163,11 +164,12 @@ def _check_workers(client, scenario: Scenario) -> None:
                 raise InputError("option --dask", None, f"worker {worker} {state} the robot model "
                                                         f"{folder}; the workers need the scenario's "
                                                         "models at the same paths")
+    return mine
 
 
-def _setup_key(scenario: Scenario) -> str:
-    """Names a scenario and its models' content, for the workers' kept set-ups."""
-    digests = _model_digests(sorted({str(spec.model) for spec in scenario.robots}))
+def _setup_key(scenario: Scenario, digests: dict[str, str | None]) -> str:
+    """Names a scenario and its models' content (``digests``, as :func:`_model_digests`),
+    for the workers' kept set-ups."""
     return hashlib.sha256(pickle.dumps((scenario, sorted(digests.items())))).hexdigest()
 
 
@@ -209,12 +211,12 @@ def run_plan_on_cluster(client, setup: Setup, plan: SweepPlan, stop: threading.E
     as interrupted) and returns what finished."""
     distributed = _distributed()
     check_model_plant_law(setup.scenario)
-    _check_workers(client, setup.scenario)
+    environment = _check_workers(client, setup.scenario)
     stop = stop or threading.Event()
     groups = plan.groups(group)
     start = time.perf_counter()
     scenario = client.scatter(setup.scenario, broadcast=True, hash=False)
-    key = _setup_key(setup.scenario)
+    key = _setup_key(setup.scenario, environment["models"])
     futures = [client.submit(_run_on_worker, scenario, key, [plan.spec(r) for r in runs], pure=False)
                for runs in groups]
     group_of = {future.key: g for g, future in enumerate(futures)}
