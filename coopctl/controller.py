@@ -38,6 +38,28 @@ from coopctl.layout import Layout
 from coopctl.setup import Setup
 
 
+def _tracked_motion(structure: ClosedLoopStructure, x_o: ca.SX, xdot_o: ca.SX, q: ca.SX,
+                    theta_hat: ca.SX, desired: ca.SX, P: dict[str, ca.SX]) -> tuple:
+    """What every force law's step starts from: the kinematics at the measured state, the
+    tracking of [x_od; ẋ_od; ẍ_od] (paper (13)), the motion's law (16) and ẍ_od."""
+    n_o = N_OBJECT
+    x_od, xdot_od, xddot_od = desired[0:n_o], desired[n_o:2 * n_o], desired[2 * n_o:]
+    kin = structure.kinematics(x_o, xdot_o, q)
+    trk = tracking(x_o, xdot_o, x_od, xdot_od, xddot_od, P["K_o"])
+    return kin, trk, structure.law.motion(kin, trk, theta_hat, P["K_p"], P["gamma"]), xddot_od
+
+
+def _law_outputs(structure: ClosedLoopStructure, kin, trk, motion, U_b: ca.SX, kappa: ca.SX) -> list[ca.SX]:
+    """τ, ϑ̂̇, U_a, U_b, e_o, r, κ: the step's outputs (:data:`STEP_OUTPUTS`) once U_b is known."""
+    law = structure.law
+    U = law.generalized_input(kin, motion.U_a, U_b)
+    return [ca.vertcat(*law.torques(kin, U)), motion.theta_hat_dot, motion.U_a, U_b, trk.e_o, trk.r, kappa]
+
+
+def _nominal_robots(structure: ClosedLoopStructure, P: dict[str, ca.SX]) -> list[ca.SX]:
+    return [P["robot_nominal"][:, i] for i in range(structure.m)]
+
+
 def controller_function(structure: ClosedLoopStructure) -> ca.Function:
     """(x_o, ẋ_o, q, ϑ̂, λ_I measured, [x_od; ẋ_od; ẍ_od], P) → τ, ϑ̂̇, U_a, U_b, e_o, r, κ:
     paper (13), (16)–(18) with the measured λ_I in U_b = λ_Id − K_f e_I + F (the integral
@@ -48,21 +70,15 @@ def controller_function(structure: ClosedLoopStructure) -> ca.Function:
     theta_hat = ca.SX.sym("theta_hat", len(structure.base.kept))
     lambda_I = ca.SX.sym("lambda_I", structure.n_lambda)
     desired = ca.SX.sym("desired", 3 * n_o)
-    x_od, xdot_od, xddot_od = desired[0:n_o], desired[n_o:2 * n_o], desired[2 * n_o:]
     P_vec, P = structure.parameter_layout.symbols()
-    kin = structure.kinematics(x_o, xdot_o, q)
-    trk = tracking(x_o, xdot_o, x_od, xdot_od, xddot_od, P["K_o"])
-    motion = law.motion(kin, trk, theta_hat, P["K_p"], P["gamma"])
-    nominal = [P["robot_nominal"][:, i] for i in range(structure.m)]
-    F, kappa = law.feedforward(kin, nominal, P["object_nominal"], motion, xddot_od)
+    kin, trk, motion, xddot_od = _tracked_motion(structure, x_o, xdot_o, q, theta_hat, desired, P)
+    F, kappa = law.feedforward(kin, _nominal_robots(structure, P), P["object_nominal"], motion, xddot_od)
     U_b = law.internal_force_input(P["lambda_Id"], P["K_f"], lambda_I - P["lambda_Id"], F)
-    U = law.generalized_input(kin, motion.U_a, U_b)
     return ca.Function(
         "controller_law", [x_o, xdot_o, ca.vec(q), theta_hat, lambda_I, desired, P_vec],
-        [ca.vertcat(*law.torques(kin, U)), motion.theta_hat_dot, motion.U_a, U_b,
-         trk.e_o, trk.r, kappa],
-        ["x_o", "xdot_o", "q", "theta_hat", "lambda_I", "desired", "P"],
-        ["tau", "theta_hat_dot", "U_a", "U_b", "e_o", "r", "kappa"], {"cse": True})
+        _law_outputs(structure, kin, trk, motion, U_b, kappa),
+        ["x_o", "xdot_o", "q", "theta_hat", "lambda_I", "desired", "P"], list(STEP_OUTPUTS[:-1]),
+        {"cse": True})
 
 
 def controller_state_layout(structure: ClosedLoopStructure) -> Layout:
@@ -88,11 +104,8 @@ def integral_law_step(structure: ClosedLoopStructure, state: dict[str, ca.SX], t
     sample (t, ζ̇, U_b) from which the next call differences: nothing is integrated over an
     interval the law did not see. A call at or before the last sample's time (a repeat, a
     step back) changes nothing: its U_b is the law with the state as it is."""
-    law, integral, n_o = structure.law, structure.integral, N_OBJECT
-    x_od, xdot_od, xddot_od = desired[0:n_o], desired[n_o:2 * n_o], desired[2 * n_o:]
-    kin = structure.kinematics(x_o, xdot_o, q)
-    trk = tracking(x_o, xdot_o, x_od, xdot_od, xddot_od, P["K_o"])
-    motion = law.motion(kin, trk, theta_hat, P["K_p"], P["gamma"])
+    law, integral = structure.law, structure.integral
+    kin, trk, motion, xddot_od = _tracked_motion(structure, x_o, xdot_o, q, theta_hat, desired, P)
     e_I = lambda_I - P["lambda_Id"]
     h = t - state["law_time"]
     sampled = state["law_sampled"] > 0
@@ -109,16 +122,13 @@ def integral_law_step(structure: ClosedLoopStructure, state: dict[str, ca.SX], t
         updated = integral.estimator_step(state, Phi, lambda_I - state["U_b_previous"], interval, P)
         following.update({name: ca.if_else(advance, value, ca.densify(state[name]))
                           for name, value in updated.items()})
-    nominal = integral.feedforward_parameters(following, kin.qs,
-                                              [P["robot_nominal"][:, i] for i in range(structure.m)])
+    nominal = integral.feedforward_parameters(following, kin.qs, _nominal_robots(structure, P))
     F, kappa = law.feedforward(kin, nominal, P["object_nominal"], motion, xddot_od)
     U_b = integral.force_input(P, F, e_I, z)
     if integral.estimator:
         following["zeta_dot_previous"] = ca.if_else(latest, zeta_dot, state["zeta_dot_previous"])
         following["U_b_previous"] = ca.if_else(latest, U_b, state["U_b_previous"])
-    U = law.generalized_input(kin, motion.U_a, U_b)
-    return ([ca.vertcat(*law.torques(kin, U)), motion.theta_hat_dot, motion.U_a, U_b, trk.e_o, trk.r, kappa],
-            following)
+    return _law_outputs(structure, kin, trk, motion, U_b, kappa), following
 
 
 MAX_GAP_PANELS = 100_000
