@@ -34,7 +34,7 @@ import numpy as np
 
 from coopctl.model_format.build import load_functions
 from coopctl.model_format.errors import InputError, StaleModelError
-from coopctl.model_format.inertial import body_parameters, parse_inertial
+from coopctl.model_format.inertial import Inertial, body_parameters, inertial_from_standard, parse_inertial
 from coopctl.model_format.manifest import MANIFEST, REGENERATE, kernels_stem, load_manifest, sha256
 
 SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
@@ -334,6 +334,12 @@ class RobotModel(_RobotKernelCalls):
     def body_parameter_names(self) -> dict[str, list[str]]:
         """Each body's parameters, ``{"platform": ["m", "mx", …], "wheel": ["m", "Iyy", "Izz"], …}``."""
         return body_groups(self.standard_names)
+
+    def inertials(self, standard_parameters: np.ndarray) -> dict[str, Inertial]:
+        """Per body (platform, wheel, link1, link2) the inertial of the standard parameters."""
+        values = dict(zip(self.standard_names, np.asarray(standard_parameters, dtype=float)))
+        return {body: inertial_from_standard({p: values[f"{body}.{p}"] for p in params})
+                for body, params in self.body_parameter_names.items()}
 
     def standard_defaults(self) -> np.ndarray:
         """The robot file's standard parameters, in ``standard_names`` order."""

@@ -35,7 +35,7 @@ import numpy as np
 
 from coopctl.closed_loop import CompiledClosedLoop
 from coopctl.kernels import RobotModel
-from coopctl.model_format.inertial import body_parameters, inertial_from_standard
+from coopctl.model_format.inertial import body_parameters
 from coopctl.rollout import drive
 from coopctl.scenario import ObjectSchedule, Scenario
 from coopctl.setup import Setup
@@ -52,10 +52,10 @@ Point = tuple[tuple[str, float], ...]
 
 def _perturb_robot(rob: RobotModel, parameters: np.ndarray, rng: np.random.Generator,
                    spread: float) -> np.ndarray:
-    values = dict(zip(rob.standard_names, parameters))
     out = parameters.copy()
+    inertials = rob.inertials(parameters)
     for body, params in rob.body_parameter_names.items():
-        inertial = inertial_from_standard({p: values[f"{body}.{p}"] for p in params})
+        inertial = inertials[body]
         k_mass, k_com, k_inertia = 1 + rng.uniform(-spread, spread, 3)
         scaled = type(inertial)(mass=inertial.mass * k_mass,
                                 com=tuple(k_com * c for c in inertial.com),

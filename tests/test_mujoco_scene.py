@@ -7,7 +7,7 @@ import pytest
 
 from conftest import COMMITTED_MODELS, random_q
 from coopctl.kernels import load_robot
-from coopctl.mujoco.from_scenario import robot_inertials, scenario_plant, scenario_scene
+from coopctl.mujoco.from_scenario import scenario_plant, scenario_scene
 from coopctl.mujoco.mjcf import MJCF_HEADER, SceneRobot, scene_mjcf
 from coopctl.mujoco.plant import RESET_PENETRATION, MujocoPlant
 from coopctl.scenario import load_scenario
@@ -35,7 +35,7 @@ def test_scene_lists_what_mujoco_needed_changed_and_closes_the_grasps(teams, tea
     m = prepared.scenario.m
     expected = set()
     for i, (rob, spec) in enumerate(zip(prepared.team.robots, prepared.scenario.robots)):
-        for body, inertial in robot_inertials(rob, spec.true_parameters).items():
+        for body, inertial in rob.inertials(spec.true_parameters).items():
             if inertial.mass < 1e-3:
                 expected.add(f"robot[{i}].{body}.mass")
             if np.linalg.eigvalsh(inertial.tensor()).min() < 1e-4:
@@ -58,7 +58,7 @@ def test_frames_agree_with_the_model(name):
     the model's gripper yaw β_e, and the read-out gives back q."""
     rob = load_robot(name)
     rng = np.random.default_rng(7)
-    spec = SceneRobot(geometry=rob.geometry, inertials=robot_inertials(rob, rob.standard_defaults()),
+    spec = SceneRobot(geometry=rob.geometry, inertials=rob.inertials(rob.standard_defaults()),
                       q0=[0, 0, 0, 0, 1.5 * np.pi])
     plant = MujocoPlant(scene_mjcf([spec]), 0.001)
     tip = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_SITE, "r0_tip")
@@ -84,7 +84,7 @@ def test_wheel_readouts_are_the_contacts(name):
     rng = np.random.default_rng(4)
     q = random_q(rob, rng)
     plant = MujocoPlant(scene_mjcf([SceneRobot(geometry=rob.geometry, q0=q,
-                                               inertials=robot_inertials(rob, rob.standard_defaults()))]), 0.001)
+                                               inertials=rob.inertials(rob.standard_defaults()))]), 0.001)
     mdl, d = plant.model, plant.data
     plant.reset(q, zeta_dot=rng.normal(size=(1, 4)))
     assert plant.read().wheel_slip[0] < 1e-12

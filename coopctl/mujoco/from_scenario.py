@@ -10,24 +10,15 @@ import casadi as ca
 import numpy as np
 
 from coopctl.coupled import N_OBJECT, CoupledKinematics
-from coopctl.kernels import RobotModel
-from coopctl.model_format.inertial import Inertial, inertial_from_standard
 from coopctl.mujoco.mjcf import Scene, SceneObject, SceneOptions, SceneRobot, scene_mjcf
 from coopctl.setup import Setup
-
-
-def robot_inertials(rob: RobotModel, standard_parameters: np.ndarray) -> dict[str, Inertial]:
-    """Per body (platform, wheel, link1, link2) the inertial of the standard parameters."""
-    values = dict(zip(rob.standard_names, np.asarray(standard_parameters, dtype=float)))
-    return {body: inertial_from_standard({p: values[f"{body}.{p}"] for p in params})
-            for body, params in rob.body_parameter_names.items()}
 
 
 def scenario_scene(setup: Setup, options: SceneOptions | None = None) -> Scene:
     """The MJCF scene of a set-up scenario's plant at t = 0: true inertials, the initial
     closure, the object's true values at t = 0."""
     sc = setup.scenario
-    robots = [SceneRobot(geometry=rob.geometry, inertials=robot_inertials(rob, spec.true_parameters),
+    robots = [SceneRobot(geometry=rob.geometry, inertials=rob.inertials(spec.true_parameters),
                          q0=q0, grasp=spec.grasp)
               for rob, spec, q0 in zip(setup.team.robots, sc.robots, setup.q0)]
     m_o, I_o = sc.object_true.at(0.0)
