@@ -26,7 +26,7 @@ class Windows:
     settle: float = 1.0               # the "after 1 s" metrics skip the start-up peaks
 
 
-class _Peak:
+class Peak:
     """Running maximum over the records of a mask, per run (NaN until a record counts)."""
 
     def __init__(self, runs: int, shape: tuple[int, ...] = ()):
@@ -66,12 +66,12 @@ class RunMetrics:
         self._cond = outputs.slice("cond_J_e")
         q = state.slice("q")
         self._heading = np.arange(q.start + 2, q.stop, state.blocks["q"][1][0])     # θ_i
-        self.e_o_half, self.e_o_window = _Peak(runs), _Peak(runs)
+        self.e_o_half, self.e_o_window = Peak(runs), Peak(runs)
         self.rms_half, self.rms_window = _Rms(runs), _Rms(runs)
-        self.e_I, self.e_I_settled = _Peak(runs), _Peak(runs)
-        self.tau, self.tau_settled = _Peak(runs, (4 * m,)), _Peak(runs, (4 * m,))
-        self.closure, self.cond = _Peak(runs), _Peak(runs)
-        self.sin_heading = _Peak(runs)               # of −|sin θ_i|: a running minimum
+        self.e_I, self.e_I_settled = Peak(runs), Peak(runs)
+        self.tau, self.tau_settled = Peak(runs, (4 * m,)), Peak(runs, (4 * m,))
+        self.closure, self.cond = Peak(runs), Peak(runs)
+        self.sin_heading = Peak(runs)               # of −|sin θ_i|: a running minimum
 
     def add(self, t: np.ndarray, states: np.ndarray, outputs: np.ndarray,
             valid: np.ndarray) -> None:

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from coopctl.layout import Layout
-from coopctl.metrics import RunMetrics
+from coopctl.metrics import Peak, RunMetrics
 from coopctl.monitor import Monitor
 from coopctl.mujoco.chunk_source import MujocoLoop
 from coopctl.mujoco.mjcf import SceneOptions
@@ -89,29 +89,26 @@ class MujocoMetrics:
         self._friction, self._load = layout.slice("wheel_friction"), layout.slice("wheel_load")
         self._wheel_slip = layout.slice("wheel_slip")
         self._measured, self._desired = layout.slice("lambda_I_measured"), layout.slice("lambda_Id")
-        self.peaks = {"max_lateral_slip": -np.inf, "max_tilt": -np.inf, "max_wheel_slip": -np.inf,
-                      "max_wheel_friction": -np.inf, "max_e_I_measured_after_1s": -np.inf}
-        self.lowest = {"min_wheel_load": np.inf}
-
-    def _peak(self, key: str, values: np.ndarray, mask: np.ndarray) -> None:
-        self.peaks[key] = max(self.peaks[key], float(np.max(values, where=mask, initial=-np.inf)))
+        self.peaks = {key: Peak(1) for key in ("max_lateral_slip", "max_tilt", "max_wheel_slip",
+                                                "max_wheel_friction", "max_e_I_measured_after_1s",
+                                                "min_wheel_load")}   # a minimum as the peak of −values
 
     def add(self, t: np.ndarray, states: np.ndarray, outputs: np.ndarray, valid: np.ndarray) -> None:
         self.base.add(t, states, outputs, valid)
-        y, mask = outputs[0], valid[0]
-        self._peak("max_lateral_slip", np.abs(y[:, self._slip]).max(axis=1), mask)
-        self._peak("max_tilt", y[:, self._tilt].max(axis=1), mask)
-        self._peak("max_wheel_slip", y[:, self._wheel_slip].max(axis=1), mask)
-        self._peak("max_wheel_friction", y[:, self._friction].max(axis=1), mask)
-        self.lowest["min_wheel_load"] = min(self.lowest["min_wheel_load"], float(
-            np.min(y[:, self._load].min(axis=1), where=mask, initial=np.inf)))
-        self._peak("max_e_I_measured_after_1s",
-                   np.linalg.norm(y[:, self._measured] - y[:, self._desired], axis=1), mask & (t >= self.settle))
+        y, p = outputs[:1], self.peaks
+        p["max_lateral_slip"].add(np.abs(y[..., self._slip]).max(axis=-1), valid[:1])
+        p["max_tilt"].add(y[..., self._tilt].max(axis=-1), valid[:1])
+        p["max_wheel_slip"].add(y[..., self._wheel_slip].max(axis=-1), valid[:1])
+        p["max_wheel_friction"].add(y[..., self._friction].max(axis=-1), valid[:1])
+        p["min_wheel_load"].add(-y[..., self._load].min(axis=-1), valid[:1])
+        p["max_e_I_measured_after_1s"].add(np.linalg.norm(y[..., self._measured] - y[..., self._desired], axis=-1),
+                                           valid[:1] & (t >= self.settle))
 
     def summary(self, run: int = 0) -> dict[str, object]:
+        sign = {"min_wheel_load": -1.0}
         return {**self.base.summary(run),
-                **{key: float(v) if np.isfinite(v) else None
-                   for key, v in {**self.peaks, **self.lowest}.items()}}
+                **{key: None if np.isnan(v := peak.result()[0]) else sign.get(key, 1.0) * float(v)
+                   for key, peak in self.peaks.items()}}
 
 
 def simulate_mujoco(setup: Setup, force: str = "model", options: SceneOptions | None = None,
