@@ -10,7 +10,6 @@ plain data (:class:`Scenario`); :func:`coopctl.setup.setup` compiles it. See the
 from __future__ import annotations
 
 import math
-import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -20,6 +19,7 @@ import numpy as np
 
 from coopctl.kernels import find_model, standard_from_inertials
 from coopctl.model_format.errors import InputError, StaleModelError
+from coopctl.model_format.limits import MAX_COND_J_E, NAME_PATTERN
 from coopctl.model_format.manifest import load_manifest
 from coopctl.trajectory import DesiredMotion, families, parameter_size
 
@@ -294,8 +294,6 @@ class Scenario:
         return replace(self, **changes)
 
 
-NAME_PATTERN = re.compile(r"[a-z][a-z0-9_]{0,63}")
-"""Scenario names, like robot names, are safe identifiers: they name results folders."""
 MIN_DT = 1e-6
 MAX_FORCE_GAIN = 1e8
 """The force loop e_I = (I + K_f)⁻¹(λ_I⁰ + F) is solved in the compiled code; beyond this
@@ -534,7 +532,7 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping | None = None,
     obj.finish()
 
     mon = top.section("monitor", {})
-    monitor = MonitorLimits(max_cond_J_e=mon.number("max_cond_J_e", 1e6, positive=True),
+    monitor = MonitorLimits(max_cond_J_e=mon.number("max_cond_J_e", MAX_COND_J_E, positive=True),
                       max_closure_residual=mon.number("max_closure_residual", 1e-4, positive=True),
                       min_abs_sin_heading=mon.number("min_abs_sin_heading", 0.05, minimum=0.0),
                       max_state=mon.number("max_state", 1e6, positive=True))

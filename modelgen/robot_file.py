@@ -6,7 +6,6 @@ reason (``coopctl.model_format.errors.InputError``).
 from __future__ import annotations
 
 import hashlib
-import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from coopctl.model_format.errors import InputError
+from coopctl.model_format.limits import MAX_COND_J_E, NAME_PATTERN
 from coopctl.model_format.inertial import (AXISYMMETRIC_Y_PARAMETERS, STANDARD_PARAMETERS, Inertial,
                               body_parameters, parse_inertial)
 
@@ -41,10 +41,6 @@ _POSITIVE_LENGTHS = ("l", "r", "l_1", "l_2")
 LENGTH_RANGE = (1e-3, 1e2)
 """Lengths of a mobile manipulator, in metres, that a simulation can run with: outside this
 range the generated code loses its digits (or overflows) long before a run starts."""
-MAX_CONDITION = 1e6
-"""cond(J_e) above which the runtime stops a run as singular: a robot whose J_e is worse
-than this in its best configuration can never run."""
-NAME_PATTERN = re.compile(r"[a-z][a-z0-9_]{0,63}")
 _TOP_KEYS = ("name", "description", "quasi_velocities", "geometry", *BODY_PARAMETERS)
 
 
@@ -166,10 +162,10 @@ def load_robot_file(path: str | Path) -> RobotDescription:
                          f"expected one of {', '.join(QUASI_VELOCITIES)}, got {quasi!r}")
     geometry = _geometry(data.get("geometry"), source)
     condition = best_gripper_condition(geometry, quasi)
-    if condition > MAX_CONDITION:
+    if condition > MAX_COND_J_E:
         raise InputError(source, "geometry",
                          f"J_e is numerically singular at every state: even with the arm "
-                         f"horizontal cond(J_e) = {condition:.3g} > {MAX_CONDITION:g} (d = "
+                         f"horizontal cond(J_e) = {condition:.3g} > {MAX_COND_J_E:g} (d = "
                          f"{geometry['d']:g}, l_2 = {geometry['l_2']:g} are too small beside the "
                          "other lengths)")
 

@@ -1,0 +1,10 @@
+"""Bounds the generator and the runtime must agree on."""
+from __future__ import annotations
+
+import re
+
+NAME_PATTERN = re.compile(r"[a-z][a-z0-9_]{0,63}")
+"""Robot and scenario names are safe identifiers: they name model and results folders."""
+MAX_COND_J_E = 1e6
+"""cond(J_e) above which the runtime stops a run as singular (the monitor's default bound):
+a robot whose J_e is worse than this in its best configuration can never run."""
