@@ -415,27 +415,35 @@ def _dask_option(text: str) -> str:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
+def _read_comparison(folder: Path, parse):
+    """``parse`` of a comparison folder's ``comparison.json``; a missing file or field is
+    refused naming the file."""
+    from coopctl.model_format.errors import InputError
+
+    path = folder / "comparison.json"
+    try:
+        return parse(json.loads(path.read_text()))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise InputError(path, None, f"unreadable comparison ({error})") from None
+
+
 def _plot(args: argparse.Namespace) -> int:
     from coopctl.model_format.errors import InputError
-    from coopctl.output_folder import OutputFolder, is_results_folder
+    from coopctl.output_folder import OutputFolder, results_kind
     from coopctl.results import read_results
 
     folder = Path(args.results)
     if not folder.is_dir():
         raise InputError(folder, None, "not a results folder: no such folder")
-    if is_results_folder(folder, ("plants",)):
+    kind = results_kind(folder)
+    if kind == "plants":
         return _plot_plants(folder)
-    if not is_results_folder(folder, ("run", "compare")):
+    if kind not in ("run", "compare"):
         raise InputError(folder, None, "not a results folder written by `coopctl run` or "
                                        "`coopctl compare`")
-    if is_results_folder(folder, ("compare",)):
-        path = folder / "comparison.json"
-        try:
-            comparison = json.loads(path.read_text())
-            runs = [folder / comparison[key] for key in ("adaptive", "non_adaptive")]
-            name = str(comparison["scenario"])
-        except (OSError, ValueError, KeyError, TypeError) as error:
-            raise InputError(path, None, f"unreadable comparison ({error})") from None
+    if kind == "compare":
+        runs, name = _read_comparison(folder, lambda c: ([folder / c[key] for key in ("adaptive", "non_adaptive")],
+                                                          str(c["scenario"])))
         arrays = [read_results(run)[0] for run in runs]
         comparison_figures = _figures("comparison_figures", required=True)
         written = OutputFolder(folder, "compare", None).update(
@@ -570,19 +578,13 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
 
 def _plot_plants(folder: Path) -> int:
     """Redraw a comparison of plants from the runs it names (paths relative to it)."""
-    from coopctl.model_format.errors import InputError
     from coopctl.output_folder import OutputFolder
     from coopctl.results import read_results
 
-    path = folder / "comparison.json"
-    try:
-        comparison = json.loads(path.read_text())
-        runs = {plant: folder / relative for plant, relative in comparison["plants"].items()}
-        labels = {plant: _plants_label(comparison["summaries"][plant]) for plant in runs}
-        name = str(comparison["scenario"])
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
-        raise InputError(path, None, f"unreadable comparison ({error})") from None
-    arrays = {labels[plant]: read_results(run)[0] for plant, run in runs.items()}
+    runs, name = _read_comparison(folder, lambda c: (
+        {_plants_label(c["summaries"][plant]): folder / relative for plant, relative in c["plants"].items()},
+        str(c["scenario"])))
+    arrays = {label: read_results(run)[0] for label, run in runs.items()}
     plants_figures = _figures("plants_figures", required=True)
     for written in OutputFolder(folder, "plants", None).update(lambda tmp: plants_figures(arrays, name, tmp)):
         print(written)

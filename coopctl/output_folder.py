@@ -38,10 +38,16 @@ def _write_marker(folder: Path, kind: str, files: list[str]) -> None:
                                                    "files": sorted(files)}) + "\n").encode())
 
 
-def is_results_folder(path: Path, kinds: tuple[str, ...] | None = None) -> bool:
-    """Whether ``path`` is a folder coopctl wrote (of one of ``kinds``, if given)."""
+def results_kind(path: Path) -> str | None:
+    """What coopctl wrote ``path`` as (``run``, ``compare``, ``plants``, ``sweep``), or None
+    when it is not a results folder."""
     marker = _marker(path)
-    return marker is not None and (kinds is None or marker.get("kind") in kinds)
+    return None if marker is None else str(marker.get("kind"))
+
+
+def is_results_folder(path: Path) -> bool:
+    """Whether ``path`` is a folder coopctl wrote."""
+    return _marker(path) is not None
 
 
 def foreign_entries(path: Path) -> list[str]:
