@@ -37,9 +37,26 @@ def tracked_copy(destination: Path) -> Path:
     return destination
 
 
+def run_module(module: str, *args: str, env: dict | None = None, cwd: Path = PROJECT) -> subprocess.CompletedProcess:
+    """``python -m MODULE ARGS`` in a new process (text output captured; ``env`` added to ours)."""
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True,
+                          cwd=cwd, env={**os.environ, **(env or {})})
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    """``coopctl ARGS`` in this process: the exit status (argparse's exits too), stdout, stderr."""
+    from coopctl.cli import main
+
+    try:
+        status = main(list(args))
+    except SystemExit as exit_:                  # argparse
+        status = exit_.code
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
 def generate(robot_file: Path, out: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "modelgen", "generate", str(robot_file),
-                           "--out", str(out)], capture_output=True, text=True, cwd=PROJECT)
+    return run_module("modelgen", "generate", str(robot_file), "--out", str(out))
 
 
 @pytest.fixture(scope="session")

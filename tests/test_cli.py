@@ -1,13 +1,11 @@
 """The command line: run, compare, plot write what the README says."""
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from conftest import PROJECT
+from conftest import run_cli, run_module
 
 RUN_ARRAYS = {"t": 1, "x_o": 2, "xdot_o": 2, "x_od": 2, "xdot_od": 2, "q": 3, "zeta_dot": 3,
               "lambda_I": 2, "lambda_Id": 2, "tau": 3, "theta_hat": 2, "e_o": 2, "closure_residual": 1}
@@ -19,14 +17,9 @@ FIGURES = ("fig2_internal_force.png", "fig3_joint_positions_robot1.png", "fig4_j
            "parameter_estimates.png", "top_view.png")
 
 
-def coopctl(*args):
-    return subprocess.run([sys.executable, "-m", "coopctl", *args], capture_output=True, text=True,
-                          cwd=PROJECT)
-
-
 def test_run_writes_trajectory_summary_and_figures(tmp_path):
     out = tmp_path / "paper"
-    result = coopctl("run", "paper", "--duration", "1.2", "--dt", "0.002", "--window", "0.6", "1.2", "--out", str(out))
+    result = run_module("coopctl", "run", "paper", "--duration", "1.2", "--dt", "0.002", "--window", "0.6", "1.2", "--out", str(out))
     assert result.returncode == 0, result.stderr
     with np.load(out / "trajectory.npz") as npz:
         steps = int(round(1.2 / 0.002)) + 1
@@ -46,7 +39,7 @@ def test_run_writes_trajectory_summary_and_figures(tmp_path):
     assert not list(tmp_path.glob(".paper.*"))        # nothing half-written left behind
 
     (out / "top_view.png").unlink()
-    replot = coopctl("plot", str(out))
+    replot = run_module("coopctl", "plot", str(out))
     assert replot.returncode == 0 and (out / "top_view.png").exists()
 
 
@@ -54,7 +47,7 @@ def test_integral_law_on_the_model_plant(tmp_path):
     """``force_law = "integral"`` runs on the model plant: its z and estimate are in the
     trajectory and figures, the estimate's final value in the summary; sweeps run it too."""
     out = tmp_path / "integral"
-    result = coopctl("run", "paper_measured_forces", "--duration", "1.2", "--window", "0.5", "1.2", "--out", str(out))
+    result = run_module("coopctl", "run", "paper_measured_forces", "--duration", "1.2", "--window", "0.5", "1.2", "--out", str(out))
     assert result.returncode == 0, result.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["force_law"] == "integral" and summary["plant"] == "model" and summary["completed"]
@@ -64,7 +57,7 @@ def test_integral_law_on_the_model_plant(tmp_path):
         assert np.array_equal(npz["robot_base_estimate"][-1], summary["robot_base_estimate_final"])
     for figure in ("force_integral.png", "robot_base_estimate.png", *FIGURES):
         assert (out / figure).stat().st_size > 1000, figure
-    sweep = coopctl("sweep", "paper_measured_forces", "--n", "2", "--duration", "1.2", "--window", "0.5", "1.2",
+    sweep = run_module("coopctl", "sweep", "paper_measured_forces", "--n", "2", "--duration", "1.2", "--window", "0.5", "1.2",
                     "--out", str(tmp_path / "sweep"))
     assert sweep.returncode == 0, sweep.stderr
     assert json.loads((tmp_path / "sweep" / "summary.json").read_text())["completed"] == 2
@@ -72,7 +65,7 @@ def test_integral_law_on_the_model_plant(tmp_path):
 
 def test_no_adapt_freezes_the_estimate(tmp_path):
     out = tmp_path / "noadapt"
-    result = coopctl("run", "paper", "--duration", "0.5", "--window", "0", "0.5", "--no-adapt", "--out", str(out))
+    result = run_module("coopctl", "run", "paper", "--duration", "0.5", "--window", "0", "0.5", "--no-adapt", "--out", str(out))
     assert result.returncode == 0, result.stderr
     with np.load(out / "trajectory.npz") as npz:
         assert np.abs(npz["theta_hat"] - npz["theta_hat"][0]).max() == 0.0
@@ -80,7 +73,7 @@ def test_no_adapt_freezes_the_estimate(tmp_path):
 
 
 def test_compare_writes_both_runs_and_figures_7_8(tmp_path):
-    result = coopctl("compare", "paper_mass_switch", "--duration", "2.5", "--out", str(tmp_path))
+    result = run_module("coopctl", "compare", "paper_mass_switch", "--duration", "2.5", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     for folder in ("paper_mass_switch", "paper_mass_switch-noadapt"):
         assert (tmp_path / folder / "summary.json").exists()
@@ -90,22 +83,15 @@ def test_compare_writes_both_runs_and_figures_7_8(tmp_path):
     for figure in ("fig7_joint_velocities_robot1_adaptive.png", "fig8_joint_velocities_robot1_nonadaptive.png",
                    "tracking_error_comparison.png"):
         assert (compare / figure).exists()
-    assert coopctl("plot", str(compare)).returncode == 0
+    assert run_module("coopctl", "plot", str(compare)).returncode == 0
 
 
 def test_plot_refuses_a_folder_without_results(tmp_path):
-    result = coopctl("plot", str(tmp_path))
+    result = run_module("coopctl", "plot", str(tmp_path))
     assert result.returncode == 2 and "not a results folder" in result.stderr
 
 
 # ---- every option, its effect checked -----------------------------------------------
-
-def _in_process(capsys, *args) -> tuple[int, str, str]:
-    from coopctl.cli import main
-    status = main(list(args))
-    out = capsys.readouterr()
-    return status, out.out, out.err
-
 
 SHORT = ["--duration", "1.0", "--window", "0.5", "1.0", "--no-figures"]
 
@@ -127,7 +113,7 @@ def test_a_figure_failure_keeps_the_run(tmp_path, capsys, monkeypatch, failure):
     else:
         monkeypatch.setattr(figure_pool, "_serve", lambda connection, workers: os._exit(1))
     out = tmp_path / "paper"
-    status, stdout, stderr = _in_process(capsys, "run", "paper", *SHORT[:-1], "--out", str(out))
+    status, stdout, stderr = run_cli(capsys, "run", "paper", *SHORT[:-1], "--out", str(out))
     assert status == 0 and "results in" in stdout
     assert "figures not drawn" in stderr and "the results are written" in stderr
     assert ("no figure today" in stderr) == (failure == "a figure raises")
@@ -141,7 +127,7 @@ def test_gamma_kappa_dt_and_no_adapt_change_what_they_say(tmp_path, capsys):
     runs = {"base": [], "gamma5": ["--gamma", "5"], "gamma0": ["--gamma", "0"], "noadapt": ["--no-adapt"],
             "off": ["--kappa", "off"], "model": ["--kappa", "model"], "dt": ["--dt", "0.002"]}
     for name, extra in runs.items():
-        status, out, _ = _in_process(capsys, "run", "paper", *SHORT, *extra, "--out", str(tmp_path / name))
+        status, out, _ = run_cli(capsys, "run", "paper", *SHORT, *extra, "--out", str(tmp_path / name))
         assert status == 0 and "results in" in out
     data = {name: np.load(tmp_path / name / "trajectory.npz") for name in runs}
     s = {name: _summary(tmp_path / name) for name in runs}
@@ -163,7 +149,7 @@ def test_gamma_kappa_dt_and_no_adapt_change_what_they_say(tmp_path, capsys):
 
 def test_sweep_options(tmp_path, capsys):
     def sweep(name, *extra):
-        status, out, _ = _in_process(capsys, "sweep", "paper", "--duration", "1.2", "--window", "0.5", "1.2",
+        status, out, _ = run_cli(capsys, "sweep", "paper", "--duration", "1.2", "--window", "0.5", "1.2",
                                      "--n", "3", *extra, "--out", str(tmp_path / name))
         assert status == 0 and "runs/s" in out
         return (tmp_path / name / "sweep.csv").read_text().splitlines()[1:], _summary(tmp_path / name)
@@ -180,7 +166,7 @@ def test_sweep_options(tmp_path, capsys):
 
 def test_info_describes_the_model(capsys):
     from coopctl.kernels import load_robot
-    status, out, _ = _in_process(capsys, "info", "paper")
+    status, out, _ = run_cli(capsys, "info", "paper")
     rob = load_robot("paper")
     assert status == 0 and f"{rob.dims.standard} standard parameters -> {rob.dims.base} base parameters" in out
     base = rob.to_base(rob.standard_defaults())
@@ -188,7 +174,7 @@ def test_info_describes_the_model(capsys):
         line = next(line for line in out.splitlines() if line.strip().startswith(name + " "))
         assert definition in line and np.isclose(float(line.split("=")[1].split()[0]), value, rtol=1e-3, atol=1e-4)
     assert "per-call time" in out and "unicycle" in out
-    status, out_folder, _ = _in_process(capsys, "info", str(rob.directory))
+    status, out_folder, _ = run_cli(capsys, "info", str(rob.directory))
     assert status == 0 and out_folder.splitlines()[0] == out.splitlines()[0]
 
 

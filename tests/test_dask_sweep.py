@@ -14,7 +14,7 @@ from pathlib import Path
 import distributed                                 # the dask extra, which `make` installs
 import pytest
 
-from conftest import PROJECT
+from conftest import PROJECT, run_module
 from coopctl import dask_sweep
 from coopctl.cli import main
 from coopctl.dask_sweep import dask_client, run_plan_on_cluster
@@ -81,10 +81,9 @@ def scheduler(tmp_path_factory):
 def test_a_sweep_on_a_running_cluster_equals_one_thread(scheduler, base, one_thread, tmp_path):
     assert scheduler.startswith("tcp://127.0.0.1:")
     out = tmp_path / "sweep"
-    result = subprocess.run([sys.executable, "-m", "coopctl", "sweep", "paper", "--n", str(RUNS),
-                             "--seed", str(SEED), *QUICK, "--dask", scheduler, "--out", str(out)],
-                            capture_output=True, text=True, cwd=PROJECT,
-                            env={**os.environ, "TQDM_DELAY": "0"})   # the bar however fast the sweep
+    result = run_module("coopctl", "sweep", "paper", "--n", str(RUNS), "--seed", str(SEED), *QUICK,
+                        "--dask", scheduler, "--out", str(out),
+                        env={"TQDM_DELAY": "0"})                 # the bar however fast the sweep
     assert result.returncode == 0, result.stderr
     assert (out / "sweep.csv").read_text() == one_thread
     summary = json.loads((out / "summary.json").read_text())

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from coopctl.cli import main
+from conftest import run_cli
 from coopctl.kernels import load_robot
 from coopctl.mujoco.mjcf import MJCF_HEADER
 
@@ -16,36 +16,27 @@ FIGURES = ("fig2_internal_force.png", "fig4_joint_torques_robot1.png", "tracking
            "top_view.png", "lateral_slip.png", "grasp_wrenches.png")
 
 
-def _run(capsys, *args) -> tuple[int, str, str]:
-    try:
-        status = main(list(args))
-    except SystemExit as exit_:                  # argparse
-        status = exit_.code
-    captured = capsys.readouterr()
-    return status, captured.out, captured.err
-
-
 def test_mjcf_writes_its_own_files_and_refuses_anything_else(tmp_path, capsys):
     out = tmp_path / "scene.xml"
-    status, stdout, _ = _run(capsys, "mjcf", "paper", "--out", str(out))
+    status, stdout, _ = run_cli(capsys, "mjcf", "paper", "--out", str(out))
     assert status == 0 and "changed for MuJoCo: robot[0].wheel.mass" in stdout
     text = out.read_text()
     assert text.startswith(MJCF_HEADER)
     model = mujoco.MjModel.from_xml_path(str(out))
     assert model.nu == 8 and model.neq == 4
-    assert _run(capsys, "mjcf", "paper", "--out", str(out))[0] == 0          # its own: replaced
+    assert run_cli(capsys, "mjcf", "paper", "--out", str(out))[0] == 0          # its own: replaced
     assert out.read_text() == text
     foreign = tmp_path / "mine.xml"
     foreign.write_text("<mujoco/>")
-    status, _, err = _run(capsys, "mjcf", "paper", "--out", str(foreign))
+    status, _, err = run_cli(capsys, "mjcf", "paper", "--out", str(foreign))
     assert status == 2 and "option --out" in err and "not written by" in err
     assert foreign.read_text() == "<mujoco/>"
-    status, _, err = _run(capsys, "mjcf", "paper", "--out", str(tmp_path / "missing" / "scene.xml"))
+    status, _, err = run_cli(capsys, "mjcf", "paper", "--out", str(tmp_path / "missing" / "scene.xml"))
     assert status == 2 and "does not exist" in err
-    status, _, err = _run(capsys, "mjcf", "paper", "--out", str(tmp_path))
+    status, _, err = run_cli(capsys, "mjcf", "paper", "--out", str(tmp_path))
     assert status == 2 and "is a folder" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.xml", "scene.xml"]
-    status, stdout, _ = _run(capsys, "mjcf", "mixed_team")                   # to standard output
+    status, stdout, _ = run_cli(capsys, "mjcf", "mixed_team")                   # to standard output
     assert status == 0 and stdout.startswith(MJCF_HEADER)
     model = mujoco.MjModel.from_xml_string(stdout)
     for i, name in enumerate(("paper", "tall")):               # each robot from its own file
@@ -58,7 +49,7 @@ def test_mjcf_writes_its_own_files_and_refuses_anything_else(tmp_path, capsys):
 
 def test_run_on_mujoco_writes_the_usual_files_and_mujocos(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    status, stdout, err = _run(capsys, "run", "paper", "--plant", "mujoco", *QUICK)
+    status, stdout, err = run_cli(capsys, "run", "paper", "--plant", "mujoco", *QUICK)
     assert status == 0, err
     out = tmp_path / "results" / "paper-mujoco"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]      # no MUJOCO_LOG.TXT
@@ -74,12 +65,12 @@ def test_run_on_mujoco_writes_the_usual_files_and_mujocos(tmp_path, capsys, monk
         assert (out / figure).stat().st_size > 1000, figure
     assert "max lateral slip" in stdout
     (out / "lateral_slip.png").unlink()
-    assert _run(capsys, "plot", str(out))[0] == 0 and (out / "lateral_slip.png").exists()
+    assert run_cli(capsys, "plot", str(out))[0] == 0 and (out / "lateral_slip.png").exists()
 
 
 def test_measured_forces_with_the_integral_law(tmp_path, capsys):
     out = tmp_path / "measured"
-    status, _, err = _run(capsys, "run", "paper_measured_forces", "--plant", "mujoco", "--force", "measured",
+    status, _, err = run_cli(capsys, "run", "paper_measured_forces", "--plant", "mujoco", "--force", "measured",
                           *QUICK, "--out", str(out))
     assert status == 0, err
     summary = json.loads((out / "summary.json").read_text())
@@ -96,7 +87,7 @@ def test_the_papers_law_on_measured_forces_stops_and_says_why(tmp_path, capsys, 
     diagnosis names the force law, the partial results are written, and MuJoCo's warnings
     never reach a log file in the working folder."""
     monkeypatch.chdir(tmp_path)
-    status, _, err = _run(capsys, "run", "paper", "--plant", "mujoco", "--force", "measured", *QUICK,
+    status, _, err = run_cli(capsys, "run", "paper", "--plant", "mujoco", "--force", "measured", *QUICK,
                           "--out", "stopped")
     assert status == 3 and "Traceback" not in err
     assert "paper's force law" in err and 'force_law = "integral"' in err
@@ -110,7 +101,7 @@ def test_the_papers_law_on_measured_forces_stops_and_says_why(tmp_path, capsys, 
 def test_compare_plants_with_the_integral_law(tmp_path, capsys):
     """The integral law on the model plant (its rigid force loop) and on MuJoCo (measured
     forces), side by side: the same tracking, and the estimate in both records."""
-    status, _, err = _run(capsys, "compare", "paper_measured_forces", "--plants", "model,mujoco", "--force",
+    status, _, err = run_cli(capsys, "compare", "paper_measured_forces", "--plants", "model,mujoco", "--force",
                           "measured", *QUICK, "--out", str(tmp_path))
     assert status == 0, err
     data = json.loads((tmp_path / "paper_measured_forces-plants" / "comparison.json").read_text())
@@ -122,7 +113,7 @@ def test_compare_plants_with_the_integral_law(tmp_path, capsys):
 
 
 def test_compare_plants_side_by_side(tmp_path, capsys):
-    status, stdout, err = _run(capsys, "compare", "paper", "--plants", "model,mujoco", *QUICK, "--out", str(tmp_path))
+    status, stdout, err = run_cli(capsys, "compare", "paper", "--plants", "model,mujoco", *QUICK, "--out", str(tmp_path))
     assert status == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["paper", "paper-mujoco", "paper-plants"]
     folder = tmp_path / "paper-plants"
@@ -130,7 +121,7 @@ def test_compare_plants_side_by_side(tmp_path, capsys):
     assert data["summaries"]["model"]["plant"] == "model" and data["summaries"]["mujoco"]["plant"] == "mujoco"
     assert 0.9 < data["ratio_to_model"]["mujoco"]["max_e_o_window"] < 1.1
     (folder / "plants_comparison.png").unlink()
-    assert _run(capsys, "plot", str(folder))[0] == 0 and (folder / "plants_comparison.png").stat().st_size > 1000
+    assert run_cli(capsys, "plot", str(folder))[0] == 0 and (folder / "plants_comparison.png").stat().st_size > 1000
 
 
 @pytest.mark.parametrize("args, message", [
@@ -140,6 +131,6 @@ def test_compare_plants_side_by_side(tmp_path, capsys):
     (["compare", "paper", "--plants", "model,model"], "two or more distinct plants"),
 ])
 def test_what_a_plant_cannot_run_is_refused_before_running(args, message, tmp_path, capsys):
-    status, _, err = _run(capsys, *args, *QUICK, "--out", str(tmp_path / "out"))
+    status, _, err = run_cli(capsys, *args, *QUICK, "--out", str(tmp_path / "out"))
     assert status == 2 and message in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()

@@ -1,13 +1,10 @@
 """Batches of perturbed plants: the batch computes what single runs compute."""
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from conftest import PROJECT, random_inertia
+from conftest import random_inertia, run_module
 from coopctl.model_format.inertial import Inertial, inertial_from_standard, standard_parameters
 from coopctl.scenario import load_scenario
 from coopctl.setup import setup
@@ -67,8 +64,8 @@ def test_batch_metrics_equal_single_runs(base, threads):
 
 
 def test_command_line_sweep(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "coopctl", "sweep", "paper", "--n", "4", "--duration", "1.5", "--window", "0.5", "1.5",
-                             "--seed", "2", "--out", str(tmp_path)], capture_output=True, text=True, cwd=PROJECT)
+    result = run_module("coopctl", "sweep", "paper", "--n", "4", "--duration", "1.5", "--window", "0.5", "1.5",
+                        "--seed", "2", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     rows = (tmp_path / "sweep.csv").read_text().splitlines()
     assert rows[0].startswith("run,completed,") and len(rows) == 5
@@ -88,9 +85,8 @@ def test_sweep_is_byte_identical_for_any_number_of_threads_cold_or_warm(base, tm
     assert tables[1] == tables[2] == tables[4]
     assert len(tables[1].splitlines()) == n + 1 and tables[1].count(",1,") >= n - 2
     out = tmp_path / "cold"
-    result = subprocess.run([sys.executable, "-m", "coopctl", "sweep", "paper", "--n", str(n),
-                             "--seed", "11", "--duration", "2.5", "--window", "1.0", "2.5",
-                             "--threads", "2", "--out", str(out)], capture_output=True, text=True,
-                            cwd=PROJECT, env={**os.environ, "COOPCTL_CACHE": str(tmp_path / "cache")})
+    result = run_module("coopctl", "sweep", "paper", "--n", str(n), "--seed", "11", "--duration", "2.5",
+                        "--window", "1.0", "2.5", "--threads", "2", "--out", str(out),
+                        env={"COOPCTL_CACHE": str(tmp_path / "cache")})
     assert result.returncode == 0, result.stderr
     assert (out / "sweep.csv").read_text() == tables[1]

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import PROJECT, ROBOTS, scenario_text, write_scenario
+from conftest import PROJECT, ROBOTS, run_cli, run_module, scenario_text, write_scenario
 from coopctl.cli import main
 from coopctl.output_folder import MARKER
 
@@ -25,12 +25,6 @@ def _tree(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def _run(capsys, *args) -> tuple[int, str, str]:
-    status = main(list(args))
-    captured = capsys.readouterr()
-    return status, captured.out, captured.err
-
-
 # ---- the user's files ------------------------------------------------------------------
 
 def test_a_users_folder_is_refused_and_kept(tmp_path, capsys):
@@ -38,7 +32,7 @@ def test_a_users_folder_is_refused_and_kept(tmp_path, capsys):
     mine.mkdir()
     (mine / "thesis.tex").write_text("my work")
     before = _tree(tmp_path)
-    status, out, err = _run(capsys, "run", "paper", *QUICK, "--out", str(mine))
+    status, out, err = run_cli(capsys, "run", "paper", *QUICK, "--out", str(mine))
     assert status == 2 and "--out" in err and str(mine) in err and "not written by coopctl" in err
     assert "Traceback" not in err and not out
     assert _tree(tmp_path) == before
@@ -47,7 +41,7 @@ def test_a_users_folder_is_refused_and_kept(tmp_path, capsys):
 def test_a_file_is_refused_and_kept(tmp_path, capsys):
     notes = tmp_path / "notes.txt"
     notes.write_text("keep me")
-    status, _, err = _run(capsys, "run", "paper", *QUICK, "--out", str(notes))
+    status, _, err = run_cli(capsys, "run", "paper", *QUICK, "--out", str(notes))
     assert status == 2 and str(notes) in err and "is a file" in err
     assert notes.read_text() == "keep me" and sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
 
@@ -55,7 +49,7 @@ def test_a_file_is_refused_and_kept(tmp_path, capsys):
 def test_a_path_below_a_file_is_refused_before_the_run(tmp_path, capsys):
     notes = tmp_path / "notes.txt"
     notes.write_text("keep me")
-    status, out, err = _run(capsys, "run", "paper", "--out", str(notes / "sub"))
+    status, out, err = run_cli(capsys, "run", "paper", "--out", str(notes / "sub"))
     assert status == 2 and "below" in err and str(notes) in err
     assert not out                                  # nothing ran: no summary printed
     assert notes.read_text() == "keep me"
@@ -66,19 +60,19 @@ def test_the_current_folder_and_the_root_are_refused(tmp_path, capsys, monkeypat
     (tmp_path / "data.csv").write_text("1,2")
     monkeypatch.chdir(tmp_path)
     before = _tree(tmp_path)
-    status, _, err = _run(capsys, "run", "paper", *QUICK, "--out", target)
+    status, _, err = run_cli(capsys, "run", "paper", *QUICK, "--out", target)
     assert status == 2 and "--out" in err
     assert _tree(tmp_path) == before and not [p for p in tmp_path.parent.iterdir() if ".coopctl-" in p.name]
 
 
 def test_own_results_are_rewritten_whole_and_nothing_is_left_behind(tmp_path, capsys):
     out = tmp_path / "run"
-    assert _run(capsys, "run", "paper", *QUICK, "--out", str(out))[0] == 0
+    assert run_cli(capsys, "run", "paper", *QUICK, "--out", str(out))[0] == 0
     assert (out / MARKER).exists()
     first = json.loads((out / "summary.json").read_text())
     stale = out / "top_view.png"                                  # coopctl's, from the first run
     assert stale.exists() and "top_view.png" in json.loads((out / MARKER).read_text())["files"]
-    assert _run(capsys, "run", "paper", "--duration", "0.3", "--window", "0", "0.3", "--no-figures",
+    assert run_cli(capsys, "run", "paper", "--duration", "0.3", "--window", "0", "0.3", "--no-figures",
                 "--out", str(out))[0] == 0
     second = json.loads((out / "summary.json").read_text())
     assert first["steps"] == 200 and second["steps"] == 300
@@ -88,12 +82,12 @@ def test_own_results_are_rewritten_whole_and_nothing_is_left_behind(tmp_path, ca
 
 def test_a_users_file_inside_a_results_folder_is_never_deleted(tmp_path, capsys):
     out = tmp_path / "run"
-    assert _run(capsys, "run", "paper", *QUICK, "--no-figures", "--out", str(out))[0] == 0
+    assert run_cli(capsys, "run", "paper", *QUICK, "--no-figures", "--out", str(out))[0] == 0
     (out / "notes.txt").write_text("keep me")                     # the user's, in coopctl's folder
     (out / "top_view.png").write_bytes(b"the user's picture")     # a name coopctl also writes
     before = _tree(tmp_path)
     for command in (["run", "paper", *QUICK, "--out", str(out)], ["plot", str(out)]):
-        status, _, err = _run(capsys, *command)
+        status, _, err = run_cli(capsys, *command)
         assert status == 2 and str(out) in err and "did not write" in err, err
         assert _tree(tmp_path) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
@@ -108,12 +102,12 @@ def test_default_results_never_leave_results(tmp_path, capsys, monkeypatch):
         path = write_scenario(tmp_path, scenario_text(('name = "paper"', f'name = "{name}"'),
                                                       ("duration = 10.0", "duration = 0.2"),
                                                       ("window = [5.0, 10.0]", "window = [0.0, 0.2]")))
-        status, _, err = _run(capsys, "run", str(path))
+        status, _, err = run_cli(capsys, "run", str(path))
         assert status == 2 and "[name]" in err
     assert not (tmp_path / "results").exists() and not (tmp_path.parent / "x").exists()
     path = write_scenario(tmp_path, scenario_text(("duration = 10.0", "duration = 0.2"),
                                                   ("window = [5.0, 10.0]", "window = [0.0, 0.2]")))
-    assert _run(capsys, "run", str(path))[0] == 0
+    assert run_cli(capsys, "run", str(path))[0] == 0
     assert (tmp_path / "results" / "paper" / "summary.json").exists()
 
 
@@ -132,12 +126,12 @@ def test_bad_options_name_the_option(command, option, value, capsys):
 
 
 def test_an_option_value_refused_by_the_scenario_names_the_option(capsys, tmp_path):
-    status, _, err = _run(capsys, "run", "paper", "--dt", "1e-300", "--out", str(tmp_path / "o"))
+    status, _, err = run_cli(capsys, "run", "paper", "--dt", "1e-300", "--out", str(tmp_path / "o"))
     assert status == 2 and "option --dt" in err and "paper.toml" not in err
 
 
 def test_a_window_outside_a_shortened_run_is_refused_before_running(capsys, tmp_path):
-    status, out, err = _run(capsys, "compare", "paper", "--duration", "1", "--out", str(tmp_path))
+    status, out, err = run_cli(capsys, "compare", "paper", "--duration", "1", "--out", str(tmp_path))
     assert status == 2 and "--duration" in err and "--window" in err and "[metrics.window]" in err
     assert not out and not list(tmp_path.iterdir())
 
@@ -146,12 +140,12 @@ def test_a_gamma_list_of_the_wrong_length_is_refused(tmp_path, capsys):
     path = write_scenario(tmp_path, scenario_text(("Gamma = 0.5", "Gamma = [0.5, 0.5, 0.5]"),
                                                   ("duration = 10.0", "duration = 0.2"),
                                                   ("window = [5.0, 10.0]", "window = [0.0, 0.2]")))
-    status, _, err = _run(capsys, "run", str(path), "--out", str(tmp_path / "o"))
+    status, _, err = run_cli(capsys, "run", str(path), "--out", str(tmp_path / "o"))
     assert status == 2 and "[controller.Gamma]" in err and "expected a number or a list of 21" in err
 
 
 def test_a_run_whose_records_do_not_fit_is_refused_with_the_fix(tmp_path, capsys):
-    status, out, err = _run(capsys, "run", "paper", "--duration", "1e9", "--window", "0", "10",
+    status, out, err = run_cli(capsys, "run", "paper", "--duration", "1e9", "--window", "0", "10",
                             "--out", str(tmp_path / "o"))
     assert status == 2 and "GiB" in err and "--record-every" in err and "[duration]" in err
     assert not out and not (tmp_path / "o").exists()      # refused before the run
@@ -160,8 +154,8 @@ def test_a_run_whose_records_do_not_fit_is_refused_with_the_fix(tmp_path, capsys
 def test_record_every_keeps_every_nth_step_and_the_metrics_of_every_step(tmp_path, capsys):
     full, thin = tmp_path / "full", tmp_path / "thin"
     args = ["run", "paper", "--duration", "1.2", "--window", "0.5", "1.2"]
-    assert _run(capsys, *args, "--out", str(full))[0] == 0
-    assert _run(capsys, *args, "--record-every", "7", "--out", str(thin))[0] == 0
+    assert run_cli(capsys, *args, "--out", str(full))[0] == 0
+    assert run_cli(capsys, *args, "--record-every", "7", "--out", str(thin))[0] == 0
     with np.load(full / "trajectory.npz") as a, np.load(thin / "trajectory.npz") as b:
         index = np.append(np.arange(0, 1201, 7), 1200)
         assert np.array_equal(b["t"], a["t"][index])
@@ -173,7 +167,7 @@ def test_record_every_keeps_every_nth_step_and_the_metrics_of_every_step(tmp_pat
 
 
 def test_a_short_run_reports_the_whole_run_torques(tmp_path, capsys):
-    status, out, _ = _run(capsys, "run", "paper", "--duration", "0.01", "--window", "0", "0.01",
+    status, out, _ = run_cli(capsys, "run", "paper", "--duration", "0.01", "--window", "0", "0.01",
                           "--out", str(tmp_path / "o"))
     assert status == 0 and "(whole run)" in out and "after 1 s [N m]" not in out
 
@@ -193,13 +187,13 @@ def test_plot_refuses_truncated_and_garbage_files(finished_run, tmp_path, capsys
         copy = tmp_path / name
         shutil.copytree(finished_run, copy)
         damage(copy / name)
-        status, _, err = _run(capsys, "plot", str(copy))
+        status, _, err = run_cli(capsys, "plot", str(copy))
         assert status == 2 and str(copy / name) in err and "Traceback" not in err
 
 
 def test_comparison_plots_from_any_folder(tmp_path, capsys, monkeypatch):
     args = ["compare", "paper_mass_switch", "--duration", "2.2", "--out", str(tmp_path / "study")]
-    assert _run(capsys, *args)[0] == 0
+    assert run_cli(capsys, *args)[0] == 0
     compare = tmp_path / "study" / "paper_mass_switch-compare"
     data = json.loads((compare / "comparison.json").read_text())
     assert not Path(data["adaptive"]).is_absolute() and (compare / data["adaptive"]).resolve() == \
@@ -210,28 +204,24 @@ def test_comparison_plots_from_any_folder(tmp_path, capsys, monkeypatch):
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
     (moved / "paper_mass_switch-compare" / "tracking_error_comparison.png").unlink()
-    assert _run(capsys, "plot", str(moved / "paper_mass_switch-compare"))[0] == 0
+    assert run_cli(capsys, "plot", str(moved / "paper_mass_switch-compare"))[0] == 0
     assert (moved / "paper_mass_switch-compare" / "tracking_error_comparison.png").exists()
 
 
 # ---- modelgen's outputs ---------------------------------------------------------------
 
-def _modelgen(*args, cwd=PROJECT):
-    return subprocess.run([sys.executable, "-m", "modelgen", *args], capture_output=True, text=True, cwd=cwd)
-
-
 def test_urdf_out_refuses_missing_folders_and_foreign_files(tmp_path):
     robot = str(ROBOTS / "paper.toml")
-    result = _modelgen("urdf", robot, "--out", str(tmp_path / "missing" / "paper.urdf"))
+    result = run_module("modelgen", "urdf", robot, "--out", str(tmp_path / "missing" / "paper.urdf"))
     assert result.returncode == 2 and "does not exist" in result.stderr and "Traceback" not in result.stderr
     foreign = tmp_path / "paper.urdf"
     foreign.write_text("<robot name='mine'/>")
-    result = _modelgen("urdf", robot, "--out", str(foreign))
+    result = run_module("modelgen", "urdf", robot, "--out", str(foreign))
     assert result.returncode == 2 and "not written by" in result.stderr
     assert foreign.read_text() == "<robot name='mine'/>"
     own = tmp_path / "own.urdf"
-    assert _modelgen("urdf", robot, "--out", str(own)).returncode == 0
-    assert _modelgen("urdf", robot, "--out", str(own)).returncode == 0     # its own: replaced
+    assert run_module("modelgen", "urdf", robot, "--out", str(own)).returncode == 0
+    assert run_module("modelgen", "urdf", robot, "--out", str(own)).returncode == 0     # its own: replaced
     assert own.read_text().startswith("<?xml")
 
 
@@ -239,11 +229,11 @@ def test_generate_out_refuses_a_users_folder(tmp_path):
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.md").write_text("mine")
-    result = _modelgen("generate", str(ROBOTS / "paper.toml"), "--out", str(mine))
+    result = run_module("modelgen", "generate", str(ROBOTS / "paper.toml"), "--out", str(mine))
     assert result.returncode == 2 and "holds no generated model" in result.stderr
     assert _tree(mine) == {"notes.md": b"mine"}
     (mine / "manifest.json").write_text('{"name": "another tool\'s manifest"}')
-    result = _modelgen("generate", str(ROBOTS / "paper.toml"), "--out", str(mine))
+    result = run_module("modelgen", "generate", str(ROBOTS / "paper.toml"), "--out", str(mine))
     assert result.returncode == 2 and "holds no generated model" in result.stderr
 
 
@@ -251,17 +241,12 @@ def test_generate_out_never_replaces_a_file_its_manifest_does_not_record(tmp_pat
     model = tmp_path / "model"
     shutil.copytree(PROJECT / "generated" / "paper", model)
     (model / "tall_kernels.c").write_text("/* the user's */")
-    result = _modelgen("generate", str(ROBOTS / "tall.toml"), "--out", str(model))
+    result = run_module("modelgen", "generate", str(ROBOTS / "tall.toml"), "--out", str(model))
     assert result.returncode == 2 and "tall_kernels.c" in result.stderr and "does not record" in result.stderr
     assert (model / "tall_kernels.c").read_text() == "/* the user's */"
 
 
 # ---- the compiled-artifact cache -------------------------------------------------------
-
-def _coopctl(*args, env=None):
-    return subprocess.run([sys.executable, "-m", "coopctl", *args], capture_output=True, text=True,
-                          cwd=PROJECT, env={**os.environ, **(env or {})})
-
 
 def test_cached_code_is_verified_before_use(tmp_path):
     """A changed byte in a cached closed-loop source, or a library that does not load, is
@@ -272,24 +257,24 @@ def test_cached_code_is_verified_before_use(tmp_path):
     def summary(out):
         data = json.loads((out / "summary.json").read_text())
         return {k: data[k] for k in ("max_e_o_window", "max_e_I_after_1s", "max_abs_tau", "theta_hat_final")}
-    clean = _coopctl(*args, "--out", str(tmp_path / "a"), env=env)
+    clean = run_module("coopctl", *args, "--out", str(tmp_path / "a"), env=env)
     assert clean.returncode == 0, clean.stderr
     source = next((tmp_path / "cache" / "closed_loops").glob("closed_loop_paper_m2-*/closed_loop_paper_m2.c"))
     text = source.read_text()
     source.write_text(text.replace("casadi_real", "casadi_real ", 1))
-    edited = _coopctl(*args, "--out", str(tmp_path / "b"), env=env)
+    edited = run_module("coopctl", *args, "--out", str(tmp_path / "b"), env=env)
     assert edited.returncode == 0 and "differs from the code it is named by" in edited.stderr
     assert source.read_text() == text and summary(tmp_path / "b") == summary(tmp_path / "a")
     library = next(source.parent.glob("*.so"))
     library.write_bytes(b"not a shared library")
-    broken = _coopctl(*args, "--out", str(tmp_path / "c"), env=env)
+    broken = run_module("coopctl", *args, "--out", str(tmp_path / "c"), env=env)
     assert broken.returncode == 0 and "rebuilding" in broken.stderr and "Traceback" not in broken.stderr
     assert summary(tmp_path / "c") == summary(tmp_path / "a")
     # a garbage library whose recorded hash was forged still fails to load: rebuilt, not used
     library.write_bytes(b"not a shared library either")
     import hashlib
     (library.parent / (library.name + ".sha256")).write_text(hashlib.sha256(library.read_bytes()).hexdigest())
-    forged = _coopctl(*args, "--out", str(tmp_path / "d"), env=env)
+    forged = run_module("coopctl", *args, "--out", str(tmp_path / "d"), env=env)
     assert forged.returncode == 0 and "fails to load" in forged.stderr
     assert summary(tmp_path / "d") == summary(tmp_path / "a")
 
@@ -344,9 +329,9 @@ def test_without_matplotlib_runs_write_everything_but_the_figures(tmp_path, caps
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     monkeypatch.delitem(sys.modules, "coopctl.plots", raising=False)
     out = tmp_path / "run"
-    status, _, err = _run(capsys, "run", "paper", *QUICK, "--out", str(out))
+    status, _, err = run_cli(capsys, "run", "paper", *QUICK, "--out", str(out))
     assert status == 0 and "figures not drawn" in err and "coopctl[plots]" in err
     assert (out / "summary.json").exists() and (out / "trajectory.npz").exists()
     assert not list(out.glob("*.png"))
-    status, _, err = _run(capsys, "plot", str(out))
+    status, _, err = run_cli(capsys, "plot", str(out))
     assert status == 2 and "matplotlib" in err and "Traceback" not in err
