@@ -203,7 +203,7 @@ def desired_rates(desired):
 # ---------------------------------------------------------------------------------------
 # the closed loop
 # ---------------------------------------------------------------------------------------
-def _blockdiag(blocks) -> np.ndarray:
+def blockdiag(blocks) -> np.ndarray:
     rows = sum(b.shape[0] for b in blocks)
     cols = sum(b.shape[1] for b in blocks)
     out = np.zeros((rows, cols))
@@ -363,12 +363,12 @@ class ReferenceLoop:
         G* = G + J_eᵀ(J_oᵀ)⁺ G_o, Z = (Wᵀ J_e M*⁻¹ J_eᵀ W)⁻¹ Wᵀ J_e M*⁻¹,
         with (J_oᵀ)⁺ = J_o (J_oᵀ J_o)⁻¹, J_o⁺ = (J_oᵀ J_o)⁻¹ J_oᵀ and (Lᵀ)⁺ := J_eᵀ (J_oᵀ)⁺."""
         J_o = np.vstack(kin.J_o)                                  # 8×4
-        J_e = _blockdiag(kin.J_e)                                 # 8×8
+        J_e = blockdiag(kin.J_e)                                 # 8×8
         JoT_pinv = J_o @ np.linalg.inv(J_o.T @ J_o)               # (J_oᵀ)⁺, 8×4
         Jo_pinv = np.linalg.inv(J_o.T @ J_o) @ J_o.T              # J_o⁺, 4×8
         LT_pinv = J_e.T @ JoT_pinv                                # (Lᵀ)⁺, 8×4
-        M = _blockdiag([r["M1"] for r in dyn["robots"]])
-        C = _blockdiag([r["C1"] for r in dyn["robots"]])
+        M = blockdiag([r["M1"] for r in dyn["robots"]])
+        C = blockdiag([r["C1"] for r in dyn["robots"]])
         G = np.concatenate([r["G1"] for r in dyn["robots"]])
         D = np.concatenate(dyn["d1"])
         L, L_dot = np.vstack(kin.L), np.vstack(kin.L_dot)
@@ -468,7 +468,7 @@ class ReferenceLoop:
 
     def torques(self, kin: Robots, U_a, U_b, W) -> np.ndarray:
         """U = U_a + J_eᵀ W U_b, τ_i = (B¹_i)⁻¹ u_i (13)."""
-        U = U_a + _blockdiag(kin.J_e).T @ W @ U_b
+        U = U_a + blockdiag(kin.J_e).T @ W @ U_b
         return np.array([np.linalg.solve(B1, U[4 * i:4 * i + 4]) for i, B1 in enumerate(kin.B1)])
 
     # ---- right-hand side ---------------------------------------------------------------
@@ -631,7 +631,7 @@ class ReferenceIntegralStep:
                 Phi = lp.force_regressor(kin, qs, list(zeta_dot), list(zeta_ddot), W)
                 self._update(Phi, lambda_I - st["U_b"], h)
         robots = lp.feedforward_robots(qs, kin.zeta_dot, st.get("pi_hat"))
-        U_a = _blockdiag(kin.J_e).T @ np.vstack(kin.J_o) @ np.linalg.solve(
+        U_a = blockdiag(kin.J_e).T @ np.vstack(kin.J_o) @ np.linalg.solve(
             np.vstack(kin.J_o).T @ np.vstack(kin.J_o), mo["LT_U_a"])     # (Lᵀ)⁺ = J_eᵀ J_o (J_oᵀJ_o)⁻¹
         F, _ = lp.feedforward(kin, x_o, xdot_o, qs, U_a, W, mo["xddot_od"], robots)
         U_b = lp.lambda_Id + F - lp.law.K_fp @ e_I - lp.law.K_fi @ st["z"]

@@ -1,8 +1,8 @@
 """Sweep grids: a sweep file's axes, their product, per-point plants that do not depend on
 how runs are grouped, per-point summaries and the heat map, and the refusal of bad files."""
 import csv
+import functools
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +16,8 @@ from coopctl.sweep import (METRICS, BatchResult, PlantSpec, at_point, perturbed_
                            perturbed_scenarios, run_plan, sweep_table)
 from coopctl.sweep_grid import heatmap_cells, load_sweep_file, point_summaries
 
+write_grid = functools.partial(write_scenario, name="grid")   # a sweep file, grid.toml
+
 SHORT = {"duration": 1.5, "metrics": {"window": [0.5, 1.5]}}
 QUICK = ["--duration", "1.5", "--window", "0.5", "1.5"]
 
@@ -23,12 +25,6 @@ QUICK = ["--duration", "1.5", "--window", "0.5", "1.5"]
 @pytest.fixture(scope="module")
 def base():
     return setup(load_scenario("paper", SHORT))
-
-
-def sweep_file(folder: Path, text: str, name: str = "grid.toml") -> Path:
-    path = folder / name
-    path.write_text(text)
-    return path
 
 
 GRID = """
@@ -43,7 +39,7 @@ object_mass = [1.0, 3.0]
 
 
 def test_the_grid_is_the_product_of_its_axes(tmp_path):
-    grid = load_sweep_file(sweep_file(tmp_path, GRID.format(n=5)))
+    grid = load_sweep_file(write_grid(tmp_path, GRID.format(n=5)))
     plan = grid.plan()
     assert plan.runs == 2 * 3 * 2 * 5 and len(plan.points) == 12
     assert len(set(plan.points)) == 12 and plan.axes == ("K_p", "Gamma", "object_mass")
@@ -90,7 +86,7 @@ def test_plants_depend_on_seed_draw_and_point_only(base):
 def test_results_do_not_depend_on_grouping_or_threads(base, tmp_path):
     """Every run's row is the same bytes whether the runs go 16, 5 or 1 at a time, on one
     thread or two: a run's result depends on its own plant only."""
-    plan = load_sweep_file(sweep_file(tmp_path, GRID.format(n=3).replace("[1.0, 3.0]", "[1.0]"))).plan()
+    plan = load_sweep_file(write_grid(tmp_path, GRID.format(n=3).replace("[1.0, 3.0]", "[1.0]"))).plan()
     assert plan.runs == 18
     tables = {(group, threads): sweep_table(run_plan(base, plan, threads, group=group), plan)
               for group, threads in ((16, 1), (5, 2), (1, 2))}
@@ -101,7 +97,7 @@ def test_results_do_not_depend_on_grouping_or_threads(base, tmp_path):
 
 
 def test_a_grid_sweep_summarises_each_point(tmp_path, base, capsys):
-    grid_path = sweep_file(tmp_path, GRID.format(n=4).replace("[1.0, 3.0]", "[2.0]")
+    grid_path = write_grid(tmp_path, GRID.format(n=4).replace("[1.0, 3.0]", "[2.0]")
                            + '[heatmap]\nmetric = "max_e_o_window"\nstatistic = "p95"\nx = "Gamma"\ny = "K_p"\n')
     out = tmp_path / "out"
     status = main(["sweep", str(grid_path), *QUICK, "--out", str(out)])
@@ -134,7 +130,7 @@ def test_a_grid_sweep_summarises_each_point(tmp_path, base, capsys):
 
 
 def test_a_heat_map_cell_pools_the_points_of_the_other_axes(tmp_path):
-    grid = load_sweep_file(sweep_file(tmp_path, GRID.format(n=3)))
+    grid = load_sweep_file(write_grid(tmp_path, GRID.format(n=3)))
     plan = grid.plan()
     rng = np.random.default_rng(1)
     metrics = {k: rng.uniform(0, 1, plan.runs) for k in METRICS}
@@ -159,7 +155,7 @@ def test_a_sweep_file_names_its_scenario_by_path_and_its_results_folder(tmp_path
     monkeypatch.setattr(cli, "RESULTS_DIR", tmp_path / "results")
     (tmp_path / "studies").mkdir()
     write_scenario(tmp_path / "studies", scenario_text(('name = "paper"', 'name = "mine"')), "mine")
-    path = sweep_file(tmp_path / "studies", 'name = "study"\nscenario = "mine.toml"\nruns_per_point = 2\n'
+    path = write_grid(tmp_path / "studies", 'name = "study"\nscenario = "mine.toml"\nruns_per_point = 2\n'
                                             '[axes]\nK_f = [1.0, 4.0]\n')
     assert main(["sweep", str(path), *QUICK]) == 0
     summary = json.loads((tmp_path / "results" / "study-sweep" / "summary.json").read_text())
@@ -210,7 +206,7 @@ BAD_KEYS = [
 @pytest.mark.parametrize("text, key, reason", BAD_KEYS + [
     (f'scenario = "paper"\nruns_per_point = 2\n[axes]\n{axis}', key, reason) for axis, key, reason in BAD_AXES])
 def test_bad_sweep_files_are_refused(text, key, reason, tmp_path, capsys):
-    path = sweep_file(tmp_path, text)
+    path = write_grid(tmp_path, text)
     status = main(["sweep", str(path), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert status == 2 and str(path) in err and key in err and reason in err, err
@@ -222,7 +218,7 @@ def test_bad_sweep_files_are_refused(text, key, reason, tmp_path, capsys):
     (["--gamma", "1"], "option --gamma"), (["--no-adapt"], "[axes.Gamma]"),
 ])
 def test_options_that_the_sweep_file_sets_are_refused(options, named, tmp_path, capsys):
-    path = sweep_file(tmp_path, GRID.format(n=2))
+    path = write_grid(tmp_path, GRID.format(n=2))
     status = main(["sweep", str(path), *options, "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert status == 2 and named in err, err

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import random_parameters, relative_error
+from reference_loop import blockdiag
 from teams import team_grasps, write_team_scenario
 from test_object import _random_grasp, documented_internal_force_basis
 from coopctl.closed_loop import ClosedLoopStructure, closed_loop_structure, force_gain_blocks
@@ -21,15 +22,6 @@ from coopctl.setup import setup
 from coopctl.simulate import simulate
 
 SAMPLES = 12
-
-
-def _blockdiag(blocks) -> np.ndarray:
-    out = np.zeros((sum(b.shape[0] for b in blocks), sum(b.shape[1] for b in blocks)))
-    r = c = 0
-    for b in blocks:
-        out[r:r + b.shape[0], c:c + b.shape[1]] = b
-        r, c = r + b.shape[0], c + b.shape[1]
-    return out
 
 
 class DenseLoop:
@@ -66,11 +58,11 @@ class DenseLoop:
             Li.T @ (Mi @ Ldi + Ci @ Li) @ xdot_o for Li, Ldi, Mi, Ci in zip(L, Ld, M, C))
         out["G"] = obj.G_o(p_o) + sum(Li.T @ Gi for Li, Gi in zip(L, G))
         out["D"] = sum(Li.T @ di for Li, di in zip(L, d1))
-        J_o, J_e = np.vstack(out["J_o"]), _blockdiag(out["J_e"])
+        J_o, J_e = np.vstack(out["J_o"]), blockdiag(out["J_e"])
         LT_pinv = J_e.T @ J_o @ np.linalg.inv(J_o.T @ J_o)
         M_o = obj.M_o(p_o)
         out["LT_pinv"], out["J_e_stacked"] = LT_pinv, J_e
-        out["M_star"] = _blockdiag(M) + LT_pinv @ M_o @ LT_pinv.T
+        out["M_star"] = blockdiag(M) + LT_pinv @ M_o @ LT_pinv.T
         out["C_star_x"] = np.concatenate([Mi @ Ldi @ xdot_o + Ci @ Li @ xdot_o
                                           for Li, Ldi, Mi, Ci in zip(L, Ld, M, C)]) \
             + LT_pinv @ obj.C_o(xdot_o, p_o) @ xdot_o
