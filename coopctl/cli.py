@@ -25,28 +25,39 @@ RESULTS_DIR = Path("results")
 EXIT_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 2, 3, 130
 
 
+def _delay() -> float:
+    """Seconds a bar waits before it shows: 1, or ``TQDM_DELAY`` when set (tqdm's own
+    environment overrides give way to explicit arguments, so this one is honoured here — a
+    log or a test can ask for the bar at once)."""
+    return float(os.environ.get("TQDM_DELAY", 1.0))
+
+
 def _bar(**options):
-    """A tqdm bar on stderr, shown once it has lasted a second (``TQDM_DELAY`` seconds when
-    set: tqdm's own environment overrides give way to explicit arguments, so this one is
-    honoured here — a log or a test can ask for the bar at once)."""
+    """A tqdm bar on stderr, shown once it has lasted :func:`_delay` seconds."""
     from tqdm import tqdm
 
-    return tqdm(delay=float(os.environ.get("TQDM_DELAY", 1.0)), file=sys.stderr, **options)
+    return tqdm(delay=_delay(), file=sys.stderr, **options)
 
 
 class Progress:
     """A progress bar on stderr with the simulated time and an ETA, shown only for runs that
-    last longer than a second."""
+    last longer than :func:`_delay`; tqdm is imported only then (a run of a fraction of a
+    second would spend a tenth of it importing tqdm)."""
 
     def __init__(self, label: str):
         self.label = label
         self.bar = None
+        self.started = time.monotonic()
 
     def __call__(self, done: float, total: float) -> None:
         if self.bar is None:
-            self.bar = _bar(total=total, desc=self.label, unit="s",
+            waited = time.monotonic() - self.started
+            if waited < _delay():
+                return
+            self.bar = _bar(total=total, initial=done, desc=self.label, unit="s",
                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} s "
                                        "simulated [{elapsed}<{remaining}]")
+            self.bar.start_t -= waited                 # its elapsed time and delay: the run's
         self.bar.update(done - self.bar.n)
 
     def close(self) -> None:

@@ -4,12 +4,13 @@ A command that will draw figures starts the server first: one process, forked at
 (when the parent has imported little), that imports matplotlib on the other core while the
 parent loads, sets up and simulates and, if the parent is still computing then, draws a
 warm-up figure and makes the stacked figures it will reuse; the parent itself never imports
-matplotlib. When the figures of a
-run are ready to be drawn (:mod:`coopctl.figure_jobs`: a function name and plain arrays
-each), the server forks helpers of itself, which inherit everything it has imported and
-made, splits the jobs among them and itself by their cost, and answers when all are
-written. The server and its helpers ignore Ctrl-C: the parent decides what an interrupt
-means, and the server ends with the pool.
+matplotlib. When the figures of a run are ready to be drawn (:mod:`coopctl.figure_jobs`: a
+function name and plain arrays each), the server forks a helper of itself, which inherits
+everything it has imported and made, and both take jobs from the two ends of one queue
+until they meet (:func:`_queue_order`), so that they finish within a figure of each other
+however the figures' costs fall on this machine; the server answers when all are written.
+The server and its helper ignore Ctrl-C: the parent decides what an interrupt means, and
+the server ends with the pool.
 """
 from __future__ import annotations
 
@@ -21,105 +22,103 @@ import signal
 import traceback
 from pathlib import Path
 
-WORKERS = 2
-STACKED_FIRST_MS = 85
-"""What the first stacked figure of a number of panels costs a process beyond the later
-ones (its axes made, its texts laid out), in ms on this project's machine, as the costs
-below: only their ratios matter."""
-COST_MS = {"tracking_error": 60, "top_view": 65, "lateral_slip": 50, "grasp_wrenches": 110}
-"""Drawing costs of figures made afresh; ``stacked`` costs 12 ms a panel + 5, estimates
-(one line and one name each) 40 + 4 a line, others 65."""
+FORK = multiprocessing.get_context("fork")
 
 
-def _cost(job) -> float:
-    """A figure's drawing cost when its kind is already warm in the process (ms, roughly)."""
-    function, args = job
-    if function == "stacked":
-        return 12.0 * len(args[2]) + 5.0
-    if function == "parameter_estimates":
-        return 40.0 + 4.0 * len(args[2])
-    return COST_MS.get(function, 65.0)
-
-
-def _shares(jobs: list, workers: int) -> list[list[int]]:
-    """The jobs' indices split into ``workers`` shares of about equal cost. Stacked figures
-    of one number of panels go to one share as a bundle (its first costs the process
-    ``STACKED_FIRST_MS`` more), split into equal parts only where a bundle alone would cost
-    more than a share should; then the bundles and the other figures, the costliest first,
-    each to the share that has the least so far."""
-    groups: dict[object, list[int]] = {}
+def _queue_order(jobs: list) -> list[int]:
+    """The jobs' indices in queue order. A process makes a stacked figure of a number of
+    panels once and redraws it (:mod:`coopctl.plots`), which is most of its cost: so the
+    stacked figures of one panel count stand together, the largest such group at the front
+    (the server's end), the next at the back (the helper's), further groups alternately
+    inward; the other figures in the middle, taken last by whichever process is free first."""
+    groups: dict[int, list[int]] = {}
+    others = []
     for index, (function, args) in enumerate(jobs):
-        groups.setdefault(("stacked", len(args[2])) if function == "stacked" else index, []).append(index)
-
-    def cost(indices: list[int]) -> float:
-        first = STACKED_FIRST_MS if jobs[indices[0]][0] == "stacked" else 0.0
-        return first + sum(_cost(jobs[i]) for i in indices)
-
-    fair = sum(cost(g) for g in groups.values()) / workers
-    bundles = []
-    for indices in groups.values():
-        parts = 1
-        while parts < len(indices) and cost(indices[:-(-len(indices) // parts)]) > fair:
-            parts += 1
-        size = -(-len(indices) // parts)
-        bundles += [indices[k:k + size] for k in range(0, len(indices), size)]
-    shares: list[list[int]] = [[] for _ in range(workers)]
-    load = [0.0] * workers
-    for bundle in sorted(bundles, key=lambda b: -cost(b)):
-        lightest = load.index(min(load))
-        shares[lightest] += bundle
-        load[lightest] += cost(bundle)
-    return shares
+        if function == "stacked":
+            groups.setdefault(len(args[2]), []).append(index)
+        else:
+            others.append(index)
+    front, back = [], []
+    for k, group in enumerate(sorted(groups.values(), key=len, reverse=True)):
+        (front if k % 2 == 0 else back).append(group)
+    return [i for group in front for i in group] + others + [i for group in reversed(back) for i in group[::-1]]
 
 
-def _draw_all(jobs: list, workers: int) -> list[Path]:
-    """Draw the jobs: each share but the first in a forked helper, the first here; the
-    files' paths in the jobs' order (each helper answers with its paths, one per line)."""
+class _Queue:
+    """Job indices in a queue shared by two forked processes, taken from either end."""
+
+    def __init__(self, order: list[int]):
+        self.order = order
+        self.ends = FORK.RawArray("i", [0, len(order)])        # the next front index, one past the back
+        self.lock = FORK.Lock()
+
+    def take(self, from_front: bool) -> int | None:
+        with self.lock:
+            front, back = self.ends
+            if front >= back:
+                return None
+            if from_front:
+                self.ends[0] = front + 1
+                return self.order[front]
+            self.ends[1] = back - 1
+            return self.order[back - 1]
+
+
+def _drain(queue: _Queue, jobs: list, from_front: bool) -> list[tuple[int, Path]]:
+    """Draw jobs from one end of the queue until it is empty; (index, path) of each."""
     from coopctl.plots import draw
 
-    paths: list[Path | None] = [None] * len(jobs)
-    shares = _shares(jobs, workers)
-    helpers = []
-    for share in shares[1:]:
-        if not share:
-            continue
+    drawn = []
+    while (index := queue.take(from_front)) is not None:
+        drawn.append((index, draw(jobs[index])))
+    return drawn
+
+
+def _draw_all(jobs: list) -> list[Path]:
+    """Draw the jobs, here from the queue's front and in a forked helper from its back;
+    the files' paths in the jobs' order (the helper answers "ok" and a line "index path"
+    per figure)."""
+    queue = _Queue(_queue_order(jobs))
+    helper = None
+    if len(jobs) > 1:
         read, write = os.pipe()
-        gc.freeze()                # the collector would touch, so copy, every page inherited
         pid = os.fork()
         if pid == 0:                                   # the helper
-            gc.disable()
             os.close(read)
             try:
-                answer = "\n".join(str(draw(jobs[index])) for index in share)
-                os.write(write, b"ok\n" + answer.encode())
+                answer = "".join(f"\n{index} {path}" for index, path in _drain(queue, jobs, from_front=False))
+                os.write(write, b"ok" + answer.encode())
             except BaseException:
                 os.write(write, traceback.format_exc(limit=3).encode()[-2000:])
             finally:
                 os._exit(0)
         os.close(write)
-        helpers.append((pid, read, share))
+        helper = (pid, read)
+    paths: list[Path | None] = [None] * len(jobs)
     failures = []
     try:
-        for index in shares[0]:
-            paths[index] = draw(jobs[index])
+        for index, path in _drain(queue, jobs, from_front=True):
+            paths[index] = path
     except Exception:
         failures.append(traceback.format_exc(limit=3))
-    for pid, read, share in helpers:
+    if helper is not None:
+        pid, read = helper
         with os.fdopen(read, "rb") as answer:
             lines = answer.read().decode(errors="replace").split("\n")
         os.waitpid(pid, 0)
         if lines[0] != "ok":
             failures.append("\n".join(lines) or "a helper ended without an answer")
-            continue
-        for index, path in zip(share, lines[1:]):
-            paths[index] = Path(path)
+        for line in lines[1:] if lines[0] == "ok" else []:
+            index, path = line.split(" ", 1)
+            paths[int(index)] = Path(path)
     if failures:
         raise RuntimeError(failures[0].strip().splitlines()[-1])
     return paths
 
 
-def _serve(connection, workers: int) -> None:
+def _serve(connection) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    gc.disable()         # a short-lived process of many small objects: collections only cost
     from coopctl.plots import warm_up_steps
 
     try:
@@ -134,7 +133,7 @@ def _serve(connection, workers: int) -> None:
         if jobs is None:
             return
         try:
-            connection.send((True, _draw_all(jobs, workers)))
+            connection.send((True, _draw_all(jobs)))
         except Exception as error:                     # reported to the parent, which raises
             connection.send((False, f"{type(error).__name__}: {error}"))
 
@@ -142,10 +141,9 @@ def _serve(connection, workers: int) -> None:
 class FigurePool:
     """``with FigurePool() as pool: pool.draw(jobs)``."""
 
-    def __init__(self, workers: int = WORKERS):
-        context = multiprocessing.get_context("fork")
-        self._connection, theirs = context.Pipe()
-        self._server = context.Process(target=_serve, args=(theirs, workers), daemon=True)
+    def __init__(self):
+        self._connection, theirs = FORK.Pipe()
+        self._server = FORK.Process(target=_serve, args=(theirs,), daemon=True)
         gc.freeze()       # no collection in either process touches, so copies, the pages they share
         self._server.start()
         theirs.close()

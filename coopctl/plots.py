@@ -9,7 +9,8 @@ histograms of its metrics.
 
 Each figure is a job (:mod:`coopctl.figure_jobs`: the name of a function of this module and
 its arguments, plain arrays), so that a :class:`~coopctl.figure_pool.FigurePool` can draw
-them in worker processes. Figures are drawn without pyplot (an Agg canvas per figure), with fixed margins
+them in worker processes. Figures are drawn without pyplot (an Agg canvas per figure, its
+texts from glyphs rendered once per process: :mod:`coopctl.glyph_cache`), with fixed margins
 instead of a layout pass and axis labels at fixed places, lines reduced to a min–max envelope
 of at most ``ENVELOPE`` points (every peak kept: a line is a few hundred pixels wide), and
 written as unfiltered PNG at zlib level 1: a five-panel figure, its axes kept from the
@@ -25,13 +26,13 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import colormaps, rcParams
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties
 from matplotlib.text import Text
 from matplotlib.ticker import MaxNLocator
 from matplotlib.transforms import offset_copy
 
+from coopctl import glyph_cache
 from coopctl.figure_jobs import E_LABELS, Job, comparison_figure_jobs, plants_figure_jobs, run_figure_jobs
 
 DPI = 110
@@ -61,7 +62,7 @@ def envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE) -> tuple[np.
 
 def _figure(width: float, height: float, **margins) -> Figure:
     fig = Figure(figsize=(width, height), dpi=DPI)
-    FigureCanvasAgg(fig)
+    glyph_cache.Canvas(fig)
     fig.subplots_adjust(**{"left": 0.13, "right": 0.97, "top": 0.93, "bottom": 0.1, **margins})
     return fig
 
@@ -79,11 +80,22 @@ def _save(fig: Figure, path: Path) -> Path:
     out and measuring ticks)."""
     for ax in fig.axes:
         if not hasattr(ax, "_colorbar"):
-            ax.xaxis.set_major_locator(MaxNLocator(6))
-            ax.yaxis.set_major_locator(MaxNLocator(5))
+            ax.xaxis.set_major_locator(_InView(6))
+            ax.yaxis.set_major_locator(_InView(5))
             _place_labels(ax)
     _write_png(fig, path)
     return path if hasattr(path, "write") else Path(path)
+
+
+class _InView(MaxNLocator):
+    """MaxNLocator's ticks without those outside the view: matplotlib makes a tick (two
+    lines, a grid line and two labels) for every location, drawn or not."""
+
+    def tick_values(self, vmin, vmax):
+        ticks = super().tick_values(vmin, vmax)
+        low, high = sorted((vmin, vmax))
+        margin = 1e-9 * (high - low)
+        return ticks[(ticks >= low - margin) & (ticks <= high + margin)]
 
 
 def _place_labels(ax) -> None:
@@ -113,7 +125,7 @@ def _write_png(fig: Figure, target) -> None:
     per_metre = round(fig.dpi / 0.0254)
     chunks = ((b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)),
               (b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),
-              (b"IDAT", zlib.compress(rows.tobytes(), 1)), (b"IEND", b""))
+              (b"IDAT", zlib.compress(rows, 1)), (b"IEND", b""))
     data = b"\x89PNG\r\n\x1a\n" + b"".join(struct.pack(">I", len(body)) + tag + body +
                                           struct.pack(">I", zlib.crc32(tag + body)) for tag, body in chunks)
     if hasattr(target, "write"):

@@ -111,7 +111,7 @@ def test_a_figure_failure_keeps_the_run(tmp_path, capsys, monkeypatch, failure):
     if failure == "a figure raises":
         monkeypatch.setattr(plots, "stacked", broken)
     else:
-        monkeypatch.setattr(figure_pool, "_serve", lambda connection, workers: os._exit(1))
+        monkeypatch.setattr(figure_pool, "_serve", lambda connection: os._exit(1))
     out = tmp_path / "paper"
     status, stdout, stderr = run_cli(capsys, "run", "paper", *SHORT[:-1], "--out", str(out))
     assert status == 0 and "results in" in stdout
