@@ -168,10 +168,14 @@ _STACKED: dict[int, _StackedFigure] = {}
 def stacked(t: np.ndarray, columns: np.ndarray, labels: Sequence[str], title: str, path: Path,
             references: np.ndarray | None = None) -> Path:
     """One panel per column over time (and the desired values, dashed)."""
-    rows = len(labels)
+    return _stacked_figure(len(labels)).draw(t, columns, labels, title, path, references)
+
+
+def _stacked_figure(rows: int) -> _StackedFigure:
+    """The process's stacked figure of ``rows`` panels, made on first use."""
     if rows not in _STACKED:
         _STACKED[rows] = _StackedFigure(rows)
-    return _STACKED[rows].draw(t, columns, labels, title, path, references)
+    return _STACKED[rows]
 
 
 def tracking_error(t: np.ndarray, e_o: np.ndarray, title: str, path: Path) -> Path:
@@ -306,24 +310,10 @@ def plants_side_by_side(runs: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray,
     return _save(fig, path)
 
 
-def warm_up_steps(target, stacked_rows: Sequence[int] = (4, 5)) -> list[Callable[[], None]]:
+def warm_up_steps(stacked_rows: Sequence[int] = (4, 5)) -> list[Callable[[], None]]:
     """What the first figures of a process would otherwise pay for, as steps to take while
-    there is time: make the stacked figures of ``stacked_rows`` panels, and draw a small
-    figure with every kind of text the figures use into ``target`` (a file or a buffer)."""
-    def small_figure() -> None:
-        fig = _figure(2, 2)
-        ax = fig.subplots()
-        ax.plot([0.0, 1.0], [0.0, 1.0], lw=1, label="λ_Ix ‖e_o‖ θ₂ ϑ̂")
-        _title(fig, "warm-up")
-        ax.set_xlabel("t [s]")
-        ax.legend(fontsize=6)
-        ax.grid(alpha=0.3)
-        _save(fig, target)
-
-    def stacked_figure(rows: int) -> None:
-        _STACKED.setdefault(rows, _StackedFigure(rows))
-
-    return [small_figure, *(partial(stacked_figure, rows) for rows in stacked_rows)]
+    there is time: make the stacked figures of ``stacked_rows`` panels (≈ 20 ms each)."""
+    return [partial(_stacked_figure, rows) for rows in stacked_rows]
 
 
 def draw(job: Job) -> Path:

@@ -2,6 +2,9 @@
 parallel drawing writes the same files, byte for byte, as one process drawing them in turn."""
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import matplotlib
 import numpy as np
 import pytest
@@ -14,6 +17,7 @@ from coopctl.results import summary, trajectory_arrays
 from coopctl.scenario import load_scenario
 from coopctl.setup import setup
 from coopctl.simulate import simulate
+from conftest import run_module
 
 
 @pytest.fixture(scope="module")
@@ -101,3 +105,36 @@ def test_the_queue_keeps_stacked_figures_of_one_panel_count_together(run, tmp_pa
     runs_of = [p for k, p in enumerate(counts) if k == 0 or counts[k - 1] != p]
     assert len(runs_of) == len(set(counts))                  # each panel count in one run
     assert panels[0] is not None and panels[-1] is not None and panels[0] != panels[-1]
+
+
+def test_a_commands_figures_are_those_coopctl_plot_draws(tmp_path):
+    """A command's figures come from its figure server (matplotlib imported there without
+    the artists' help texts, drawn by two processes); ``coopctl plot`` redraws them in one
+    process after a usual import: the same files, byte for byte."""
+    out = tmp_path / "paper"
+    result = run_module("coopctl", "run", "paper", "--duration", "1.0", "--window", "0.5", "1.0", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    drawn = {path.name: path.read_bytes() for path in out.glob("*.png")}
+    assert len(drawn) == 8
+    for path in out.glob("*.png"):
+        path.unlink()
+    assert run_module("coopctl", "plot", str(out)).returncode == 0
+    assert {path.name: path.read_bytes() for path in out.glob("*.png")} == drawn
+
+
+def test_the_server_imports_matplotlib_without_help_texts_and_leaves_it_as_it_was():
+    """In a fresh process: the quick import gives artists a set() without the property
+    listing, and puts matplotlib's own way back for classes defined afterwards."""
+    code = ("import inspect, matplotlib.artist as artist\n"
+            "from coopctl.figure_pool import _import_plots_without_help_texts\n"
+            "_import_plots_without_help_texts()\n"
+            "from matplotlib.lines import Line2D\n"
+            "assert 'linewidth' not in (Line2D.set.__doc__ or '')\n"
+            "class Later(artist.Artist): pass\n"
+            "assert 'Supported properties' in Later.set.__doc__\n"
+            "assert 'linewidth' not in inspect.signature(Later.set).parameters\n"
+            "assert 'visible' in inspect.signature(Later.set).parameters\n"
+            "line = Line2D([0, 1], [0, 1]); line.set(linewidth=3, visible=False)\n"
+            "assert line.get_linewidth() == 3 and not line.get_visible()\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
