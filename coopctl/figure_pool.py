@@ -18,7 +18,9 @@ import gc
 import multiprocessing
 import os
 import signal
+import sys
 import traceback
+import warnings
 from pathlib import Path
 
 FORK = multiprocessing.get_context("fork")
@@ -127,15 +129,18 @@ def _draw_all(jobs: list) -> list[Path]:
 
 
 def _import_plots_without_help_texts():
-    """:mod:`coopctl.plots`, imported without the help texts of matplotlib's artists.
+    """:mod:`coopctl.plots`, imported without the help texts of matplotlib's artists and
+    without its 3-D axes.
 
     matplotlib gives every artist class a ``set()`` whose signature and docstring list all
     the class's properties, built at import from each setter's docstring: almost half of
     importing matplotlib here, and the largest part of the time the command waits for its
     figures. Nothing in this process asks for help, so while it imports matplotlib, the
     classes it defines get a plain ``set()`` (the same method, without the listing) and
-    property tables in docstrings stay empty. What is drawn does not change: the tests
-    compare the server's figures with those ``coopctl plot`` draws after a usual import.
+    property tables in docstrings stay empty. Nor does it draw in 3-D: matplotlib registers
+    the 3-D projection if ``mpl_toolkits.mplot3d`` imports, and goes on without it (with a
+    warning, not shown) if it does not. What is drawn does not change: the tests compare the
+    server's figures with those ``coopctl plot`` draws after a usual import.
     """
     import matplotlib.artist as artist
 
@@ -145,10 +150,15 @@ def _import_plots_without_help_texts():
     saved = artist.kwdoc, artist.Artist.__dict__["_update_set_signature_and_docstring"]
     artist.kwdoc = lambda cls: ""
     artist.Artist._update_set_signature_and_docstring = classmethod(plain_set)
+    three_d = sys.modules.setdefault("mpl_toolkits.mplot3d", None)    # None: an import fails
     try:
-        import coopctl.plots
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "Unable to import Axes3D")
+            import coopctl.plots
     finally:
         artist.kwdoc, artist.Artist._update_set_signature_and_docstring = saved
+        if three_d is None:
+            del sys.modules["mpl_toolkits.mplot3d"]
     return coopctl.plots
 
 

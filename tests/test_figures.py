@@ -122,12 +122,18 @@ def test_a_commands_figures_are_those_coopctl_plot_draws(tmp_path):
     assert {path.name: path.read_bytes() for path in out.glob("*.png")} == drawn
 
 
-def test_the_server_imports_matplotlib_without_help_texts_and_leaves_it_as_it_was():
+def test_the_server_imports_matplotlib_without_help_texts_or_3d_and_leaves_it_as_it_was():
     """In a fresh process: the quick import gives artists a set() without the property
-    listing, and puts matplotlib's own way back for classes defined afterwards."""
-    code = ("import inspect, matplotlib.artist as artist\n"
+    listing and registers no 3-D axes, says nothing (warnings are errors here), and puts
+    matplotlib's own way back for classes defined and modules imported afterwards."""
+    code = ("import inspect, sys, warnings, matplotlib.artist as artist\n"
+            "warnings.simplefilter('error')\n"
             "from coopctl.figure_pool import _import_plots_without_help_texts\n"
             "_import_plots_without_help_texts()\n"
+            "import matplotlib.projections as projections\n"
+            "assert '3d' not in projections.get_projection_names() and 'polar' in projections.get_projection_names()\n"
+            "import mpl_toolkits.mplot3d\n"
+            "assert sys.modules['mpl_toolkits.mplot3d'] is not None\n"
             "from matplotlib.lines import Line2D\n"
             "assert 'linewidth' not in (Line2D.set.__doc__ or '')\n"
             "class Later(artist.Artist): pass\n"
