@@ -23,7 +23,7 @@ def _wall(command: list[str], cwd: Path) -> float:
     return time.perf_counter() - start
 
 
-def bench_command(repeats: int = 7) -> dict:
+def bench_command(repeats: int = 11) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         run = [sys.executable, "-m", "coopctl", "run", "paper", "--out", str(tmp / "paper")]
