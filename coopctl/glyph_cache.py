@@ -33,6 +33,10 @@ from matplotlib.ft2font import RenderMode
 CHECKED_RELEASES = ("3.11",)
 """matplotlib's major.minor releases whose Agg text path :class:`GlyphCachingRenderer` reproduces."""
 
+ENTRIES = 20_000
+"""A cache that reaches this many entries starts afresh (a process drawing figure after
+figure with ever new strings, a notebook, would otherwise grow without end; a command's
+figures fill a few hundred)."""
 _EXTENTS: dict[tuple, tuple[float, float, float]] = {}
 _LAYOUTS: dict[tuple, list[tuple]] = {}
 _BITMAPS: dict[tuple, tuple[np.ndarray, int, int]] = {}
@@ -46,7 +50,7 @@ class GlyphCachingRenderer(RendererAgg):
             return super().get_text_width_height_descent(s, prop, ismath)
         key = (s, hash(prop), self.dpi, get_hinting_flag())      # fonts compare by hash in matplotlib
         if key not in _EXTENTS:
-            _EXTENTS[key] = super().get_text_width_height_descent(s, prop, ismath)
+            _bounded(_EXTENTS)[key] = super().get_text_width_height_descent(s, prop, ismath)
         return _EXTENTS[key]
 
     def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
@@ -60,7 +64,7 @@ class GlyphCachingRenderer(RendererAgg):
         size = prop.get_size_in_points()
         key = (font, size, self.dpi, s, flags, None if features is None else tuple(features), language)
         if key not in _LAYOUTS:
-            _LAYOUTS[key] = [(item.ft_object, item.glyph_index, item.x, item.y) for item in
+            _bounded(_LAYOUTS)[key] = [(item.ft_object, item.glyph_index, item.x, item.y) for item in
                              font._layout(s, flags=flags, features=features, language=language)]
         cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
         antialiased = gc.get_antialiased()
@@ -69,7 +73,7 @@ class GlyphCachingRenderer(RendererAgg):
             at_y = round(0x40 * (self.height - y + dx * sin + dy * cos))        # FreeType's y upwards
             glyph = (glyph_font, size, self.dpi, glyph_index, flags, antialiased, angle, at_x & 0x3F, at_y & 0x3F)
             if glyph not in _BITMAPS:
-                _BITMAPS[glyph] = self._render(glyph_font, size, glyph_index, flags, antialiased, cos, sin,
+                _bounded(_BITMAPS)[glyph] = self._render(glyph_font, size, glyph_index, flags, antialiased, cos, sin,
                                                at_x & 0x3F, at_y & 0x3F)
             buffer, left, top = _BITMAPS[glyph]
             self._renderer.draw_text_image(buffer, left + (at_x >> 6),
@@ -84,6 +88,12 @@ class GlyphCachingRenderer(RendererAgg):
         if not antialiased:
             buffer *= 0xff
         return buffer, bitmap.left, bitmap.top
+
+
+def _bounded(cache: dict) -> dict:
+    if len(cache) >= ENTRIES:
+        cache.clear()
+    return cache
 
 
 class GlyphCachingCanvas(FigureCanvasAgg):

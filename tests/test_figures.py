@@ -144,3 +144,18 @@ def test_the_server_imports_matplotlib_without_help_texts_or_3d_and_leaves_it_as
             "assert line.get_linewidth() == 3 and not line.get_visible()\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+def test_the_glyph_caches_stay_bounded(run, tmp_path, monkeypatch):
+    """A process that draws ever new strings does not grow its caches without end, and what
+    it draws while its caches start afresh again and again is what it draws with them whole."""
+    caches = (glyph_cache._EXTENTS, glyph_cache._LAYOUTS, glyph_cache._BITMAPS)
+    jobs = _all_jobs(run, tmp_path)
+    whole = _draw(jobs)
+    assert min(len(cache) for cache in caches) > 40
+    monkeypatch.setattr(glyph_cache, "ENTRIES", 40)
+    for cache in caches:
+        cache.clear()
+    assert _draw(jobs) == whole
+    for cache in caches:
+        assert 0 < len(cache) <= 40
