@@ -147,9 +147,9 @@ def _drawn_or_noticed(draw) -> None:
         notice(f"figures not drawn ({error}); the results are written without them")
 
 
-def _figures(name: str, required: bool = False):
-    """The figure function ``name`` of :mod:`coopctl.plots`, or None (with a notice) when
-    matplotlib is missing: runs then write everything but the figures."""
+def _figures(name: str):
+    """The figure function ``name`` of :mod:`coopctl.plots`, for ``coopctl plot``, which
+    draws in its own process; without matplotlib, bad input that says how to get it."""
     import importlib
 
     try:
@@ -157,11 +157,7 @@ def _figures(name: str, required: bool = False):
     except ModuleNotFoundError as error:
         if not (error.name or "").startswith("matplotlib"):
             raise
-        if required:
-            raise CoopctlError(f"cannot draw figures: {PLOTS_HINT}") from None
-        from coopctl.model_format.errors import notice
-        notice(f"figures not drawn: {PLOTS_HINT}; then `coopctl plot RESULTS_DIR` draws them")
-        return None
+        raise CoopctlError(f"cannot draw figures: {PLOTS_HINT}") from None
     return getattr(plots, name)
 
 
@@ -366,6 +362,11 @@ def _sweep_runs(args: argparse.Namespace, prepared, plan, stop, progress):
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    with Figures(not args.no_figures) as figures:       # first: the figure server starts at once
+        return _sweep_with(args, figures)
+
+
+def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
     from coopctl.rollout import sigint_stops
     from coopctl.setup import setup
     from coopctl.simulate import check_model_plant_law
@@ -389,16 +390,12 @@ def _sweep(args: argparse.Namespace) -> int:
         summary.update(grid_summary(result, grid))
     summary["interrupted"] = stop.is_set()
 
-    sweep_histograms = _figures("sweep_histograms")
-    sweep_heatmap = _figures("sweep_heatmap") if "heatmap" in summary else None
-
     def write(tmp: Path) -> None:
         (tmp / "sweep.csv").write_text(sweep_table(result, plan))
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        if sweep_histograms is not None:
-            _drawn_or_noticed(lambda: sweep_histograms(result.metrics, summary, tmp))
-        if sweep_heatmap is not None:
-            _drawn_or_noticed(lambda: sweep_heatmap(summary, tmp))
+        if figures.pool is not None:
+            from coopctl.figure_jobs import sweep_figure_jobs
+            figures.draw(sweep_figure_jobs(result.metrics, summary, tmp))
 
     folder.write(write)
     spread = (f"spread {', '.join(f'{s:g}' for s in summary['axes']['spread'])}"
@@ -456,12 +453,12 @@ def _plot(args: argparse.Namespace) -> int:
         runs, name = _read_comparison(folder, lambda c: ([folder / c[key] for key in ("adaptive", "non_adaptive")],
                                                           str(c["scenario"])))
         arrays = [read_results(run)[0] for run in runs]
-        comparison_figures = _figures("comparison_figures", required=True)
+        comparison_figures = _figures("comparison_figures")
         written = OutputFolder(folder, "compare", None).update(
             lambda tmp: comparison_figures(arrays[0], arrays[1], name, tmp))
     else:
         arrays, data = read_results(folder)
-        run_figures = _figures("run_figures", required=True)
+        run_figures = _figures("run_figures")
         written = OutputFolder(folder, "run", None).update(lambda tmp: run_figures(arrays, data, tmp))
     for path in written:
         print(path)
@@ -596,7 +593,7 @@ def _plot_plants(folder: Path) -> int:
         {_plants_label(c["summaries"][plant]): folder / relative for plant, relative in c["plants"].items()},
         str(c["scenario"])))
     arrays = {label: read_results(run)[0] for label, run in runs.items()}
-    plants_figures = _figures("plants_figures", required=True)
+    plants_figures = _figures("plants_figures")
     for written in OutputFolder(folder, "plants", None).update(lambda tmp: plants_figures(arrays, name, tmp)):
         print(written)
     return 0
@@ -708,8 +705,11 @@ def _scenario_options(parser: argparse.ArgumentParser) -> None:
 def _record_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record-every", type=_number(int, 1), default=1, metavar="N",
                         help="keep every N-th step in trajectory.npz (default 1; metrics count every step)")
-    parser.add_argument("--no-figures", action="store_true",
-                        help="write no figures (`coopctl plot` draws them later)")
+    _figures_option(parser, "write no figures (`coopctl plot` draws them later)")
+
+
+def _figures_option(parser: argparse.ArgumentParser, help_text: str) -> None:
+    parser.add_argument("--no-figures", action="store_true", help=help_text)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -744,6 +744,7 @@ def main(argv: list[str] | None = None) -> int:
     sweep.add_argument("--workers", type=_number(int, 1),
                        help="worker processes of --dask local (default: one per core)")
     sweep.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
+    _figures_option(sweep, "write no histograms or heat map")
     sweep.set_defaults(run=_sweep)
     plot = commands.add_parser("plot", help="redraw the figures of a results folder")
     plot.add_argument("results", help="a results folder (of run or of compare)")

@@ -1,6 +1,6 @@
-"""The figures of a run, of a comparison and of a comparison of plants as jobs: the name of
-a drawing function of :mod:`coopctl.plots` and its arguments (plain arrays, the last the
-file's path). Building the jobs needs no matplotlib, so a command can hand them to worker
+"""The figures of a run, of a comparison, of a comparison of plants and of a sweep as jobs:
+the name of a drawing function of :mod:`coopctl.plots` and its arguments (plain arrays, the
+last the file's path or folder). Building the jobs needs no matplotlib, so a command can hand them to worker
 processes (:mod:`coopctl.figure_pool`) without importing it.
 """
 from __future__ import annotations
@@ -78,6 +78,14 @@ def comparison_figure_jobs(adaptive: dict[str, np.ndarray], baseline: dict[str, 
                                           (baseline["t"], baseline["e_o"], "non-adaptive")],
                                          f"Tracking error with and without adaptation, {name}",
                                          folder / "tracking_error_comparison.png")))
+    return jobs
+
+
+def sweep_figure_jobs(metrics: dict[str, np.ndarray], summary: dict, folder: Path) -> list[Job]:
+    """A sweep's histograms of its metrics and, for a grid with a heat map, the heat map."""
+    jobs: list[Job] = [("sweep_histograms", (metrics, summary, Path(folder)))]
+    if "heatmap" in summary:
+        jobs.append(("sweep_heatmap", (summary, Path(folder))))
     return jobs
 
 

@@ -73,6 +73,10 @@ def test_command_line_sweep(tmp_path):
     assert summary["runs"] == summary["completed"] == 4 and summary["seed"] == 2
     assert (tmp_path / "sweep_histograms.png").stat().st_size > 1000
     assert "runs/s" in result.stdout
+    quiet = run_module("coopctl", "sweep", "paper", "--n", "2", "--duration", "1.5", "--window", "0.5", "1.5",
+                       "--no-figures", "--out", str(tmp_path / "quiet"))
+    assert quiet.returncode == 0, quiet.stderr
+    assert (tmp_path / "quiet" / "sweep.csv").exists() and not list((tmp_path / "quiet").glob("*.png"))
 
 
 def test_sweep_is_byte_identical_for_any_number_of_threads_cold_or_warm(base, tmp_path):
