@@ -329,8 +329,7 @@ class MujocoPlant:
         for i in range(self.m):
             d_i = ca.DM(dist.bias[i]) + ca.DM(dist.amplitude[i]) * ca.sin(float(dist.frequency[i]) * t
                                                                    + float(dist.phase[i]))
-            w, x, y, z = (qpos[int(j)] for j in self._qpos_index[i, 3:7])
-            row = [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]
+            row = _rotation(*(qpos[int(j)] for j in self._qpos_index[i, 3:7]))[2]
             for dof, force in zip(self._force_index[i], [-d_i[0], -d_i[1], *(-d_i[2] * r for r in row),
                                                          -d_i[3], -d_i[4]]):
                 out[int(dof)] = force
@@ -352,10 +351,10 @@ class MujocoPlant:
             pos = [qpos[int(j)] for j in self._qpos_index[i]]
             vel = [qvel[int(j)] for j in self._qvel_index[i]]
             w, x, y, z = pos[3:7]
-            raw = ca.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            R = _rotation(w, x, y, z)
+            raw = ca.atan2(R[1][0], R[0][0])
             heading = previous[i] + ca.atan2(ca.sin(raw - previous[i]), ca.cos(raw - previous[i]))
-            yaw_rate = (2 * (x * z - w * y) * vel[3] + 2 * (y * z + w * x) * vel[4]
-                        + (1 - 2 * (x * x + y * y)) * vel[5])
+            yaw_rate = R[2][0] * vel[3] + R[2][1] * vel[4] + R[2][2] * vel[5]
             c, s = ca.cos(heading), ca.sin(heading)
             q += [pos[0], pos[1], heading, pos[7], pos[8]]
             qdot += [vel[0], vel[1], yaw_rate, vel[6], vel[7]]
@@ -399,10 +398,7 @@ class MujocoPlant:
         """The larger ground speed of robot i's two wheels' contact points (the material
         point of each wheel under its centre, r below it): v_centre + ω_wheel × (−r e_z),
         horizontal part; zero when the wheels roll without slip."""
-        w, x, y, z = pos[3:7]
-        R = ca.vertcat(ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-                       ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-                       ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+        R = ca.vertcat(*(ca.horzcat(*row) for row in _rotation(*pos[3:7])))
         v, omega = ca.vertcat(*vel[0:3]), ca.vertcat(*vel[3:6])
         l, r = float(self.half_axle[i]), float(self.wheel_radius[i])
         speeds = []
@@ -430,3 +426,9 @@ class MujocoPlant:
         """Where each reading sits in :attr:`sensor_vector`: name → (slice, shape)."""
         return dict(self._layout)
 
+
+def _rotation(w, x, y, z) -> list[list]:
+    """The rotation matrix of the unit quaternion (w, x, y, z), by rows (body axes to world)."""
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
