@@ -39,6 +39,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -269,26 +270,19 @@ class ClosedLoopStructure:
         xdot_od, xddot_od = self.desired.symbolic(t, P["desired"])
         trk = tracking(s["x_o"], s["xdot_o"], s["x_od"], xdot_od, xddot_od, P["K_o"])
         theta_models, theta_o, theta_d = split_parameters(self.team, self.law.theta_full(s["theta_hat"]))
-        shares: list[dict[str, ca.SX]] = [{} for _ in range(self.m)]
-        calls = Counter((group, len(robots)) for group, robots in self.robot_calls)
-        for group, robots in self.robot_calls:
+
+        def arguments(group: int, robots: tuple[int, ...]) -> dict[str, ca.SX]:
             functions, columns = self.robot_functions[group], list(robots)
-            arguments = {"q": s["q"][:, columns], "x_o": s["x_o"], "xdot_o": s["xdot_o"],
-                         "grasp": ca.SX(ca.DM(np.column_stack([self.grasps[i] for i in robots]))),
-                         "p": P["robot_true"][:, columns], "disturbance": P["disturbance"][:, columns],
-                         "t": t, "xdot_or": trk.xdot_or, "xddot_or": trk.xddot_or, "r": trk.r,
-                         "theta": theta_models[group], "theta_d": ca.horzcat(*(theta_d[i] for i in robots))}
+            values = {"p": P["robot_true"][:, columns], "disturbance": P["disturbance"][:, columns],
+                      "t": t, "xdot_or": trk.xdot_or, "xddot_or": trk.xddot_or, "r": trk.r,
+                      "theta": theta_models[group], "theta_d": ca.horzcat(*(theta_d[i] for i in robots))}
             if functions.nominal and (kind == "outputs" or functions.internal_force):
-                arguments["p_nominal"] = P["robot_nominal"][:, columns]
+                values["p_nominal"] = P["robot_nominal"][:, columns]
             if functions.estimate:
-                arguments["p_estimate"] = self.integral.estimated_parameters(s["robot_base_estimate"], robots[0])
-            # a function called once is inlined: nothing to share, and a call costs copies
-            called_once = calls[group, len(robots)] == 1
-            results = getattr(functions, kind)(len(robots)).call(arguments, called_once, not called_once)
-            for name, value in results.items():
-                width = value.shape[1] // len(robots)
-                for j, i in enumerate(robots):
-                    shares[i][name] = value[:, j * width:(j + 1) * width]
+                values["p_estimate"] = self.integral.estimated_parameters(s["robot_base_estimate"], robots[0])
+            return values
+
+        shares = self._per_robot(s, lambda functions: getattr(functions, kind), arguments)
         obj = self.team.robots[0].symbolic
         plant = ObjectSpaceModel(
             ObjectGrasps(obj, s["x_o"], self.grasps),
@@ -299,6 +293,28 @@ class ClosedLoopStructure:
         LT_U_a = self.law.object_force(trk, P["K_p"], Y_theta)
         return LoopMotion(shares=shares, plant=plant, theta_o=theta_o, xdot_od=xdot_od, xddot_od=xddot_od,
                           tracking=trk, LT_U_a=LT_U_a, xddot_o=plant.object_acceleration(LT_U_a))
+
+    def _per_robot(self, s: dict, function_of: Callable[[RobotFunctions], Callable[[int], Any]],
+                   arguments_of: Callable[[int, tuple[int, ...]], dict[str, ca.SX]]) -> list[dict[str, ca.SX]]:
+        """Each robot's outputs of a per-robot function (``function_of(RobotFunctions)`` for
+        a number of robots), called once per entry of :attr:`robot_calls` with the chain's
+        (q, x_o, ẋ_o, grasps) and ``arguments_of(model, robots)``, its outputs split by robot."""
+        shares: list[dict[str, ca.SX]] = [{} for _ in range(self.m)]
+        calls = Counter((group, len(robots)) for group, robots in self.robot_calls)
+        for group, robots in self.robot_calls:
+            columns = list(robots)
+            arguments = {"q": s["q"][:, columns], "x_o": s["x_o"], "xdot_o": s["xdot_o"],
+                         "grasp": ca.SX(ca.DM(np.column_stack([self.grasps[i] for i in robots]))),
+                         **arguments_of(group, robots)}
+            # a function called once is inlined: nothing to share, and a call costs copies
+            called_once = calls[group, len(robots)] == 1
+            results = function_of(self.robot_functions[group])(len(robots)).call(arguments, called_once,
+                                                                                 not called_once)
+            for name, value in results.items():
+                width = value.shape[1] // len(robots)
+                for j, i in enumerate(robots):
+                    shares[i][name] = value[:, j * width:(j + 1) * width]
+        return shares
 
     def symbols(self) -> tuple[list[ca.SX], tuple[dict, dict, dict]]:
         """The inputs [t, s, u, P] of the state derivative and the outputs as SX, and
@@ -345,20 +361,9 @@ class ClosedLoopStructure:
         lambda_0 = mo.plant.internal_force_of_motion(mo.xddot_o)
         rates = {"force_integral": integral.loop_error(P, lambda_0 + F, s["force_integral"])}
         if integral.estimator:
-            blocks: list[ca.SX] = [None] * self.m
-            calls = Counter((group, len(robots)) for group, robots in self.robot_calls)
-            for group, robots in self.robot_calls:
-                columns = list(robots)
-                arguments = {"q": s["q"][:, columns], "x_o": s["x_o"], "xdot_o": s["xdot_o"],
-                             "grasp": ca.SX(ca.DM(np.column_stack([self.grasps[i] for i in robots]))),
-                             "xddot_o": mo.xddot_o}
-                called_once = calls[group, len(robots)] == 1
-                value = self.robot_functions[group].force_regressor(len(robots)).call(
-                    arguments, called_once, not called_once)["force_regressor"]
-                width = value.shape[1] // len(robots)
-                for j, i in enumerate(robots):
-                    blocks[i] = value[:, j * width:(j + 1) * width]
-            Phi = integral.regressor(mo.plant.grasps, blocks)
+            shares = self._per_robot(s, lambda functions: functions.force_regressor,
+                                     lambda group, robots: {"xddot_o": mo.xddot_o})
+            Phi = integral.regressor(mo.plant.grasps, [y["force_regressor"] for y in shares])
             rates.update(integral.estimator_rates(s, Phi, lambda_0, P))
         return rates
 
