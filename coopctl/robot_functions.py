@@ -40,7 +40,8 @@ from functools import lru_cache
 
 import casadi as ca
 
-from coopctl.coupled import N_OBJECT, GraspedRobot, RobotDynamics, robot_regressor_terms
+from coopctl.coupled import (N_OBJECT, GraspedRobot, RegressorTerms, RobotDynamics, RobotTerms,
+                             robot_regressor_terms)
 from coopctl.force_law import guarded_parameters, robot_force_regressor
 from coopctl.kernels import RobotModel
 from coopctl.linalg import condition_number
@@ -102,10 +103,14 @@ class RobotFunctions:
         return ca.Function(f"{kind}_terms_{self.rob.name}_{count}", list(x.values()), list(y.values()),
                            list(x), list(y), {"cse": True})
 
-    def _robot(self, x: dict[str, ca.SX]) -> tuple[GraspedRobot, RobotDynamics]:
+    def _motion(self, x: dict[str, ca.SX]) -> tuple[GraspedRobot, RobotTerms, RegressorTerms]:
+        """What the state derivative and the outputs both take of one robot at its inputs
+        ``x``: the grasped robot, its true dynamics' terms (disturbed) and the regressor
+        products of the law."""
         robot = GraspedRobot.at(self.rob, x["q"], x["x_o"], x["xdot_o"], x["grasp"])
         d = disturbance(x["disturbance"], x["t"], self.rob.dims.coordinates)
-        return robot, RobotDynamics(robot, x["p"], d)
+        return (robot, RobotDynamics(robot, x["p"], d).terms,
+                robot_regressor_terms(robot, x["xdot_or"], x["xddot_or"], x["theta"], x["theta_d"], x["r"]))
 
     def _nominal_terms(self, robot: GraspedRobot, x: dict[str, ca.SX]) -> dict[str, ca.SX]:
         """The nominal model's terms (no disturbance): of ``p_nominal``, or of the guarded
@@ -121,9 +126,7 @@ class RobotFunctions:
     def state(self, count: int = 1) -> ca.Function:
         """What the state derivative needs of ``count`` robots (see the module docstring)."""
         def share(x):
-            robot, plant = self._robot(x)
-            terms = plant.terms
-            regressor = robot_regressor_terms(robot, x["xdot_or"], x["xddot_or"], x["theta"], x["theta_d"], x["r"])
+            robot, terms, regressor = self._motion(x)
             y = {"inertia": terms.inertia, "force": terms.force, "Y_theta": regressor.Y_theta,
                  "YT_Lr": regressor.YT_Lr, "H_Lr": regressor.H_Lr, "q_dot": robot.q_dot}
             if self.internal_force:
@@ -149,9 +152,7 @@ class RobotFunctions:
         k = self.rob.symbolic
 
         def share(x):
-            robot, plant = self._robot(x)
-            terms = plant.terms
-            regressor = robot_regressor_terms(robot, x["xdot_or"], x["xddot_or"], x["theta"], x["theta_d"], x["r"])
+            robot, terms, regressor = self._motion(x)
             gripper, grasp = k["fk"](x["q"]), k["grasp_pose"](x["x_o"], x["grasp"])
             closure = ca.vertcat(gripper[:3] - grasp[:3], _angle_difference(gripper[3], grasp[3]))
             y = {"inertia": terms.inertia, "force": terms.force, "Y_theta": regressor.Y_theta,
