@@ -446,10 +446,15 @@ def _plot(args: argparse.Namespace) -> int:
     kind = results_kind(folder)
     if kind == "plants":
         return _plot_plants(folder)
-    if kind not in ("run", "compare"):
-        raise InputError(folder, None, "not a results folder written by `coopctl run` or "
-                                       "`coopctl compare`")
-    if kind == "compare":
+    if kind not in ("run", "compare", "sweep"):
+        raise InputError(folder, None, "not a results folder written by `coopctl run`, `compare` or `sweep`")
+    if kind == "sweep":
+        from coopctl.sweep import read_sweep
+
+        metrics, summary = read_sweep(folder)
+        sweep_figures = _figures("sweep_figures")
+        written = OutputFolder(folder, "sweep", None).update(lambda tmp: sweep_figures(metrics, summary, tmp))
+    elif kind == "compare":
         runs, name = _read_comparison(folder, lambda c: ([folder / c[key] for key in ("adaptive", "non_adaptive")],
                                                           str(c["scenario"])))
         arrays = [read_results(run)[0] for run in runs]
@@ -747,7 +752,7 @@ def main(argv: list[str] | None = None) -> int:
     _figures_option(sweep, "write no histograms or heat map")
     sweep.set_defaults(run=_sweep)
     plot = commands.add_parser("plot", help="redraw the figures of a results folder")
-    plot.add_argument("results", help="a results folder (of run or of compare)")
+    plot.add_argument("results", help="a results folder (of run, compare or sweep)")
     plot.set_defaults(run=_plot)
     info = commands.add_parser("info", help="describe a generated robot model")
     info.add_argument("robot", nargs="?", default="paper",

@@ -33,7 +33,8 @@ from matplotlib.ticker import MaxNLocator
 from matplotlib.transforms import offset_copy
 
 from coopctl import glyph_cache
-from coopctl.figure_jobs import E_LABELS, Job, comparison_figure_jobs, plants_figure_jobs, run_figure_jobs
+from coopctl.figure_jobs import (E_LABELS, Job, comparison_figure_jobs, plants_figure_jobs, run_figure_jobs,
+                                 sweep_figure_jobs)
 
 DPI = 110
 LABEL_MARGIN_PT = 3.0
@@ -336,6 +337,11 @@ def comparison_figures(adaptive: dict[str, np.ndarray], baseline: dict[str, np.n
 def plants_figures(runs: dict[str, dict[str, np.ndarray]], name: str, folder: Path) -> list[Path]:
     """One scenario on several plants (``{label: arrays}``) side by side into ``folder``."""
     return [draw(job) for job in plants_figure_jobs(runs, name, folder)]
+
+
+def sweep_figures(metrics: dict[str, np.ndarray], summary: dict, folder: Path) -> list[Path]:
+    """A sweep's histograms and, for a grid with one, its heat map into ``folder``."""
+    return [draw(job) for job in sweep_figure_jobs(metrics, summary, folder)]
 
 
 def sweep_histograms(metrics: dict[str, np.ndarray], summary: dict, folder: Path) -> Path:

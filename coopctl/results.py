@@ -1,4 +1,5 @@
-"""Write and read a run's ``trajectory.npz`` and ``summary.json``.
+"""Write and read a run's ``trajectory.npz`` and ``summary.json`` (and read the summary of
+any results folder).
 
 A results folder is written whole or not at all (:mod:`coopctl.output_folder`). A run that
 stopped part-way, or was interrupted, is written the same way, with what it computed,
@@ -9,7 +10,7 @@ from __future__ import annotations
 import json
 import time
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -137,13 +138,19 @@ def read_results(folder: Path) -> tuple[dict[str, np.ndarray], dict]:
     missing = sorted(set(TRAJECTORY_ARRAYS) - set(arrays))
     if missing:
         raise InputError(path, missing[0], "missing array: not a trajectory written by coopctl")
-    path = folder / SUMMARY
+    return arrays, read_summary(folder, ("scenario", "adaptive"), "a run summary")
+
+
+def read_summary(folder: Path, keys: Sequence[str], what: str) -> dict:
+    """``summary.json`` of a results folder, refused naming it when it is missing, is not
+    JSON, or lacks one of ``keys`` (then it is not ``what`` written by coopctl)."""
+    path = Path(folder) / SUMMARY
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:
         raise InputError(folder, None, f"not a results folder: no {SUMMARY}") from None
     except (OSError, ValueError) as error:
         raise InputError(path, None, f"unreadable or not JSON ({error})") from None
-    if not isinstance(data, dict) or not all(k in data for k in ("scenario", "adaptive")):
-        raise InputError(path, None, "not a run summary written by coopctl")
-    return arrays, data
+    if not isinstance(data, dict) or not all(k in data for k in keys):
+        raise InputError(path, None, f"not {what} written by coopctl")
+    return data

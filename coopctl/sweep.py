@@ -24,17 +24,21 @@ of a Dask cluster). A group's result depends on its own runs only.
 """
 from __future__ import annotations
 
+import csv
 import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from coopctl.closed_loop import CompiledClosedLoop
 from coopctl.kernels import RobotModel
+from coopctl.model_format.errors import InputError
+from coopctl.results import read_summary
 from coopctl.model_format.inertial import body_parameters
 from coopctl.rollout import drive
 from coopctl.scenario import ObjectSchedule, Scenario
@@ -271,6 +275,32 @@ def sweep_table(result: BatchResult, plan: SweepPlan | None = None) -> str:
             where = f"{plan.point_of(i)},{spec.draw}," + "".join(f"{_number(v)}," for _, v in spec.point)
         lines.append(f"{i},{where}{int(ok)},{values},\"{result.messages[i]}\"")
     return "\n".join(lines) + "\n"
+
+
+def read_sweep(folder: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """The metrics of every run (from ``sweep.csv``, to its 6 digits; NaN where a run left
+    one undefined) and ``summary.json`` of a sweep's folder; a missing, truncated or foreign
+    file is refused naming it and what is wrong."""
+    folder = Path(folder)
+    summary = read_summary(folder, ("scenario", "runs", "completed", "seed"), "a sweep summary")
+    path = folder / "sweep.csv"
+    try:
+        with path.open(newline="") as table:
+            rows = list(csv.DictReader(table))
+    except FileNotFoundError:
+        raise InputError(folder, None, "not a sweep's folder: no sweep.csv") from None
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
+        raise InputError(path, None, f"unreadable ({error})") from None
+    metrics = {}
+    for key in METRICS:
+        try:
+            metrics[key] = np.array([float(row[key]) if row[key] else np.nan for row in rows])
+        except (KeyError, TypeError, ValueError):
+            raise InputError(path, key, "missing or not a number in some row: not a table written by "
+                                        "`coopctl sweep`") from None
+    if len(rows) != summary["runs"]:
+        raise InputError(path, None, f"{len(rows)} rows, but summary.json counts {summary['runs']} runs")
+    return metrics, summary
 
 
 def metric_statistics(values: np.ndarray) -> dict[str, float] | None:

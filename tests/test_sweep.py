@@ -77,6 +77,35 @@ def test_command_line_sweep(tmp_path):
                        "--no-figures", "--out", str(tmp_path / "quiet"))
     assert quiet.returncode == 0, quiet.stderr
     assert (tmp_path / "quiet" / "sweep.csv").exists() and not list((tmp_path / "quiet").glob("*.png"))
+    replot = run_module("coopctl", "plot", str(tmp_path / "quiet"))
+    assert replot.returncode == 0, replot.stderr
+    assert (tmp_path / "quiet" / "sweep_histograms.png").stat().st_size > 1000
+
+
+def test_plot_reads_a_sweeps_table_and_refuses_a_broken_one(base, tmp_path):
+    """``coopctl plot`` of a sweep's folder reads back the metrics the table holds (NaN for
+    a run that left one undefined); a table that is not the sweep's is refused, naming it."""
+    from coopctl.sweep import read_sweep
+
+    result = run_module("coopctl", "sweep", "paper", "--n", "3", "--duration", "1.5", "--window", "0.5", "1.5",
+                        "--seed", "4", "--no-figures", "--out", str(tmp_path / "s"))
+    assert result.returncode == 0, result.stderr
+    metrics, summary = read_sweep(tmp_path / "s")
+    rows = (tmp_path / "s" / "sweep.csv").read_text().splitlines()
+    assert summary["runs"] == 3 and all(len(metrics[key]) == 3 for key in METRICS)
+    for i, row in enumerate(rows[1:]):
+        for key, text in zip(rows[0].split(","), row.split(",")):
+            if key in METRICS:
+                assert metrics[key][i] == float(text)
+    table = tmp_path / "s" / "sweep.csv"
+    cells = rows[1].split(",")
+    cells[rows[0].split(",").index("max_e_o_window")] = "x"
+    table.write_text("\n".join([rows[0], ",".join(cells), *rows[2:]]) + "\n")
+    broken = run_module("coopctl", "plot", str(tmp_path / "s"))
+    assert broken.returncode == 2 and "sweep.csv" in broken.stderr and "[max_e_o_window]" in broken.stderr
+    table.write_text("\n".join(rows[:2]) + "\n")
+    short = run_module("coopctl", "plot", str(tmp_path / "s"))
+    assert short.returncode == 2 and "1 rows" in short.stderr and "Traceback" not in short.stderr
 
 
 def test_sweep_is_byte_identical_for_any_number_of_threads_cold_or_warm(base, tmp_path):

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import scenario_text, write_scenario
+from conftest import run_module, scenario_text, write_scenario
 from coopctl.cli import main
 from coopctl.scenario import load_scenario
 from coopctl.setup import setup
@@ -122,6 +122,9 @@ def test_a_grid_sweep_summarises_each_point(tmp_path, base, capsys):
         assert cell == point["metrics"]["max_e_o_window"]["p95"]
     assert (out / "sweep_heatmap.png").stat().st_size > 5000
     assert (out / "sweep_histograms.png").stat().st_size > 5000
+    (out / "sweep_heatmap.png").unlink()                     # `coopctl plot` draws it again
+    assert run_module("coopctl", "plot", str(out)).returncode == 0
+    assert (out / "sweep_heatmap.png").stat().st_size > 5000
     # a row is the run of its plant: one run again on its own
     r = 13
     plan = load_sweep_file(grid_path).plan()
