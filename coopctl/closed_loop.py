@@ -197,10 +197,10 @@ class ClosedLoopStructure:
                              f"got {len(g.Gamma)}")
         gamma = np.broadcast_to(np.asarray(g.Gamma, dtype=float) if scenario.adaptive else 0.0,
                                 (n_theta,))
-        if self.integral is None:
-            force = {"K_f": g.K_f, "force_loop": self._loop_inverse(g.K_f)}
-        else:
-            force = self.integral.parameter_values(scenario, self._loop_inverse(scenario.force_law.K_fp))
+        gains, loop_gain = scenario.force_gains()
+        loop = self._loop_inverse(loop_gain)
+        force = {**gains, **({"force_loop": loop} if self.integral is None
+                             else self.integral.parameter_values(scenario, loop))}
         return self.parameter_layout.pack({
             "dt": scenario.dt,
             "robot_true": np.column_stack([r.true_parameters for r in scenario.robots]),

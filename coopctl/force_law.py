@@ -145,9 +145,10 @@ class IntegralForceLaw:
         return layout
 
     def parameter_values(self, scenario: Scenario, integral_loop: np.ndarray) -> dict[str, object]:
-        """The law's entries of P (``integral_loop``: (I + K_fp)⁻¹)."""
+        """The law's entries of P besides its gains (:meth:`Scenario.force_gains`):
+        ``integral_loop`` = (I + K_fp)⁻¹ and the estimator's settings."""
         law = scenario.force_law
-        values: dict[str, object] = {"K_fi": law.K_fi, "K_fp": law.K_fp, "integral_loop": integral_loop}
+        values: dict[str, object] = {"integral_loop": integral_loop}
         if self.estimator:
             values.update(estimator_weight=law.estimator_weight, estimator_filter=law.estimator_filter,
                           estimator_time=law.estimator_time)

@@ -290,6 +290,14 @@ class Scenario:
     def steps(self) -> int:
         return int(round(self.duration / self.dt))
 
+    def force_gains(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """The force law's gain matrices by their names in the parameter vector — K_f of the
+        paper law (17), K_fi and K_fp of the integral law — and the gain K of the loop
+        (I + K)⁻¹ that the law closes (K_f, K_fp)."""
+        if self.force_law.law == "paper":
+            return {"K_f": self.gains.K_f}, self.gains.K_f
+        return {"K_fi": self.force_law.K_fi, "K_fp": self.force_law.K_fp}, self.force_law.K_fp
+
     def with_changes(self, **changes) -> Scenario:
         return replace(self, **changes)
 

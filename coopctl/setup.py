@@ -81,10 +81,9 @@ def setup(scenario: Scenario) -> Setup:
             raise InputError(scenario.source, f"{spec.key}.robot_file", str(error)) from None
     team = Team(tuple(robots))
     q0 = tuple(_initial_configuration(scenario, spec, rob) for spec, rob in zip(scenario.robots, robots))
-    law = scenario.force_law
-    gains = scenario.gains.K_f if law.law == "paper" else np.abs(law.K_fi) + np.abs(law.K_fp)
-    structure = closed_loop_structure(team, [r.grasp for r in scenario.robots], scenario.kappa,
-                                      scenario.desired, force_gain_blocks(gains), law.law, law.estimator)
+    law, gains = scenario.force_law, scenario.force_gains()[0].values()
+    structure = closed_loop_structure(team, [r.grasp for r in scenario.robots], scenario.kappa, scenario.desired,
+                                      force_gain_blocks(sum(np.abs(g) for g in gains)), law.law, law.estimator)
     parameters = structure.parameters(scenario)            # refuses a Γ of the wrong size
     structure.compiled                                     # compile (or load) before any run
     return Setup(scenario=scenario, team=team, q0=q0, structure=structure, parameters=parameters,
