@@ -48,7 +48,7 @@ class GlyphCachingRenderer(RendererAgg):
     def get_text_width_height_descent(self, s, prop, ismath):
         if ismath:
             return super().get_text_width_height_descent(s, prop, ismath)
-        key = (s, hash(prop), self.dpi, get_hinting_flag())      # fonts compare by hash in matplotlib
+        key = (s, self._prepare_font(prop), prop.get_size_in_points(), self.dpi, get_hinting_flag())
         if key not in _EXTENTS:
             _bounded(_EXTENTS)[key] = super().get_text_width_height_descent(s, prop, ismath)
         return _EXTENTS[key]
