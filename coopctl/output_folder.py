@@ -2,12 +2,14 @@
 
 A results folder carries a marker file of its own, ``.coopctl-results``, written by coopctl,
 which records the files coopctl put there. A folder may be (re)written only when it does not
-exist, is empty, or carries the marker and holds nothing but the files it records: a user's
-folder, a user's file inside a results folder, a file, the current folder or a path below a
+exist, is empty, or carries the marker and holds nothing but the files it records (a
+folder or a link under a recorded name is the user's): a user's folder, a user's file
+inside a results folder, a file, the current folder or a path below a
 file is refused before the run starts, so a refusal never costs a simulation. The new content
 is written into a hidden temporary folder beside the target and renamed into place, so a
 reader never sees half a result, an interrupted write leaves the previous result as it was,
-and nothing is left behind.
+and nothing is left behind; the previous folder is then deleted file by file, coopctl's
+own files only.
 """
 from __future__ import annotations
 
@@ -50,23 +52,34 @@ def is_results_folder(path: Path) -> bool:
     return _marker(path) is not None
 
 
+def _own_files(folder: Path) -> list[str]:
+    """The regular files of a results folder that its marker records as coopctl's. coopctl
+    writes only files there, so a folder or a link under a recorded name is the user's."""
+    recorded = set((_marker(folder) or {}).get("files") or ())
+    return [name for name in os.listdir(folder) if name in recorded
+            and (Path(folder) / name).is_file() and not (Path(folder) / name).is_symlink()]
+
+
 def foreign_entries(path: Path) -> list[str]:
-    """What a results folder holds that its marker does not record as coopctl's (all of
-    it when the marker records no files)."""
-    marker = _marker(path) or {}
-    recorded = set(marker.get("files") or ())
-    return sorted(name for name in os.listdir(path) if name != MARKER and name not in recorded)
+    """What a results folder holds that is not coopctl's: every entry but the marker and
+    its own files (all of it when the marker records none)."""
+    own = set(_own_files(path))
+    return sorted(name for name in os.listdir(path) if name != MARKER and name not in own)
 
 
 def _remove_own(folder: Path) -> None:
-    """Delete a results folder only if it holds nothing but what coopctl recorded writing;
-    otherwise leave it where it is and say so."""
-    if is_results_folder(folder) and not foreign_entries(folder):
-        shutil.rmtree(folder)
-    elif any(folder.iterdir()):
-        notice(f"{folder} kept: it holds files coopctl did not write")
-    else:
+    """Delete the files of a results folder that coopctl recorded writing, its marker, and
+    the folder once empty: file by file, so that whatever else it holds (put there after
+    the check) stays, with a notice."""
+    ours = is_results_folder(folder)
+    for name in _own_files(folder):
+        (folder / name).unlink()
+    if ours:
+        (folder / MARKER).unlink()
+    try:
         folder.rmdir()
+    except OSError:
+        notice(f"{folder} kept: it holds files coopctl did not write")
 
 
 class OutputFolder:

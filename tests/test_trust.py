@@ -93,6 +93,45 @@ def test_a_users_file_inside_a_results_folder_is_never_deleted(tmp_path, capsys)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
+def test_a_users_folder_under_a_name_coopctl_wrote_is_never_deleted(tmp_path, capsys):
+    """coopctl writes only files into a results folder: a folder (or a link) of the user's
+    under the name of one of them is the user's, and the folder is not rewritten."""
+    out = tmp_path / "run"
+    assert run_cli(capsys, "run", "paper", *QUICK, "--out", str(out))[0] == 0
+    assert "top_view.png" in json.loads((out / MARKER).read_text())["files"]
+    (out / "top_view.png").unlink()
+    (out / "top_view.png").mkdir()
+    (out / "top_view.png" / "mine.txt").write_text("keep me")
+    (out / "tracking_error.png").unlink()
+    (out / "tracking_error.png").symlink_to(tmp_path / "elsewhere")
+    before = _tree(tmp_path)
+    status, _, err = run_cli(capsys, "run", "paper", *QUICK, "--out", str(out))
+    assert status == 2 and "top_view.png" in err and "tracking_error.png" in err and "did not write" in err, err
+    assert _tree(tmp_path) == before and (out / "top_view.png" / "mine.txt").read_text() == "keep me"
+
+
+def test_removing_a_replaced_folder_deletes_only_coopctls_files(tmp_path, capsys):
+    """Should anything be put into a results folder after it was checked, replacing the
+    folder deletes coopctl's own files only and keeps the rest, saying so."""
+    from coopctl.output_folder import _remove_own
+
+    out = tmp_path / "run"
+    assert run_cli(capsys, "run", "paper", *QUICK, "--out", str(out))[0] == 0
+    (out / "late.txt").write_text("keep me")
+    (out / "top_view.png").unlink()
+    (out / "top_view.png").mkdir()
+    (out / "top_view.png" / "mine.txt").write_text("keep me too")
+    _remove_own(out)
+    assert sorted(p.name for p in out.iterdir()) == ["late.txt", "top_view.png"]
+    assert (out / "top_view.png" / "mine.txt").read_text() == "keep me too"
+    assert "kept" in capsys.readouterr().err
+    for path in (out / "late.txt", out / "top_view.png" / "mine.txt", out / "top_view.png"):
+        path.unlink() if path.is_file() else path.rmdir()
+    assert run_cli(capsys, "run", "paper", *QUICK, "--out", str(out))[0] == 0
+    _remove_own(out)
+    assert not out.exists()
+
+
 def test_default_results_never_leave_results(tmp_path, capsys, monkeypatch):
     """Scenario names that would escape results/ are refused (see test_scenario_errors for
     every form); the default folder is results/<name>."""
