@@ -119,7 +119,9 @@ class Figures:
         self.pool = FigurePool()
 
     def draw(self, jobs: list) -> None:
-        _drawn_or_noticed(lambda: self.pool.draw(jobs))
+        """Draw the jobs, or nothing when the command draws no figures."""
+        if self.pool is not None:
+            _drawn_or_noticed(lambda: self.pool.draw(jobs))
 
     def of_run(self, arrays: dict, summary: dict, folder: Path) -> None:
         from coopctl.figure_jobs import run_figure_jobs
@@ -188,7 +190,7 @@ def _run_one(scenario, folder, started: float, args: argparse.Namespace, stop,
     finally:
         bar.close()
     data, arrays = write_results(result, folder, started,
-                                 figures=figures.of_run if figures.pool is not None else None,
+                                 figures=figures.of_run,
                                  report=lambda summary: _print_summary(summary, folder.path))
     print(f"  {'whole command, figures included [s]':<34} {data['total_time_s']:.4g}")
     return data, arrays
@@ -288,8 +290,7 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
 
     def write(folder: Path) -> None:
         (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
-        if figures.pool is not None:
-            figures.of_comparison(arrays[True], arrays[False], name, folder)
+        figures.of_comparison(arrays[True], arrays[False], name, folder)
 
     compare_folder.write(write)
     w0, w1 = a["window_s"]
@@ -393,9 +394,8 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
     def write(tmp: Path) -> None:
         (tmp / "sweep.csv").write_text(sweep_table(result, plan))
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        if figures.pool is not None:
-            from coopctl.figure_jobs import sweep_figure_jobs
-            figures.draw(sweep_figure_jobs(result.metrics, summary, tmp))
+        from coopctl.figure_jobs import sweep_figure_jobs
+        figures.draw(sweep_figure_jobs(result.metrics, summary, tmp))
 
     folder.write(write)
     spread = (f"spread {', '.join(f'{s:g}' for s in summary['axes']['spread'])}"
@@ -575,10 +575,8 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
         "summaries": runs}
     def write(folder: Path) -> None:
         (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
-        if figures.pool is not None:
-            figures.draw(plants_figure_jobs(
-                {_plants_label(runs[p]): arrays[p] for p in args.plants},
-                scenario.name, folder))
+        figures.draw(plants_figure_jobs({_plants_label(runs[p]): arrays[p] for p in args.plants},
+                                        scenario.name, folder))
 
     compare_folder.write(write)
     w0, w1 = runs[first]["window_s"]
