@@ -41,8 +41,7 @@ def compile_functions(stem: str, functions: Sequence[ca.Function],
                       flags: tuple[str, ...] = LOOP_FLAGS) -> CompiledFunctions:
     """Compiled (``casadi.external``) versions of ``functions``, by name."""
     source_text = generate_c(stem, functions)
-    digest = hashlib.sha256(source_text).hexdigest()[:16]
-    folder = cache_dir() / "closed_loops" / f"{stem}-{digest}"
+    folder = cache_dir() / "closed_loops" / f"{stem}-{_digest(source_text)}"
     folder.mkdir(parents=True, exist_ok=True)
     source = folder / f"{stem}.c"
     if not source.exists() or source.read_bytes() != source_text:
@@ -51,6 +50,11 @@ def compile_functions(stem: str, functions: Sequence[ca.Function],
         write_atomically(source, source_text)
     compiled, library = load_functions(source, [f.name() for f in functions], flags, folder)
     return CompiledFunctions(compiled, library)
+
+
+def _digest(source_text: bytes) -> str:
+    """What a closed loop's folder is named by: 16 hex digits of the SHA-256 of its C."""
+    return hashlib.sha256(source_text).hexdigest()[:16]
 
 
 @lru_cache(maxsize=1)
@@ -74,7 +78,7 @@ def compile_for_key(stem: str, key: object, names: Sequence[str],
     try:
         folder = entry.parent.parent / json.loads(entry.read_text())["folder"]
         source = folder / f"{stem}.c"
-        if hashlib.sha256(source.read_bytes()).hexdigest()[:16] == folder.name.rsplit("-", 1)[1]:
+        if _digest(source.read_bytes()) == folder.name.rsplit("-", 1)[1]:
             compiled, library = load_functions(source, names, flags, folder)
             return CompiledFunctions(compiled, library)
     except (OSError, ValueError, KeyError, IndexError):
