@@ -50,7 +50,7 @@ def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
         arrays["force_integral"] = s["force_integral"]
     if "robot_base_estimate" in s:
         arrays["robot_base_estimate"] = s["robot_base_estimate"]
-        arrays["robot_base_names"] = np.array(result.setup.team.parameter_names()[:s["robot_base_estimate"].shape[1]])
+        arrays["robot_base_names"] = np.array(_robot_base_names(result))
     # what another plant records beyond the model plant's outputs, under its own names
     for name in sorted(y.keys() - arrays.keys()):
         value = y[name]
@@ -64,13 +64,18 @@ def _last(records: np.ndarray) -> list[float] | None:
     return records[-1].tolist() if len(records) and np.all(np.isfinite(records[-1])) else None
 
 
+def _robot_base_names(result: RunResult) -> list[str]:
+    """The names of the robots' base parameters the integral law estimates (the team's
+    parameter names start with them)."""
+    return result.setup.team.parameter_names()[:result.states["robot_base_estimate"].shape[1]]
+
+
 def _force_estimate(result: RunResult) -> dict:
     """The integral law's estimate of the robots' base parameters at the last record."""
-    estimate = result.states.get("robot_base_estimate")
-    if estimate is None:
+    if "robot_base_estimate" not in result.states:
         return {}
-    return {"robot_base_names": result.setup.team.parameter_names()[:estimate.shape[1]],
-            "robot_base_estimate_final": _last(estimate)}
+    return {"robot_base_names": _robot_base_names(result),
+            "robot_base_estimate_final": _last(result.states["robot_base_estimate"])}
 
 
 def summary(result: RunResult) -> dict:
