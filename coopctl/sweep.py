@@ -38,8 +38,8 @@ import numpy as np
 from coopctl.closed_loop import CompiledClosedLoop
 from coopctl.kernels import RobotModel
 from coopctl.model_format.errors import InputError
-from coopctl.results import read_summary
 from coopctl.model_format.inertial import body_parameters
+from coopctl.results import read_summary
 from coopctl.rollout import drive
 from coopctl.scenario import ObjectSchedule, Scenario
 from coopctl.setup import Setup
