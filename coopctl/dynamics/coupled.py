@@ -27,16 +27,17 @@ from coopctl.symbolic.linalg import cholesky_solve, symmetric_triple_product
 @dataclass(frozen=True)
 class RobotTerms:
     """Robot i's contributions to the object-space model (10) and to its gripper wrench, for
-    given parameters. With h_i = C¹_i ζ̇_i (+ F¹_i ζ̇_i) + G¹_i + d¹_i and u_i the torque that the
-    law applies besides J_ieᵀ times a wrench (its null-space part u_ni; 0 for a square robot),
-    the wrench the object exerts on the gripper is
+    given parameters. With h_i = C¹_i ζ̇_i (+ F¹_i ζ̇_i) + G¹_i + d¹_i and u_i the generalized force
+    applied besides J_ieᵀ times a wrench (a redundant robot's null-space torque in the law's
+    loop; all of B¹_i τ_i on the torque-driven plant; else 0), the wrench the object exerts on
+    the gripper is
 
-        F_ie = wrench_map ẍ_o + wrench_offset − Λ_i J_ie M¹_i⁻¹ J_ieᵀ f_i     (f_i the rest of u_i)
-        wrench_map = Λ_i J_io,   wrench_offset = Λ_i (c_i + J_ie M¹_i⁻¹ (h_i − u_ni)),
+        F_ie = wrench_map ẍ_o + wrench_offset − Λ_i J_ie M¹_i⁻¹ J_ieᵀ f_i     (f_i the rest)
+        wrench_map = Λ_i J_io,   wrench_offset = Λ_i (c_i + J_ie M¹_i⁻¹ (h_i − u_i)),
         Λ_i = (J_ie M¹_i⁻¹ J_ieᵀ)⁻¹,   inertia = J_ioᵀ wrench_map,   force = J_ioᵀ wrench_offset,
 
     (MODEL §10; for a square robot Λ_i = J_ie⁻ᵀ M¹_i J_ie⁻¹, so inertia = L_iᵀ M¹_i L_i and
-    force = L_iᵀ u_i⁰ with u_i⁰ = M¹_i L̇_i ẋ_o + h_i, paper (10)), and a redundant robot's
+    force = L_iᵀ u_i⁰ with u_i⁰ = M¹_i L̇_i ẋ_o + h_i − u_i, paper (10)), and a redundant robot's
     acceleration is ζ̈_i = accel_offset + accel_map ẍ_o."""
 
     inertia: ca.SX
@@ -49,16 +50,17 @@ class RobotTerms:
 
 class RobotDynamics:
     """Robot i's reduced dynamics (5) along the chain for standard parameters p, a disturbance
-    d (q coordinates) and, for a redundant robot, the law's null-space torque ``u_null``."""
+    d (q coordinates) and the generalized force ``u`` applied besides J_ieᵀ times a wrench
+    (:class:`RobotTerms`)."""
 
-    def __init__(self, robot: GraspedRobot, p: ca.SX, d: ca.SX, u_null: ca.SX | None = None):
+    def __init__(self, robot: GraspedRobot, p: ca.SX, d: ca.SX, u: ca.SX | None = None):
         self.robot, self.p, self.kernels = robot, p, robot.rob.symbolic
         self.M1 = self.kernels["M1"](robot.q, p)
         # h¹ (the bias forces, one kernel) is what the motion needs; C¹ and G¹ apart only the
         # dense quantities of paper (11)
         self.h1 = self.kernels["h1"](robot.q, robot.zeta_dot, p)
         self.d1 = ca.mtimes(robot.H_bar.T, d)
-        self.u_null = u_null
+        self.u = u
 
     @cached_property
     def C1(self) -> ca.SX:
@@ -78,11 +80,13 @@ class RobotDynamics:
         r = self.robot
         if not r.redundant:
             u0 = ca.mtimes(self.M1, r.L_dot_xdot_o) + self.h1 + self.d1
+            if self.u is not None:
+                u0 = u0 - self.u
             return RobotTerms(inertia=symmetric_triple_product(r.L, self.M1), force=ca.mtimes(r.L.T, u0),
                               wrench_map=ca.mtimes([r.J_ie_pinv.T, self.M1, r.L]),
                               wrench_offset=ca.mtimes(r.J_ie_pinv.T, u0))
         h = self.h1 + self.d1
-        rest = h - self.u_null if self.u_null is not None else h
+        rest = h - self.u if self.u is not None else h
         Minv_JT, Minv_rest = (cholesky_solve(self.M1, X) for X in (r.J_ie.T, rest))
         Lam_inv = ca.mtimes(r.J_ie, Minv_JT)                                 # J M⁻¹ Jᵀ
         wrench_map = cholesky_solve(Lam_inv, r.J_io)

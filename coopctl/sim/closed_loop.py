@@ -49,6 +49,8 @@ from coopctl.control.law import Tracking, tracking
 from coopctl.control.structure import ControllerStructure
 from coopctl.dynamics.coupled import ObjectSpaceModel, RobotTerms
 from coopctl.dynamics.grasps import ObjectGrasps
+from coopctl.dynamics.task import TaskSpace
+from coopctl.model.robot import RobotModel
 from coopctl.control.controller import desired_now
 from coopctl.dynamics.regressor import RegressorTerms, regressor_products, split_parameters
 from coopctl.symbolic.kernel import Kernel
@@ -66,6 +68,32 @@ WORKER_RECORDS = 440
 main thread, which also runs the rollout, takes the rest. Measured on the paper scenario:
 an RK4 step (four state derivatives) costs 2.3 µs, the outputs of a record 2.9 µs, so
 about 88 % of the outputs on the second thread balances the two."""
+
+
+def plant_state_layout(name: str, task: TaskSpace, robots: Sequence[RobotModel],
+                       redundant: Sequence[bool]) -> Layout:
+    """The plant's state [x_o, ẋ_o, q_1 … q_m] and, when a robot is redundant, the robots' own
+    velocities ν_i (empty for a square robot, whose ζ̇_i = L_i ẋ_o): its null space moves freely."""
+    layout = (Layout(name).add("x_o", task.pose_size).add("xdot_o", task.size)
+              .add_per_robot("q", [rob.dims.coordinates for rob in robots]))
+    if any(redundant):
+        layout.add_per_robot("zeta_dot", [rob.dims.quasi_velocities if r else 0 for rob, r in zip(robots, redundant)])
+    return layout
+
+
+def rk4(rate: Callable[[ca.MX, ca.MX], ca.MX], t: ca.MX, s: ca.MX, dt: ca.MX, task: TaskSpace) -> ca.MX:
+    """One classical Runge–Kutta step of ṡ = rate(t, s) whose state leads with the task's pose;
+    a ``spatial6`` pose's quaternion put back onto the unit sphere (RK4 keeps its norm only to
+    O(dt⁵))."""
+    k1 = rate(t, s)
+    k2 = rate(t + dt / 2, s + dt / 2 * k1)
+    k3 = rate(t + dt / 2, s + dt / 2 * k2)
+    k4 = rate(t + dt, s + dt * k3)
+    s_next = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    if task.spatial:
+        quaternion = s_next[3:7]
+        s_next = ca.vertcat(s_next[:3], quaternion / ca.norm_2(quaternion), s_next[7:])
+    return s_next
 
 
 def repeated(step: ca.Function, levels: tuple[int, ...], name: str) -> ca.Function:
@@ -126,11 +154,7 @@ class ClosedLoopStructure:
         n_o = task.size
         coordinates = [rob.dims.coordinates for rob in robots]
         rates = [rob.dims.quasi_velocities for rob in robots]
-        self.state_layout = (Layout("s").add("x_o", task.pose_size).add("xdot_o", n_o)
-                             .add_per_robot("q", coordinates))
-        if any(self.redundant):       # a redundant robot's own velocity: its null space moves freely
-            self.state_layout.add_per_robot("zeta_dot", [n if redundant else 0 for n, redundant
-                                                         in zip(rates, self.redundant)])
+        self.state_layout = plant_state_layout("s", task, robots, self.redundant)
         (self.state_layout.add("theta_hat", n_theta).add("x_od", len(self.desired.x0)).add("dissipation", 1))
         if self.integral is not None:
             self.integral.add_state(self.state_layout, step=False)
@@ -373,14 +397,7 @@ class ClosedLoopStructure:
         u = ca.MX.sym("u", self.schedule_layout.size)
         P = ca.MX.sym("P", self.parameter_layout.size)
         dt = P[self.parameter_layout.slice("dt")]
-        k1 = self.rhs_state(t, s, u, P)
-        k2 = self.rhs_state(t + dt / 2, s + dt / 2 * k1, u, P)
-        k3 = self.rhs_state(t + dt / 2, s + dt / 2 * k2, u, P)
-        k4 = self.rhs_state(t + dt, s + dt * k3, u, P)
-        s_next = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        if self.task.spatial:           # back onto the unit sphere: RK4 keeps |quaternion| only to O(dt⁵)
-            quaternion = s_next[3:7]
-            s_next = ca.vertcat(s_next[:3], quaternion / ca.norm_2(quaternion), s_next[7:])
+        s_next = rk4(lambda t_k, s_k: self.rhs_state(t_k, s_k, u, P), t, s, dt, self.task)
         return ca.Function("rk4_step", [s, t, u, P], [s_next], ["s", "t", "u", "P"], ["s_next"])
 
     @property

@@ -35,7 +35,10 @@ the nominal model's terms; with the estimator both functions take ``p_estimate``
 this model's estimate on standard parameters) and the nominal model's terms are those of
 the guarded estimate (:func:`~coopctl.control.force_law.guarded_parameters`). ``force_regressor``
 (q, grasp, x_o, ẋ_o, ẍ_o) → J_ie⁺ᵀ Y_i(q_i, ζ̇_i, ζ̇_i, ζ̈_i), ζ̈_i = L_i ẍ_o + L̇_i ẋ_o: the
-estimator's regressor block, called once the object's acceleration is known.
+estimator's regressor block, called once the object's acceleration is known. ``plant`` (q,
+grasp, x_o, ẋ_o, p, disturbance, t, [nu,] tau) → inertia, force, wrench_map, wrench_offset,
+q_dot, zeta_dot (and accel_map, accel_offset): the torque-driven plant's terms under the
+applied torques τ_i (MODEL §11), for the held loop (:mod:`coopctl.sim.held_loop`).
 """
 from __future__ import annotations
 
@@ -65,7 +68,7 @@ def disturbance(d: ca.SX, t: ca.SX, n: int) -> ca.SX:
     return d[0:n] + d[n:2 * n] * ca.sin(d[2 * n] * t + d[2 * n + 1])
 
 
-PER_ROBOT_INPUTS = ("q", "grasp", "p", "disturbance", "theta_d", "p_nominal", "nu", "posture")
+PER_ROBOT_INPUTS = ("q", "grasp", "p", "disturbance", "theta_d", "p_nominal", "nu", "posture", "tau")
 """Inputs of one robot each; the others (the object's state, t, the tracking quantities, the
 model's ϑ_k and the null-space gains) are shared by the robots of one call."""
 
@@ -194,6 +197,23 @@ class RobotFunctions:
         sizes = {name: self.input_sizes[name] for name in names}
         extra = {"zeta_ddot": self.rob.dims.quasi_velocities} if self.redundant else {"xddot_o": self.task.size}
         return self._function("regressor", count, sizes | extra, share)
+
+    @lru_cache(maxsize=None)
+    def plant(self, count: int = 1) -> ca.Function:
+        """The torque-driven plant's terms of ``count`` robots (see the module docstring)."""
+        def share(x):
+            robot = self._grasped(x)
+            d = disturbance(x["disturbance"], x["t"], self.rob.dims.coordinates)
+            applied = ca.mtimes(self.rob.symbolic["B1"](x["q"]), x["tau"])
+            terms = RobotDynamics(robot, x["p"], d, applied).terms
+            y = {"inertia": terms.inertia, "force": terms.force, "wrench_map": terms.wrench_map,
+                 "wrench_offset": terms.wrench_offset, "q_dot": robot.q_dot, "zeta_dot": robot.zeta_dot}
+            if self.redundant:
+                y.update(accel_map=terms.accel_map, accel_offset=terms.accel_offset)
+            return y
+        names = ("q", "grasp", "x_o", "xdot_o", "p", "disturbance", "t") + (("nu",) if self.redundant else ())
+        sizes = {name: self.input_sizes[name] for name in names} | {"tau": self.rob.dims.quasi_velocities}
+        return self._function("plant", count, sizes, share)
 
     @lru_cache(maxsize=None)
     def outputs(self, count: int = 1) -> ca.Function:

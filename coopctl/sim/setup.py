@@ -24,6 +24,7 @@ from coopctl.model.robot import RobotModel
 from coopctl.model_format.errors import InputError
 from coopctl.sim.closed_loop import ClosedLoopStructure, closed_loop_structure
 from coopctl.sim.description import PlantRobot, Scenario
+from coopctl.sim.held_loop import HeldPlant, check_held_law, efforts, held_plant
 
 CLOSURE_TOLERANCE = 1e-9
 """How far (m or rad) a given initial configuration may leave its grasp point."""
@@ -34,7 +35,8 @@ ARM_HORIZONTAL = 1.5 * np.pi
 @dataclass(frozen=True)
 class Setup:
     """A scenario made ready to run: its team of compiled models, the robots' initial
-    configurations, the compiled closed-loop structure, its parameter vector P and s(0)."""
+    configurations, the compiled closed-loop structure, its parameter vector P and s(0); with
+    torque limits, the torque-driven plant of the held loop (:mod:`coopctl.sim.held_loop`)."""
 
     scenario: Scenario
     team: Team
@@ -42,6 +44,7 @@ class Setup:
     structure: ClosedLoopStructure
     parameters: np.ndarray
     initial_state: np.ndarray
+    held: HeldPlant | None = None
 
     @property
     def theta_hat0(self) -> np.ndarray:
@@ -54,7 +57,8 @@ class Setup:
         inverse kinematics or the structure."""
         return Setup(scenario=scenario, team=self.team, q0=self.q0, structure=self.structure,
                      parameters=self.structure.parameters(scenario.controller, scenario.plant),
-                     initial_state=self.structure.initial_state(scenario.controller, scenario.plant, self.q0))
+                     initial_state=self.structure.initial_state(scenario.controller, scenario.plant, self.q0),
+                     held=self.held)
 
 
 TASK_DIRECTIONS = ("x", "y", "z", "roll (about x)", "pitch (about y)", "yaw (about z)")
@@ -135,7 +139,11 @@ def setup(scenario: Scenario, compile: bool = True) -> Setup:
     scenario = with_initial_postures(scenario, q0)
     structure = closed_loop_structure(controller)
     parameters = structure.parameters(scenario.controller, scenario.plant)   # refuses a Γ of the wrong size
-    if compile:
-        structure.compiled                                 # compile (or load) before any run
+    held = None
+    if any(np.isfinite(e).any() for e in efforts(scenario, team.robots)):
+        check_held_law(scenario)
+        held = held_plant(structure)
+    if compile:                                            # compile (or load) before any run
+        held.compiled if held is not None else structure.compiled
     return Setup(scenario=scenario, team=team, q0=q0, structure=structure, parameters=parameters,
-                 initial_state=structure.initial_state(scenario.controller, scenario.plant, q0))
+                 initial_state=structure.initial_state(scenario.controller, scenario.plant, q0), held=held)

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coopctl.sim.closed_loop import ClosedLoopStructure, CompiledClosedLoop
+from coopctl.sim.held_loop import HeldLoop
 from coopctl.symbolic.layout import Layout
 from coopctl.sim.metrics import RunMetrics, Windows
 from coopctl.model_format.errors import InputError, notice
@@ -57,10 +58,12 @@ def run_monitor(setup: Setup) -> Monitor:
                    setup.team.robots)
 
 
-def run_metrics(setup: Setup, runs: int) -> RunMetrics:
+def run_metrics(setup: Setup, runs: int, outputs: Layout | None = None) -> RunMetrics:
+    """The metrics of ``runs`` runs whose output records have the layout ``outputs`` (default
+    the model plant's)."""
     sc = setup.scenario
     return RunMetrics(runs, Windows(sc.duration, sc.window), setup.structure.state_layout,
-                      setup.structure.output_layout, sc.m)
+                      outputs or setup.structure.output_layout, sc.m)
 
 
 @dataclass
@@ -154,6 +157,13 @@ def simulate(scenario: Scenario | Setup, progress: Callable[[float, float], None
     check_model_plant_law(scenario)
     check_record_memory(scenario, structure, record_every)
     n, dt = scenario.steps, scenario.dt
+    if setup.held is not None:
+        layout = setup.held.output_layout
+        with HeldLoop(setup, setup.held, pipeline=threads > 1) as source:
+            rollout = drive(source, n, dt, run_monitor(setup), run_metrics(setup, 1, layout), record_every,
+                            progress, stop)
+        return RunResult.of_rollout(setup, rollout, layout, lambda index: scenario.plant.object_true.at(index * dt),
+                                    record_every, {**MODEL_PLANT, "sampling": "held"})
     t = CompiledClosedLoop.time_grid(n, dt)
     schedule = scenario.plant.object_true.at(t).T[None]
     with CompiledClosedLoop(structure, setup.parameters[:, None], setup.initial_state[:, None],
