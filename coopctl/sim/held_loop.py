@@ -2,22 +2,26 @@
 controller closes it on a robot: sampled at dt, torques saturated at the actuators' limits and
 held over the period (MODEL §11).
 
-Per control step k (t_k = k·dt): the plant's state x_k = [x_o, ẋ_o, q, ν] and what its
-sensors give — ζ̇ and the internal force λ_I under the torques still applied, τ_{k−1} — go into
-the controller's compiled step (:class:`coopctl.control.controller.Controller`, the same step
-the exported C package runs); its torques are clipped at ± the efforts, ϑ̂ advances by
-explicit Euler, and the plant's RK4 step under the held τ_k gives x_{k+1} and the sensors
-there. At t = 0 the sensors see the torques the controller asks for with λ_I = λ_Id.
+One control period (t_k = k·dt): the plant's state x_k = [x_o, ẋ_o, q, ν] and what its sensors
+give — ζ̇ and the internal force λ_I under the torques still applied, τ_{k−1} — go into the
+controller's step (:func:`coopctl.control.controller.controller_step_functions`, the step the
+Python :class:`~coopctl.control.controller.Controller` and the exported C package run); its
+torques are clipped at ± the efforts, ϑ̂ advances by explicit Euler, and the plant's RK4 step
+under the held τ_k gives x_{k+1} and the sensors there. At t = 0 the sensors see the torques
+the controller asks for with λ_I = λ_Id. A chunk of periods is one compiled call (the
+closed loop's tower of unrolled calls, :func:`~coopctl.sim.closed_loop.repeated`).
 
-The loop is the continuous loop's limit as dt → 0 only while no actuator saturates, and the
-internal-force loop is then a sampled one: with the paper's law e_I,k+1 = λ_I⁰ + F − K_f e_I,k,
+The loop is the continuous loop's limit as dt → 0 only while no actuator saturates, and its
+internal-force loop is a sampled one: with the paper's law e_I,k+1 = λ_I⁰ + F − K_f e_I,k,
 stable only for |eig K_f| < 1 (:func:`check_held_law`); the integral law has its own dynamics.
+Likewise the motion's gain: K_p dt must stay below about twice the smallest object-space
+inertia ℳ (light wrists make that small in rotation).
 
-Records are in the model plant's layouts: the state [x, ϑ̂, x_od (the controller's),
-∫rᵀK_p r (trapezoidal), the integral law's state], and the model plant's outputs at the state
-with what this loop measured or applied in place of the model's (ζ̇, λ_I and ẍ_o as sensed at
-t_k, τ applied), then :data:`HELD_RECORDS`. The outputs of a chunk are one mapped call on a
-second thread while the main thread runs the next chunk's control steps.
+Records are in the model plant's layouts: the state [x, ϑ̂, x_od (the controller's), ∫rᵀK_p r
+(trapezoidal), the integral law's state], and the model plant's outputs at the state with what
+this loop sensed or applied in place of the model's (ζ̇, λ_I and ẍ_o as sensed at t_k, τ
+applied), then :data:`HELD_RECORDS`. The outputs of a chunk are one mapped call on a second
+thread while the next chunk rolls out.
 """
 from __future__ import annotations
 
@@ -29,12 +33,12 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from coopctl.control.controller import Controller
+from coopctl.control.controller import controller_state_layout, controller_step_functions
 from coopctl.control.force_law import SHARED_STATE
 from coopctl.dynamics.coupled import ObjectSpaceModel, RobotTerms
 from coopctl.dynamics.grasps import ObjectGrasps
 from coopctl.model_format.errors import InputError
-from coopctl.sim.closed_loop import CHUNK, ClosedLoopStructure, plant_state_layout, rk4
+from coopctl.sim.closed_loop import CHUNK, CHUNK_LEVELS, ClosedLoopStructure, plant_state_layout, repeated, rk4
 from coopctl.sim.description import Scenario
 from coopctl.symbolic.compiled import CompiledFunctions
 from coopctl.symbolic.kernel import Kernel
@@ -70,9 +74,11 @@ def check_held_law(scenario: Scenario) -> None:
 
 
 class HeldPlant:
-    """The torque-driven model plant of a closed-loop structure, compiled: ``held_step`` (x,
-    t, τ, u, P) → x_next, the sensors there; ``held_sensors`` (x, t, τ, u, P) → the sensors at
-    x; ``outputs``, the model plant's recorded outputs. P is the closed loop's parameter vector."""
+    """The held loop of a closed-loop structure, compiled (:attr:`compiled`): the torque-driven
+    plant (:meth:`rate`; ``held_sensors`` (x, t, τ, u, P) → the sensors at x), one control
+    period ``held_control_step`` (s, t, u, P_held) → s_next and a chunk of them
+    ``held_rollout``, and the model plant's ``outputs``. P is the closed loop's parameter
+    vector, P_held (:attr:`parameter_layout`) adds the efforts."""
 
     def __init__(self, structure: ClosedLoopStructure):
         self.structure = st = structure
@@ -82,6 +88,12 @@ class HeldPlant:
         self.torque_layout = Layout("tau").add_per_robot("tau", rates)
         self.sensor_layout = (Layout("z").add("lambda_I", st.n_lambda).add_per_robot("zeta_dot", rates)
                               .add("xddot_o", st.task.size))
+        n_tau = self.torque_layout.size
+        self.loop_layout = (Layout("h").add("x", self.state_layout.size).add("theta_hat", len(st.base.kept))
+                            .add("controller", controller_state_layout(st.controller).size)
+                            .add("sensors", self.sensor_layout.size).add("tau_command", n_tau).add("tau", n_tau)
+                            .add("r", st.task.size))
+        self.parameter_layout = st.parameter_layout.copy("P_held").add("effort", n_tau)
         self.output_layout = st.output_layout.copy("y_held")
         self.output_layout.add_per_robot("tau_command", rates).add_per_robot("saturated", rates)
         if st.state_layout.slice("x_o").start != 0 or st.state_layout.slice("theta_hat").start != self.state_layout.size:
@@ -129,23 +141,81 @@ class HeldPlant:
                            list(self.rate(sx["t"], sx["x"], sx["tau"], sx["u"], sx["P"])), list(sx),
                            ["x_dot", "sensors"], {"cse": True})
         sensors = ca.Function("held_sensors", list(sx.values()), [rate(*sx.values())[1]], list(sx), ["sensors"])
-        x, t, tau, u, P = (ca.MX.sym(name, size) for name, size in sizes.items())
-        dt = P[st.parameter_layout.slice("dt")]
-        x_next = rk4(lambda t_k, x_k: rate(x_k, t_k, tau, u, P)[0], t, x, dt, st.task)
-        step = ca.Function("held_step", [x, t, tau, u, P], [x_next, rate(x_next, t + dt, tau, u, P)[1]],
-                           list(sizes), ["x_next", "sensors"])
-        return [step, sensors, st.outputs_function]
+        control = self._control_step(rate)
+        return [repeated(control, CHUNK_LEVELS, "held_rollout"), control, sensors, st.outputs_function]
+
+    def _control_step(self, rate: ca.Function) -> ca.Function:
+        """One control period (s, t, u, P_held) → s_next, s = :attr:`loop_layout`: the
+        controller's step on the sensed state, its torques clipped at ± the efforts, ϑ̂ by
+        explicit Euler, the plant's RK4 step under the held torques and the sensors after it."""
+        st, h = self.structure, self.loop_layout
+        s, t = ca.MX.sym("s", h.size), ca.MX.sym("t")
+        u, P = ca.MX.sym("u", st.schedule_layout.size), ca.MX.sym("P", self.parameter_layout.size)
+        b, Pb = {name: s[h.slice(name)] for name in h.blocks}, {name: P[self.parameter_layout.slice(name)]
+                                                                    for name in ("dt", "effort")}
+        x = self.state_layout.split(b["x"])
+        z = self.sensor_layout.split(b["sensors"])
+        measured = {"x_o": x["x_o"], "xdot_o": x["xdot_o"], "q": ca.vertcat(*x["q"]), "theta_hat": b["theta_hat"],
+                    "lambda_I": z["lambda_I"], "zeta_dot": ca.vertcat(*z["zeta_dot"])}
+        step = self.controller_step
+        n_controller = st.controller.parameter_layout.size
+        arguments = {"state": b["controller"], "t": t, "P": P[:n_controller],
+                     **{name: measured[name] for name in step.name_in() if name in measured}}
+        out = step.call(arguments)
+        tau = ca.fmin(ca.fmax(out["tau"], -Pb["effort"]), Pb["effort"])
+        dt = Pb["dt"]
+        x_next = rk4(lambda t_k, x_k: rate(x_k, t_k, tau, u, P[:st.parameter_layout.size])[0], t, b["x"], dt, st.task)
+        sensed = rate(x_next, t + dt, tau, u, P[:st.parameter_layout.size])[1]
+        following = {"x": x_next, "theta_hat": b["theta_hat"] + dt * out["theta_hat_dot"],
+                     "controller": out["state_next"], "sensors": sensed, "tau_command": out["tau"],
+                     "tau": tau, "r": out["r"]}
+        s_next = ca.vertcat(*(following[name] for name in h.blocks))
+        return ca.Function("held_control_step", [s, t, u, P], [s_next], ["s", "t", "u", "P"], ["s_next"])
+
+    @cached_property
+    def controller_step(self) -> ca.Function:
+        """The controller's step (:func:`coopctl.control.controller.controller_step_functions`)."""
+        return controller_step_functions(self.structure.controller)[0]
 
     @cached_property
     def compiled(self) -> CompiledFunctions:
-        """held_step, held_sensors and outputs, compiled (cached like the closed loop)."""
-        return self.structure.controller.compiled_once("held_plant", ["held_step", "held_sensors", "outputs"],
-                                                       self._functions)
+        """held_rollout (CHUNK periods), held_control_step, held_sensors and the model plant's
+        outputs, compiled (cached like the closed loop)."""
+        return self.structure.controller.compiled_once(
+            "held_loop", ["held_rollout", "held_control_step", "held_sensors", "outputs"], self._functions,
+            {"chunk": list(CHUNK_LEVELS)})
 
     @cached_property
     def outputs_chunk(self) -> Kernel:
         """The model plant's outputs of a chunk's records (t 1×CHUNK, s and u stacked, P shared)."""
         return Kernel(self.compiled["outputs"].map("outputs_chunk", "serial", CHUNK, [3], []))
+
+    def parameters(self, setup) -> np.ndarray:
+        """P_held of a set-up: the closed loop's P and the actuators' efforts."""
+        return np.concatenate([setup.parameters, np.concatenate(efforts(setup.scenario, setup.team.robots))])
+
+    def initial_loop_state(self, setup) -> np.ndarray:
+        """s(0): the plant's and the controller's initial states, and the sensors at t = 0
+        under the torques the controller asks for with λ_I = λ_Id (module docstring)."""
+        st, h, z = self.structure, self.loop_layout, self.sensor_layout
+        P = self.parameters(setup)
+        u = np.atleast_2d(setup.scenario.plant.object_true.at(np.array([0.0])))[0]
+        x0 = setup.initial_state[:self.state_layout.size]
+        sensors = Kernel(self.compiled["held_sensors"])
+        guess = sensors(x0, 0.0, np.zeros(self.torque_layout.size), u, setup.parameters)
+        guess[z.slice("lambda_I")] = setup.scenario.controller.gains.lambda_Id
+        controller = controller_state_layout(st.controller)
+        law = ({} if st.integral is None else
+               st.integral.initial_state([r.nominal_parameters for r in setup.scenario.controller.robots],
+                                         setup.scenario.controller.force_law.estimator_prior, step=True))
+        c0 = controller.pack({"t": 0.0, "x_od": setup.scenario.controller.desired.x0, **law})
+        n = self.torque_layout.size
+        s0 = h.pack({"x": x0, "theta_hat": setup.initial_state[st.state_layout.slice("theta_hat")],
+                     "controller": c0, "sensors": guess, "tau_command": np.zeros(n), "tau": np.zeros(n),
+                     "r": np.zeros(st.task.size)})
+        first = Kernel(self.compiled["held_control_step"])(s0, 0.0, u, P)
+        s0[h.slice("sensors")] = sensors(x0, 0.0, first[h.slice("tau")], u, setup.parameters)
+        return s0
 
 
 _HELD: dict[ClosedLoopStructure, HeldPlant] = {}
@@ -162,8 +232,8 @@ def held_plant(structure: ClosedLoopStructure) -> HeldPlant:
 
 class HeldLoop:
     """The chunk source of the held loop (see the module docstring): one run, CHUNK control
-    steps a chunk; with ``pipeline`` the outputs of a chunk are computed on a second thread
-    while the next chunk's steps run."""
+    periods a chunk, one compiled call; with ``pipeline`` the outputs of a chunk are computed
+    on a second thread while the next chunk rolls out."""
 
     def __init__(self, setup, held: HeldPlant, pipeline: bool = True):
         sc, st = setup.scenario, setup.structure
@@ -171,27 +241,26 @@ class HeldLoop:
         self.steps, self.dt = sc.steps, sc.dt
         self.runs, self.chunk = 1, CHUNK
         self.widths = (st.state_layout.size, held.output_layout.size)
-        self.controller = Controller(sc.controller, st.controller)
         self.effort = np.concatenate(efforts(sc, setup.team.robots))
-        self._P = setup.parameters
-        self._step = Kernel(held.compiled["held_step"])
-        self._step.inputs[4][:] = self._P
+        self._P, self._P_held = setup.parameters, held.parameters(setup)
+        self._rollout = Kernel(held.compiled["held_rollout"])
         self._outputs = held.outputs_chunk
-        s = st.state_layout
-        self._n_x = held.state_layout.size
-        self._x = np.array(setup.initial_state[:self._n_x], dtype=float)
-        self._theta_hat = np.array(setup.initial_state[s.slice("theta_hat")], dtype=float)
-        self._dissipated, self._last_power = 0.0, None
-        law = [b for b in SHARED_STATE if b in s.blocks]
-        c = self.controller.state_layout
-        self._law = slice(s.slice(law[0]).start, s.slice(law[-1]).stop) if law else None
-        self._controller_law = slice(c.slice(law[0]).start, c.slice(law[-1]).stop) if law else None
-        self._controller_x_od = c.slice("x_od")
         self._K_p = sc.controller.gains.K_p
-        self._tau = np.zeros(held.torque_layout.size)
-        self._sensors = self._initial_sensors()
+        h, s, c = held.loop_layout, st.state_layout, controller_state_layout(st.controller)
+        law = [b for b in SHARED_STATE if b in s.blocks]
+        controller = h.slice("controller").start
+        # where the records' blocks come from in the loop's state: (record slice, loop slice, of s_k+1)
+        self._copies = [(slice(0, held.state_layout.size), h.slice("x"), False),
+                        (s.slice("theta_hat"), h.slice("theta_hat"), False),
+                        (s.slice("x_od"), _shifted(c.slice("x_od"), controller), True)]
+        if law:
+            self._copies.append((slice(s.slice(law[0]).start, s.slice(law[-1]).stop),
+                                 _shifted(slice(c.slice(law[0]).start, c.slice(law[-1]).stop), controller), True))
+        self._dissipation = s.slice("dissipation")
+        self._dissipated, self._last_power = 0.0, None
         self._pool = ThreadPoolExecutor(max_workers=1) if pipeline else None
-        self._next = self._run(0)
+        start = held.initial_loop_state(setup)
+        self._next = self._advance(start, 0)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -203,131 +272,67 @@ class HeldLoop:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    # ---- the control step -------------------------------------------------------------
-    def _object_at(self, t: np.ndarray) -> np.ndarray:
-        return np.atleast_2d(self.setup.scenario.plant.object_true.at(t))
+    def _objects(self, begin: int, count: int) -> np.ndarray:
+        return np.atleast_2d(self.setup.scenario.plant.object_true.at((begin + np.arange(count)) * self.dt))
 
-    def _give(self, sensors: np.ndarray) -> None:
-        """The controller's inputs from the plant's state and its sensors."""
-        held, c = self.held, self.controller
-        x, given = self._x, c.input
-        layout, z = held.state_layout, held.sensor_layout
-        given.x_o[:] = x[layout.slice("x_o")]
-        given.xdot_o[:] = x[layout.slice("xdot_o")]
-        _flat_copy(given.q, x[layout.slice("q")])
-        given.theta_hat[:] = self._theta_hat
-        given.lambda_I[:] = sensors[z.slice("lambda_I")]
-        if given.zeta_dot is not None:
-            _flat_copy(given.zeta_dot, sensors[z.slice("zeta_dot")])
+    def _advance(self, start: np.ndarray, begin: int) -> np.ndarray:
+        """The loop's states s_begin … s_begin+CHUNK (CHUNK+1 rows); past the run's end, copies."""
+        out = np.empty((CHUNK + 1, start.size))
+        out[0] = start
+        if begin >= self.steps:
+            out[1:] = start
+            return out
+        X, = self._rollout.views(start, (begin + np.arange(CHUNK)) * self.dt, self._objects(begin, CHUNK).T,
+                                 self._P_held)
+        out[1:] = X.reshape(start.size, CHUNK, order="F").T
+        return out
 
-    def _commanded(self) -> np.ndarray:
-        tau = self.controller.output.tau
-        return np.concatenate(tau) if isinstance(tau, tuple) else tau.reshape(-1)
+    def _states(self, loop: np.ndarray) -> np.ndarray:
+        """The chunk's records in the model plant's state layout from the loop's states: the
+        plant and ϑ̂ of s_k, what the controller's step at t_k left of s_k+1."""
+        states = np.empty((CHUNK, self.widths[0]))
+        for target, source, after in self._copies:
+            states[:, target] = loop[1:, source] if after else loop[:-1, source]
+        r = loop[1:, self.held.loop_layout.slice("r")]
+        power = np.einsum("ki,ij,kj->k", r, self._K_p, r)
+        previous = power[0] if self._last_power is None else self._last_power
+        increments = self.dt / 2 * (np.r_[previous, power[:-1]] + power)
+        if self._last_power is None:
+            increments[0] = 0.0
+        states[:, self._dissipation] = (self._dissipated + np.cumsum(increments))[:, None]
+        self._dissipated, self._last_power = states[-1, self._dissipation][0], power[-1]
+        return states
 
-    def _initial_sensors(self) -> np.ndarray:
-        """The sensors at t = 0 under the torques the controller asks for with λ_I = λ_Id
-        (the controller is put back to its initial state after that call)."""
-        sensors = Kernel(self.held.compiled["held_sensors"])
-        z = self.held.sensor_layout
-        guess = np.zeros(z.size)
-        guess[z.slice("lambda_I")] = self.setup.scenario.controller.gains.lambda_Id
-        _, u = self._inputs_at(0)
-        # ζ̇ of the sensors at rest of the torques: they do not depend on τ
-        reading, = sensors.views(self._x, 0.0, self._tau, u, self._P)
-        guess[z.slice("zeta_dot")] = reading[z.slice("zeta_dot")]
-        self._give(guess)
-        self.controller.evaluate(0.0)
-        tau = np.clip(self._commanded(), -self.effort, self.effort)
-        self.controller.state[:] = self.controller.initial_state
-        reading, = sensors.views(self._x, 0.0, tau, u, self._P)
-        return reading.copy()
-
-    def _inputs_at(self, step: int) -> tuple[float, np.ndarray]:
-        t = step * self.dt
-        return t, self._object_at(np.array([t]))[0]
-
-    def _run(self, begin: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The control steps of records begin … begin+CHUNK−1: states, sensors, commanded and
-        applied torques (CHUNK rows each); past the run's end, the last record again."""
-        st, c = self.structure, self.controller
-        n_s = st.state_layout.size
-        s = st.state_layout
-        states = np.empty((CHUNK, n_s))
-        sensors = np.empty((CHUNK, self._sensors.size))
-        commanded = np.empty((CHUNK, self._tau.size))
-        applied = np.empty((CHUNK, self._tau.size))
-        powers = np.empty(CHUNK)
-        count = max(0, min(CHUNK, self.steps + 1 - begin))
-        times = (begin + np.arange(CHUNK)) * self.dt
-        objects = self._object_at(times)
-        step = self._step
-        x_in, t_in, tau_in, u_in = step.inputs[:4]
-        x_next, sensed = step.outputs
-        theta, x_od, dissipation = s.slice("theta_hat"), s.slice("x_od"), s.slice("dissipation")
-        for k in range(count):
-            t = times[k]
-            self._give(self._sensors)
-            c.evaluate(t)
-            command = self._commanded()
-            np.clip(command, -self.effort, self.effort, out=self._tau)
-            r = c.output.r
-            power = float(r @ self._K_p @ r)
-            if self._last_power is not None:
-                self._dissipated += self.dt / 2 * (self._last_power + power)
-            self._last_power = power
-            row = states[k]
-            row[:self._n_x] = self._x
-            row[theta] = self._theta_hat
-            row[x_od] = c.state[self._controller_x_od]
-            row[dissipation] = self._dissipated
-            if self._law is not None:
-                row[self._law] = c.state[self._controller_law]
-            sensors[k], commanded[k], applied[k], powers[k] = self._sensors, command, self._tau, power
-            self._theta_hat += self.dt * c.output.theta_hat_dot
-            x_in[:], t_in[0], tau_in[:], u_in[:] = self._x, t, self._tau, objects[k]
-            step.evaluate()
-            self._x[:], self._sensors[:] = x_next, sensed
-        for block in (states, sensors, commanded, applied):
-            block[count:] = block[count - 1] if count else 0.0
-        return states, sensors, commanded, applied
-
-    def _assemble(self, begin: int, chunk: tuple) -> np.ndarray:
-        """The output records of a chunk's states (see the module docstring)."""
-        states, sensors, commanded, applied = chunk
-        held, z = self.held, self.held.sensor_layout
+    def _assemble(self, begin: int, loop: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """The output records of a chunk (see the module docstring)."""
+        held, z, h = self.held, self.held.sensor_layout, self.held.loop_layout
         y = held.output_layout
-        objects = self._object_at((begin + np.arange(CHUNK)) * self.dt)
-        model, = self._outputs.views((begin + np.arange(CHUNK)) * self.dt, states.T, objects.T, self._P)
+        model, = self._outputs.views((begin + np.arange(CHUNK)) * self.dt, states.T, self._objects(begin, CHUNK).T,
+                                     self._P)
         outputs = np.empty((CHUNK, y.size))
         width = self.structure.output_layout.size
-        outputs[:, :width] = model.reshape(width, CHUNK).T
-        outputs[:, y.slice("lambda_I")] = sensors[:, z.slice("lambda_I")]
-        outputs[:, y.slice("zeta_dot")] = sensors[:, z.slice("zeta_dot")]
-        outputs[:, y.slice("xddot_o")] = sensors[:, z.slice("xddot_o")]
-        outputs[:, y.slice("tau")] = applied
+        outputs[:, :width] = model.reshape(width, CHUNK, order="F").T
+        sensors = loop[:-1, h.slice("sensors")]
+        for block in ("lambda_I", "zeta_dot", "xddot_o"):
+            outputs[:, y.slice(block)] = sensors[:, z.slice(block)]
+        commanded = loop[1:, h.slice("tau_command")]
+        outputs[:, y.slice("tau")] = loop[1:, h.slice("tau")]
         outputs[:, y.slice("tau_command")] = commanded
         outputs[:, y.slice("saturated")] = np.abs(commanded) > self.effort
         return outputs
 
     def records(self, begin: int) -> tuple[np.ndarray, np.ndarray]:
-        chunk = self._next
+        loop = self._next
+        states = self._states(loop)
         if self._pool is not None:
-            future = self._pool.submit(self._assemble, begin, chunk)
-            self._next = self._run(begin + CHUNK)
+            future = self._pool.submit(self._assemble, begin, loop, states)
+            self._next = self._advance(loop[-1], begin + CHUNK)
             outputs = future.result()
         else:
-            outputs = self._assemble(begin, chunk)
-            self._next = self._run(begin + CHUNK)
-        return chunk[0][None], outputs[None]
+            outputs = self._assemble(begin, loop, states)
+            self._next = self._advance(loop[-1], begin + CHUNK)
+        return states[None], outputs[None]
 
 
-def _flat_copy(target: np.ndarray | tuple[np.ndarray, ...], values: np.ndarray) -> None:
-    """Write stacked per-robot values into a controller's bound rows (one array, or rows of
-    their sizes)."""
-    if isinstance(target, tuple):
-        start = 0
-        for row in target:
-            row[:] = values[start:start + row.size]
-            start += row.size
-    else:
-        target.reshape(-1)[:] = values
+def _shifted(block: slice, offset: int) -> slice:
+    return slice(block.start + offset, block.stop + offset)

@@ -59,7 +59,7 @@ def _digest(source_text: bytes) -> str:
     return hashlib.sha256(source_text).hexdigest()[:16]
 
 
-CODE_GENERATING = ("model_format", "symbolic", "model", "dynamics", "control", "sim/closed_loop.py",
+CODE_GENERATING = ("model_format", "symbolic", "model", "dynamics", "control", "sim/closed_loop.py", "sim/held_loop.py",
                    "sim/robot_functions.py")
 """The parts of coopctl whose code builds the run-time functions (folders, or files of
 ``sim``): only they key the cache, so editing the CLI, a study or a figure recompiles nothing."""
