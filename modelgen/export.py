@@ -92,15 +92,15 @@ KERNELS = {
     "J_io_dot": (("x_o", "xdot_o", "grasp"), "J_io_dot", "dJ_io/dt"),
     "W": (("x_o", "l_c"), "W", "internal-force basis W, J_oᵀ W = 0, for grasps at −l_c1 and +l_c2 (MODEL §2)"),
     "Y_o": (("xddot_r",), "Y_o", "object regressor: Y_o ϑ_o = M_o ẍ_r + G_o, ϑ_o = [m_o, I_o] (MODEL §4)"),
-    "object6_M_o": (("x_o", "p_o"), "M_o", "spatial object inertia M_o = blockdiag(m I, R I Rᵀ) (MODEL §10)"),
-    "object6_C_o": (("x_o", "xdot_o", "p_o"), "C_o", "spatial object Coriolis C_o = ½ Ṁ_o − ½ S(I_w ω) (MODEL §10)"),
-    "object6_G_o": (("p_o",), "G_o", "spatial object gravity G_o (MODEL §10)"),
+    "object6_M_o": (("x_o", "p_o"), "M_o", "spatial object inertia M_o = blockdiag(m I, R I Rᵀ) (MODEL §11)"),
+    "object6_C_o": (("x_o", "xdot_o", "p_o"), "C_o", "spatial object Coriolis C_o = ½ Ṁ_o − ½ S(I_w ω) (MODEL §11)"),
+    "object6_G_o": (("p_o",), "G_o", "spatial object gravity G_o (MODEL §11)"),
     "object6_grasp_pose": (("x_o", "grasp"), "T", "4 × 4 frame of a rigid grasp at offset a, orientation rpy "
-                                                  "on the spatial object (MODEL §10)"),
-    "object6_J_io": (("x_o", "grasp"), "J_io", "rigid grasp Jacobian [I, −S(R a); 0, I] (MODEL §10)"),
+                                                  "on the spatial object (MODEL §11)"),
+    "object6_J_io": (("x_o", "grasp"), "J_io", "rigid grasp Jacobian [I, −S(R a); 0, I] (MODEL §11)"),
     "object6_J_io_dot": (("x_o", "xdot_o", "grasp"), "J_io_dot", "dJ_io/dt"),
     "object6_Y_o": (("x_o", "xdot_o", "xdot_r", "xddot_r"), "Y_o",
-                    "spatial object regressor: Y_o ϑ_o = M_o ν̇_r + C_o ν_r + G_o (MODEL §10)"),
+                    "spatial object regressor: Y_o ϑ_o = M_o ν̇_r + C_o ν_r + G_o (MODEL §11)"),
 }
 """Every generated function's signature and meaning, stated once for both derivations (the
 kernels' typed methods say the same)."""

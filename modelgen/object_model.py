@@ -1,5 +1,5 @@
 """The carried object (6), (7), (25): M_o, G_o, grasp Jacobians, internal-force basis W,
-object regressor (MODEL §2), and the spatial object of MODEL §10.
+object regressor (MODEL §2), and the spatial object of MODEL §11.
 
 The object is a rigid body held level, with coordinates x_o = [x, y, z, φ] (mass centre and
 yaw); its M_o, C_o, G_o come from its Lagrangian like the robot's. A grasp is a point fixed
@@ -83,7 +83,7 @@ def derive_object_model() -> SymbolicObjectModel:
         regressor=ring.coefficient_jacobian(ring.reduce_all(lhs), OBJECT_PARAMETERS))
 
 
-# ---- the spatial object (MODEL §10) ---------------------------------------------------------
+# ---- the spatial object (MODEL §11) ---------------------------------------------------------
 SPATIAL_COORDINATES = ("x_o", "y_o", "z_o", "q_w", "q_x", "q_y", "q_z")
 """x_o = [p; the unit quaternion of its orientation]: the mass centre and the body axes."""
 SPATIAL_VELOCITIES = ("x_o_dot", "y_o_dot", "z_o_dot", "omega_x", "omega_y", "omega_z")
@@ -115,14 +115,14 @@ def _rpy(roll, pitch, yaw) -> ca.SX:
 
 @dataclass(frozen=True)
 class SpatialObjectModel:
-    """The spatial object's kernels as SX expressions of its inputs (MODEL §10)."""
+    """The spatial object's kernels as SX expressions of its inputs (MODEL §11)."""
 
     inputs: dict[str, ca.SX]
     kernels: dict[str, ca.SX]
 
 
 def derive_spatial_object_model() -> SpatialObjectModel:
-    """The rigid body of MODEL §10 from its Lagrangian in the quasi-velocities ν = [ṗ; ω]:
+    """The rigid body of MODEL §11 from its Lagrangian in the quasi-velocities ν = [ṗ; ω]:
     T = ½ m |ṗ|² + ½ ωᵀ R I Rᵀ ω, V = m g z, so M_o = ∂²T/∂ν², the world-frame momentum balance
     d/dt (M_o ν) = F gives M_o ν̇ + Ṁ_o ν, written C_o ν with C_o = ½ Ṁ_o − ½ S(I_w ω) (Ṁ_o − 2 C_o
     skew, C_o ω = ω × I_w ω), G_o = ∂V/∂p; a grasp's frame p + R a, R R_g and its Jacobian

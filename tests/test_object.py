@@ -205,7 +205,7 @@ def test_runtime_internal_force_basis_for_the_spec_grasps_is_the_table(paper):
             assert relative_error(runtime(x_o), spec_internal_force_basis(x_o[3], *l_c)) < TRIG
 
 
-# ---- the spatial object (MODEL §10), against numpy written here ---------------------------
+# ---- the spatial object (MODEL §11), against numpy written here ---------------------------
 def _quaternion_rotation(quat):
     w, x, y, z = quat / np.linalg.norm(quat)
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -241,7 +241,7 @@ def _spatial_state(rng):
 
 
 def test_spatial_object_kernels_against_numpy(paper):
-    """The spatial object of MODEL §10: M_o = blockdiag(m I, R I Rᵀ), C_o ω = ω × I_w ω (Euler's
+    """The spatial object of MODEL §11: M_o = blockdiag(m I, R I Rᵀ), C_o ω = ω × I_w ω (Euler's
     equation in world axes) with Ṁ_o − 2 C_o skew (Ṁ_o by central differences along the motion),
     G_o, the grasp frame and its Jacobian (against the frame's motion, differenced), J̇_io, and
     the regressor identity — at random states, quaternions, inertias and grasps."""

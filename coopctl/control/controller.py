@@ -55,7 +55,7 @@ def desired_now(structure: ControllerStructure, t: ca.SX, x_od: ca.SX, P: dict[s
 
 
 def secondary_motions(structure: ControllerStructure, kin, P: dict[str, ca.SX]) -> list:
-    """(ζ̇_0, ζ̇_0') of each redundant robot (None for a square one), MODEL §10."""
+    """(ζ̇_0, ζ̇_0') of each redundant robot (None for a square one), MODEL §11."""
     return [secondary_motion(robot.rob, robot.q, robot.zeta_dot, P["posture"][i], P["posture_gain"],
                              P["limit_weight"]) if robot.redundant else None
             for i, robot in enumerate(kin.robots)]

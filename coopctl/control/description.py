@@ -46,7 +46,7 @@ class ForceLaw:
 
 @dataclass(frozen=True)
 class Redundancy:
-    """The null-space law of redundant robots (MODEL §10): u_n = Pᵀ (Y ϑ̂ + H̄ᵀϑ̂_d − K_n M̂¹ P s)
+    """The null-space law of redundant robots (MODEL §11): u_n = Pᵀ (Y ϑ̂ + H̄ᵀϑ̂_d − K_n M̂¹ P s)
     with the secondary motion ζ̇_0 = −k_0 V H̄ᵀ ∇H (:mod:`coopctl.control.null_space`)."""
 
     null_gain: float = 10.0                 # K_n [1/s]: the rate at which null-space motion is damped

@@ -21,7 +21,7 @@ Families (``[desired] type``) and their parameters:
 A ``spatial6`` object's desired orientation adds a tilt to the family's yaw φ_d:
 R_d = R_z(φ_d) R_x(ϑ_t(t)), ϑ_t = offset + amplitude · sin(frequency · t + phase) about the
 object's long axis (``[desired] tilt``; held when its amplitude is 0), in closed form with
-ω_d = [ϑ̇_t cos φ_d, ϑ̇_t sin φ_d, φ̇_d] and its derivative (MODEL §10).
+ω_d = [ϑ̇_t cos φ_d, ϑ̇_t sin φ_d, φ̇_d] and its derivative (MODEL §11).
 """
 from __future__ import annotations
 

@@ -8,7 +8,7 @@
 
 with 𝒴 the coupled regressor over the coupled base set and the internal-force
 feed-forward F of the κ setting (for a redundant robot U_a adds its null-space torque
-u_ni = P_iᵀ (Y_i ϑ̂ + H̄_iᵀ ϑ̂_di − K_n P_i s_i) and 𝒴ᵀr becomes 𝒴ᵀ[r; s], MODEL §10): ``paper`` F = −κ ẍ_od, κ = λ_max(ℳ̂) ‖Ẑ (Lᵀ)⁺‖₂ (m = 2
+u_ni = P_iᵀ (Y_i ϑ̂ + H̄_iᵀ ϑ̂_di − K_n P_i s_i) and 𝒴ᵀr becomes 𝒴ᵀ[r; s], MODEL §11): ``paper`` F = −κ ẍ_od, κ = λ_max(ℳ̂) ‖Ẑ (Lᵀ)⁺‖₂ (m = 2
 only); ``off`` F = 0; ``model`` F = −Ẑ (U_a − Ĉ* ẋ_o − Ĝ* − D̂). Hatted quantities are the
 nominal model's (MODEL §5). The non-adaptive baseline is Γ = 0.
 
@@ -88,7 +88,7 @@ class ControlLaw:
 
     @staticmethod
     def null_torque(terms: RegressorTerms, K_n: ca.SX) -> ca.SX | None:
-        """u_n = Pᵀ (Y ϑ̂ + H̄ᵀϑ̂_d − K_n M̂¹ P s) of a redundant robot (MODEL §10); None for a square one."""
+        """u_n = Pᵀ (Y ϑ̂ + H̄ᵀϑ̂_d − K_n M̂¹ P s) of a redundant robot (MODEL §11); None for a square one."""
         return None if terms.null_force is None else terms.null_force - K_n * terms.null_damping
 
     def motion(self, kin: CoupledKinematics, trk: Tracking, theta_hat: ca.SX, K_p: ca.SX, gamma: ca.SX,

@@ -1,4 +1,4 @@
-"""The secondary task of a redundant robot (MODEL §10): what its null space does while the
+"""The secondary task of a redundant robot (MODEL §11): what its null space does while the
 object is carried.
 
 A posture cost with a barrier at the joint limits,

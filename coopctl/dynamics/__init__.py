@@ -1,1 +1,1 @@
-"""The team's mechanics: robots of a team, grasps and internal forces, the closed chain, the coupled dynamics and its regressor (MODEL §2–§4); the traction a motion needs (MODEL §10)."""
+"""The team's mechanics: robots of a team, grasps and internal forces, the closed chain, the coupled dynamics and its regressor (MODEL §2–§4); the traction a motion needs (MODEL §10); redundancy and the spatial object (MODEL §11)."""

@@ -1,4 +1,4 @@
-"""The coupled base set (MODEL §4, §10): the full coupled parameter set of a team and its grasp
+"""The coupled base set (MODEL §4, §11): the full coupled parameter set of a team and its grasp
 geometry reduced to its identifiable combinations from 𝒴 at random states that close the
 chain.
 """
@@ -86,7 +86,7 @@ def coupled_base_parameters(team: Team, grasps: Sequence[np.ndarray], task: Task
     """The coupled base set of MODEL §4 for this team, task space and grasp geometry: the full
     coupled parameter set reduced by the rank-revealing method of
     :mod:`coopctl.model_format.identifiability`, applied to 𝒴 (with the null-space rows of
-    redundant robots, MODEL §10) at random states that close the chain and random reference
+    redundant robots, MODEL §11) at random states that close the chain and random reference
     and secondary motions."""
     n = task.size
     x_o = ca.SX.sym("x_o", task.pose_size)

@@ -1,4 +1,4 @@
-"""The closed chain's kinematics, paper (9) and its redundant extension (MODEL §3, §10).
+"""The closed chain's kinematics, paper (9) and its redundant extension (MODEL §3, §11).
 
 For robots i = 1..m with grasps g_i, J_ie (n_o × n_ζ) the task rows of robot i's gripper
 Jacobian and J_ie⁺ its right inverse (J_ie⁻¹ when square; for a redundant robot the one

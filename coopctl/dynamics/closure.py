@@ -1,4 +1,4 @@
-"""The closed kinematic chain: each gripper at its grasp on the object (MODEL §3, §10).
+"""The closed kinematic chain: each gripper at its grasp on the object (MODEL §3, §11).
 
 Inverse kinematics of one robot for a grasp (given its heading, which the closure leaves
 free: the platform can sit anywhere around the grasp), and the closure residual of a set of

@@ -36,7 +36,7 @@ class RobotTerms:
         wrench_map = Λ_i J_io,   wrench_offset = Λ_i (c_i + J_ie M¹_i⁻¹ (h_i − u_i)),
         Λ_i = (J_ie M¹_i⁻¹ J_ieᵀ)⁻¹,   inertia = J_ioᵀ wrench_map,   force = J_ioᵀ wrench_offset,
 
-    (MODEL §10; for a square robot Λ_i = J_ie⁻ᵀ M¹_i J_ie⁻¹, so inertia = L_iᵀ M¹_i L_i and
+    (MODEL §11; for a square robot Λ_i = J_ie⁻ᵀ M¹_i J_ie⁻¹, so inertia = L_iᵀ M¹_i L_i and
     force = L_iᵀ u_i⁰ with u_i⁰ = M¹_i L̇_i ẋ_o + h_i − u_i, paper (10)), and a redundant robot's
     acceleration is ζ̈_i = accel_offset + accel_map ẍ_o."""
 

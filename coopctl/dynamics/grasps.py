@@ -1,5 +1,5 @@
 """The object's side of the closed chain: grasp Jacobians, the minimum-norm distribution of
-an object force to the grippers and the internal-force basis W (MODEL §2, §10).
+an object force to the grippers and the internal-force basis W (MODEL §2, §11).
 
 For two robots grasping a ``planar4`` object on its long axis from either side, W is the
 table of MODEL §2 (compression, shear, bending, vertical shear). For any other grasp set, W

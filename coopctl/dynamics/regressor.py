@@ -1,4 +1,4 @@
-"""The regressor of the coupled system over the full coupled parameter set (MODEL §4, §10).
+"""The regressor of the coupled system over the full coupled parameter set (MODEL §4, §11).
 
 Robot i follows the reference motion ζ̇_ri = L_i ẋ_or + P_i ζ̇_0i (a Slotine–Li reference: the
 object's through the chain, and a secondary motion ζ̇_0i in the null space of a redundant
@@ -55,7 +55,7 @@ class RegressorTerms:
     """Robot i's part of the regressor products (module docstring), for its model's base
     parameters ϑ_k and its bias ϑ_di: Y_theta = L_iᵀ (Y_i ϑ_k + H̄_iᵀ ϑ_di), YT_s = Y_iᵀ s_i,
     H_s = H̄_i s_i; for a redundant robot also the parts of its own law in its null space
-    (MODEL §10): null_force = P_iᵀ (Y_i ϑ_k + H̄_iᵀ ϑ_di), null_sliding = P_i s_i, its momentum
+    (MODEL §11): null_force = P_iᵀ (Y_i ϑ_k + H̄_iᵀ ϑ_di), null_sliding = P_i s_i, its momentum
     null_momentum = M̂¹_i P_i s_i in the nominal inertia, and null_damping = P_iᵀ M̂¹_i P_i s_i."""
 
     Y_theta: ca.SX
@@ -115,7 +115,7 @@ def regressor_products(team: Team, terms: Sequence[RegressorTerms], Y_o: ca.SX, 
 
 def coupled_regressor(kin: CoupledKinematics, xdot_or: ca.SX, xddot_or: ca.SX,
                       secondary: Sequence[tuple[ca.SX, ca.SX] | None] | None = None) -> ca.SX:
-    """𝒴 over the full coupled parameter set (MODEL §4, §10): the object-space rows
+    """𝒴 over the full coupled parameter set (MODEL §4, §11): the object-space rows
     [Σ_{i of model k} L_iᵀ Y_i per model k | Y_o | L_iᵀ H̄_iᵀ …], and for each redundant robot
     the rows P_iᵀ [Y_i in its model's columns | 0 | H̄_iᵀ in its bias columns] of its null space
     (the directions through which its parameters act on its own motion, not the object's)."""

@@ -1,5 +1,5 @@
 """The object's task space: the coordinates the team controls and the directions a grasp
-holds (MODEL §2, §10).
+holds (MODEL §2, §11).
 
 - ``planar4`` (the paper's): x_o = [x, y, z, φ], held level by the world; a grasp carries
   [f_x, f_y, f_z, τ_z]; a robot's task Jacobian is the rows (x, y, z, ω_z) of its gripper's.
@@ -69,7 +69,7 @@ class TaskSpace:
 
     def object_dynamics(self, symbolic: Mapping[str, ca.Function], pose: ca.SX, velocity: ca.SX,
                         p_o: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """(M_o, C_o, G_o) of the object (MODEL §2, §10) for its parameters ``p_o``."""
+        """(M_o, C_o, G_o) of the object (MODEL §2, §11) for its parameters ``p_o``."""
         k = self.object_kernels(symbolic)
         if self.spatial:
             return k["M_o"](pose, p_o), k["C_o"](pose, velocity, p_o), k["G_o"](p_o)

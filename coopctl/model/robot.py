@@ -214,14 +214,14 @@ class _ObjectKernelCalls:
         """Object regressor: Y_o ϑ_o = M_o ẍ_r + G_o, ϑ_o = [m_o, I_o] (MODEL §4)."""
         return self._kernel("Y_o")(xddot_r)
 
-    # the spatial object (MODEL §10): x_o = [p; quaternion], ν = [ṗ; ω], p_o = [m, Ixx, Ixy,
+    # the spatial object (MODEL §11): x_o = [p; quaternion], ν = [ṗ; ω], p_o = [m, Ixx, Ixy,
     # Ixz, Iyy, Iyz, Izz], a grasp [a; roll, pitch, yaw]
     def object6_M_o(self, x_o: Array, p_o: Array) -> Array:
-        """M_o = blockdiag(m I, R I Rᵀ) (MODEL §10)."""
+        """M_o = blockdiag(m I, R I Rᵀ) (MODEL §11)."""
         return self._kernel("object6_M_o")(x_o, p_o)
 
     def object6_C_o(self, x_o: Array, xdot_o: Array, p_o: Array) -> Array:
-        """C_o = ½ Ṁ_o − ½ S(I_w ω) (MODEL §10)."""
+        """C_o = ½ Ṁ_o − ½ S(I_w ω) (MODEL §11)."""
         return self._kernel("object6_C_o")(x_o, xdot_o, p_o)
 
     def object6_G_o(self, p_o: Array) -> Array:
@@ -229,11 +229,11 @@ class _ObjectKernelCalls:
         return self._kernel("object6_G_o")(p_o)
 
     def object6_grasp_pose(self, x_o: Array, grasp: Array) -> Array:
-        """The 4 × 4 frame of a rigid grasp on the object at x_o (MODEL §10)."""
+        """The 4 × 4 frame of a rigid grasp on the object at x_o (MODEL §11)."""
         return self._kernel("object6_grasp_pose")(x_o, grasp)
 
     def object6_J_io(self, x_o: Array, grasp: Array) -> Array:
-        """J_io = [I, −S(R a); 0, I] (MODEL §10)."""
+        """J_io = [I, −S(R a); 0, I] (MODEL §11)."""
         return self._kernel("object6_J_io")(x_o, grasp)
 
     def object6_J_io_dot(self, x_o: Array, xdot_o: Array, grasp: Array) -> Array:
@@ -241,7 +241,7 @@ class _ObjectKernelCalls:
         return self._kernel("object6_J_io_dot")(x_o, xdot_o, grasp)
 
     def object6_Y_o(self, x_o: Array, xdot_o: Array, xdot_r: Array, xddot_r: Array) -> Array:
-        """Y_o ϑ_o = M_o ν̇_r + C_o ν_r + G_o (MODEL §10)."""
+        """Y_o ϑ_o = M_o ν̇_r + C_o ν_r + G_o (MODEL §11)."""
         return self._kernel("object6_Y_o")(x_o, xdot_o, xdot_r, xddot_r)
 
 

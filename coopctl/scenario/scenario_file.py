@@ -179,7 +179,7 @@ def _posture(entry: Section, model: _Model | None) -> np.ndarray | None:
 def _effort(entry: Section, model: _Model | None) -> np.ndarray | None:
     """The robot's torque limits over its URDF's (None: the URDF's)."""
     depends_on(model)
-    return entry.vector("effort", model.rates) if entry.has("effort") else None
+    return entry.vector("effort", model.rates, unbounded=True) if entry.has("effort") else None
 
 
 def _pose(entry: Section, model: _Model | None, monitor: MonitorLimits | None

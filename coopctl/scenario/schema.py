@@ -57,7 +57,7 @@ DESIRED = Table((
     Key("type", CHOICE, "the family of the desired object motion (`coopctl.control.desired_motion`)",
         options=tuple(families())),
     Key("x0", NUMBERS, "x_od(0) = [x, y, z, φ] of the object", unit="m, m, m, rad", shape="4"),
-    Key("tilt", TABLE, "a spatial6 object's desired tilt R_d = R_z(φ_d) R_x(ϑ_t) (MODEL §10)", {}, table=TILT),
+    Key("tilt", TABLE, "a spatial6 object's desired tilt R_d = R_z(φ_d) R_x(ϑ_t) (MODEL §11)", {}, table=TILT),
 ), Variants("type", {family: tuple(_parameter(name, default) for name, default in parameters.items())
                      for family, parameters in families().items()}))
 
@@ -79,7 +79,7 @@ INERTIA = ("the inertia about the mass centre: I_zz about the vertical (planar4)
            "moments or the 6 entries [Ixx, Ixy, Ixz, Iyy, Iyz, Izz] in the object's axes (spatial6)")
 OBJECT = Table((
     Key("task", CHOICE, "the object's task space: x, y, z and yaw, held level (the paper's), or position "
-                        "and orientation on SO(3) with rigid six-direction grasps (MODEL §10)",
+                        "and orientation on SO(3) with rigid six-direction grasps (MODEL §11)",
         Derived('"planar4" for the paper\'s robots, "spatial6" for robots from URDF'),
         options=("planar4", "spatial6")),
     Key("mass", NUMBER, "the true mass m_o", unit="kg", range=NON_NEGATIVE, required="unless schedule"),
@@ -112,10 +112,11 @@ ROBOT = Table((
     Key("pitch", NUMBER, "θ_i2(0) of a paper robot, when it must be that",
         Derived("the closure's, found from the arm horizontal (3π/2)"), "rad"),
     Key("posture", NUMBERS, "the joints' preferred values q̄ (q[3:]): where the closure's inverse kinematics "
-                            "starts and what a redundant robot's null space tends to (MODEL §10)",
+                            "starts and what a redundant robot's null space tends to (MODEL §11)",
         Derived("the middle of each joint's range (0 where it has none); the null space keeps the "
                 "initial joints"), "m, rad", shape="n − 3"),
-    Key("effort", NUMBERS, "the robot's torque limits, wheels first (over the robot file's URDF efforts)",
+    Key("effort", NUMBERS, "the robot's torque limits, wheels first (over the robot file's URDF efforts; "
+        "inf: none); finite limits make the model plant the held loop, sampled at dt (MODEL §11)",
         Derived("the URDF's efforts; none for a TOML robot"), "N m, N", range=POSITIVE, shape="n_ζ"),
     Key("q0", NUMBERS, "instead of heading and pitch: the whole initial configuration, checked to "
                        "close the chain", None, "m, rad", shape="n"),
@@ -138,7 +139,7 @@ CONTROLLER = Table((
     Key("lambda_Id", NUMBERS, "the desired internal force λ_Id, n_λ = n_o (m − 1)", unit="N, N m",
         shape=N_LAMBDA),
     Key("null_gain", NUMBER, "K_n: the rate at which a redundant robot's null-space motion is damped, "
-                             "in its nominal inertia (MODEL §10)", _REDUNDANCY.null_gain, "1/s", POSITIVE),
+                             "in its nominal inertia (MODEL §11)", _REDUNDANCY.null_gain, "1/s", POSITIVE),
     Key("posture_gain", NUMBER, "k_0: the rate of its secondary motion toward the posture",
         _REDUNDANCY.posture_gain, "1/s", NON_NEGATIVE),
     Key("limit_weight", NUMBER, "w: the joint-limit barrier's weight beside the posture",

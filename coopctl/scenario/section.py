@@ -167,8 +167,9 @@ class Section:
         self._in_range(name, value)
         return value
 
-    def vector(self, name: str, size: int | None, default=_FROM_KEY) -> np.ndarray:
-        """A list of finite numbers (of ``size``, when given), each in the key's range."""
+    def vector(self, name: str, size: int | None, default=_FROM_KEY, unbounded: bool = False) -> np.ndarray:
+        """A list of finite numbers (of ``size``, when given), each in the key's range;
+        ``unbounded``: +inf allowed too (a limit that is none)."""
         value = self.raw(name, default)
         if (not isinstance(value, (list, tuple, np.ndarray)) or
                 any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
@@ -176,8 +177,8 @@ class Section:
         if size is not None and len(value) != size:
             raise self.error(name, f"expected {size} numbers, got {len(value)}")
         array = np.array(value, dtype=float)
-        if not np.all(np.isfinite(array)):
-            raise self.error(name, "entries must be finite")
+        if not np.all(np.isfinite(array) | (unbounded & (array == np.inf))):
+            raise self.error(name, "entries must be finite" + (" or inf" if unbounded else ""))
         for entry in array:
             self._in_range(name, float(entry), "values ")
         return array

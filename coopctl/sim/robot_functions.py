@@ -1,4 +1,4 @@
-"""One robot's share of the closed loop as a CasADi function of its own (MODEL §3–§5, §10).
+"""One robot's share of the closed loop as a CasADi function of its own (MODEL §3–§5, §11).
 
 The closed loop of m robots is a sum over robots plus a few n_o × n_o steps on the object.
 Each robot's share — its kinematics through the grasp, its reference motion and law (the
@@ -147,7 +147,7 @@ class RobotFunctions:
         return self.redundant or "F1" in self.rob.symbolic
 
     def _dissipation(self, share: RobotShare, x: dict[str, ca.SX]) -> ca.SX:
-        """K_n (P s)ᵀ M̂¹ (P s) + sᵀ F¹ s: what the robot dissipates beside rᵀ K_p r (MODEL §10)."""
+        """K_n (P s)ᵀ M̂¹ (P s) + sᵀ F¹ s: what the robot dissipates beside rᵀ K_p r (MODEL §11)."""
         s = share.regressor.s
         power = ca.SX(0)
         if self.redundant:

@@ -123,7 +123,7 @@ def initial_configurations(scenario: Scenario, team: Team) -> tuple[np.ndarray, 
 
 def with_initial_postures(scenario: Scenario, q0: Sequence[np.ndarray]) -> Scenario:
     """The scenario with each robot's preferred posture, where it gives none, its initial
-    joints: what a redundant robot's null space keeps (MODEL §10)."""
+    joints: what a redundant robot's null space keeps (MODEL §11)."""
     robots = tuple(c if c.posture is not None else replace(c, posture=np.array(q[3:]))
                    for c, q in zip(scenario.controller.robots, q0))
     return scenario.with_changes(controller=scenario.controller.with_changes(robots=robots))

@@ -53,7 +53,7 @@ def check_model_plant_law(scenario: Scenario) -> None:
 
 
 def run_monitor(setup: Setup) -> Monitor:
-    """The stop checks of a set-up scenario (MODEL §1, §3, §6a, §10)."""
+    """The stop checks of a set-up scenario (MODEL §1, §3, §6a, §11)."""
     return Monitor(setup.scenario.monitor, setup.structure.state_layout, setup.structure.output_layout,
                    setup.team.robots)
 

@@ -36,7 +36,8 @@ import numpy as np
 from coopctl.sim.closed_loop import CompiledClosedLoop
 from coopctl.model.robot import RobotModel
 from coopctl.model_format.inertial import body_parameters
-from coopctl.sim.rollout import drive
+from coopctl.sim.held_loop import HeldLoop
+from coopctl.sim.rollout import Rollout, drive
 from coopctl.sim.description import ObjectSchedule, Scenario
 from coopctl.sim.setup import Setup
 from coopctl.sim.simulate import check_model_plant_law, run_metrics, run_monitor
@@ -188,6 +189,8 @@ def _run_group(setups: list[Setup], stop: threading.Event | None = None) -> Grou
     records); per-run metrics over every step."""
     first = setups[0]
     n, dt = first.scenario.steps, first.scenario.dt
+    if first.held is not None:
+        return _run_held_group(setups, stop)
     t = CompiledClosedLoop.time_grid(n, dt)
     schedule = np.stack([su.scenario.plant.object_true.at(t).T for su in setups])
     P = np.column_stack([su.parameters for su in setups])
@@ -195,10 +198,29 @@ def _run_group(setups: list[Setup], stop: threading.Event | None = None) -> Grou
     with CompiledClosedLoop(first.structure, P, s0, schedule, n, dt) as source:
         rollout = drive(source, n, dt, run_monitor(first), run_metrics(first, len(setups)), None,
                         stop=stop)
+    return _group_result(rollout)
+
+
+def _group_result(rollout: Rollout) -> GroupResult:
+    """The per-run metrics of a rollout (NaN where a run did not complete)."""
     metrics = rollout.metrics.sweep_metrics()
     for values in metrics.values():
         values[~rollout.completed] = np.nan
     return GroupResult(metrics, rollout.completed, rollout.messages)
+
+
+def _run_held_group(setups: list[Setup], stop: threading.Event | None = None) -> GroupResult:
+    """A group of held-loop runs (torque limits, :mod:`coopctl.sim.held_loop`): one after the
+    other, each its own compiled rollout, on this thread."""
+    parts = []
+    for su in setups:
+        layout = su.held.output_layout
+        with HeldLoop(su, su.held, pipeline=False) as source:
+            rollout = drive(source, su.scenario.steps, su.scenario.dt, run_monitor(su), run_metrics(su, 1, layout),
+                            None, stop=stop)
+        parts.append(_group_result(rollout))
+    return GroupResult({k: np.concatenate([p.metrics[k] for p in parts]) for k in METRICS},
+                       np.concatenate([p.completed for p in parts]), [m for p in parts for m in p.messages])
 
 
 def run_specs(setup: Setup, specs: Sequence[PlantSpec], stop: threading.Event | None = None) -> GroupResult:
