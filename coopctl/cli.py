@@ -225,7 +225,7 @@ def _print_summary(data: dict, out: Path) -> None:
     for label, value in rows + _plant_rows(data):
         print(f"  {label:<34} {_fmt(value)}")
     settled = data["max_abs_tau_after_1s"] is not None
-    tau = np.array(data["max_abs_tau_after_1s"] if settled else data["max_abs_tau"] or [])
+    tau = (data["max_abs_tau_after_1s"] if settled else data["max_abs_tau"]) or []     # rows of the robots' sizes
     when = "after 1 s" if settled else "(whole run)"
     for i, row in enumerate(tau):
         print(f"  {f'max |τ| robot {i + 1} {when} [N m]':<34} " + "  ".join(f"{v:8.3g}" for v in row))

@@ -44,7 +44,7 @@ def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
         "kappa": y["kappa"][:, 0], "rMr": y["rMr"][:, 0], "dissipation": s["dissipation"][:, 0],
         "object_true": result.schedule,
         "theta_names": np.array(result.structure.theta_names),
-        "zeta_dot_names": np.array([rob.zeta_dot_names for rob in result.setup.team.robots]),
+        "zeta_dot_names": _padded_names([rob.zeta_dot_names for rob in result.setup.team.robots]),
     }
     # the integral force law's z and estimate π̂ (its covariance and filters stay internal)
     if "force_integral" in s:
@@ -56,6 +56,12 @@ def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
     for name in sorted(y.keys() - arrays.keys()):
         arrays[name] = y[name]
     return arrays
+
+
+def _padded_names(names: list[list[str]]) -> np.ndarray:
+    """Per-robot names, one robot a row, "" past a shorter robot's (as its arrays are NaN there)."""
+    width = max(len(row) for row in names)
+    return np.array([list(row) + [""] * (width - len(row)) for row in names])
 
 
 def _last(records: np.ndarray) -> list[float] | None:

@@ -191,8 +191,10 @@ class HeldPlant:
         return Kernel(self.compiled["outputs"].map("outputs_chunk", "serial", CHUNK, [3], []))
 
     def parameters(self, setup) -> np.ndarray:
-        """P_held of a set-up: the closed loop's P and the actuators' efforts."""
-        return np.concatenate([setup.parameters, np.concatenate(efforts(setup.scenario, setup.team.robots))])
+        """P_held of a set-up: the closed loop's P and the actuators' efforts (an unlimited one
+        as the largest float, which clips nothing)."""
+        effort = np.concatenate(efforts(setup.scenario, setup.team.robots))
+        return np.concatenate([setup.parameters, np.minimum(effort, np.finfo(float).max)])
 
     def initial_loop_state(self, setup) -> np.ndarray:
         """s(0): the plant's and the controller's initial states, and the sensors at t = 0
