@@ -13,7 +13,9 @@
 9. the same sweep on a local Dask cluster of 1 and 2 worker processes (tests/bench_dask.py);
 10. URDF robots: cold generation, kernels against Pinocchio, growth with the joints
     (tests/bench_urdf.py);
-11. the controller exported as C: ns and instructions per step (tests/bench_deploy.py).
+11. the controller exported as C: ns and instructions per step (tests/bench_deploy.py);
+12. teams of real robots: tiago_pair's rollout, its controller step, the first command with an
+    empty cache, rings of 2, 4, 8 TIAGos (tests/bench_teams.py).
 
 Prints a table with each target and writes results/bench.json. Not a test: nothing here
 asserts; the test suite checks correctness, this measures speed.
@@ -199,6 +201,10 @@ def main() -> int:
     from bench_urdf import bench_urdf, print_urdf  # it times with python_call_time, from here
     report["urdf"] = bench_urdf()
     print_urdf(report["urdf"])
+    print("\nteams of real robots ...", flush=True)
+    from bench_teams import bench_teams, print_teams
+    report["real_teams"] = bench_teams()
+    print_teams(report["real_teams"])
     out = PROJECT / "results" / "bench.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(report, indent=1) + "\n")
