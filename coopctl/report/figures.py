@@ -23,6 +23,8 @@ DPI = 110
 Q_LABELS = ("x [m]", "y [m]", "θ [rad]", "θ₁ [rad]", "θ₂ [rad]")
 TAU_LABELS = ("τ_l [N m]", "τ_r [N m]", "τ₁ [N m]", "τ₂ [N m]")
 E_LABELS = ("x", "y", "z", "φ")
+E6_LABELS = ("x", "y", "z", "θ_x", "θ_y", "θ_z")
+"""A spatial6 error's components: the position's, then the rotation's sin(angle)·axis (world axes)."""
 F_E_LABELS = ("f_x [N]", "f_y [N]", "f_z [N]", "τ_β [N m]")
 METRIC_LABELS = {"max_e_o_window": "max ‖e_o‖ over the window", "rms_e_o_window": "RMS ‖e_o‖ over the window",
                  "max_e_I_after_1s": "max ‖e_I‖ after 1 s [N]", "max_abs_tau_after_1s": "max |τ| after 1 s [N m]"}
@@ -75,14 +77,22 @@ def internal_force(t: np.ndarray, lambda_I: np.ndarray, lambda_Id: np.ndarray, t
     return _panels(t, lambda_I, _lambda_labels(lambda_I.shape[1]), f"Internal force λ_I (Fig. 2), {title}", lambda_Id)
 
 
-def joint_positions(t: np.ndarray, q: np.ndarray, robot: int, title: str) -> Figure:
-    """Robot ``robot``'s (from 1) generalised coordinates q (records × 5; Figs. 3 and 5)."""
-    return _panels(t, q, Q_LABELS, f"Joint positions of robot {robot}, {title}")
+def joint_positions(t: np.ndarray, q: np.ndarray, robot: int, title: str,
+                    names: Sequence[str] | None = None) -> Figure:
+    """Robot ``robot``'s (from 1) generalised coordinates q (records × n; Figs. 3 and 5),
+    labelled by ``names`` (default the paper robot's five); "" names a padding column."""
+    labels = Q_LABELS if names is None else [str(n) for n in names]
+    kept = [k for k, label in enumerate(labels) if label]
+    return _panels(t, q[:, kept], [labels[k] for k in kept], f"Joint positions of robot {robot}, {title}")
 
 
-def joint_torques(t: np.ndarray, tau: np.ndarray, robot: int, title: str) -> Figure:
-    """Robot ``robot``'s (from 1) wheel and joint torques τ (records × 4; Figs. 4 and 6)."""
-    return _panels(t, tau, TAU_LABELS, f"Joint torques of robot {robot}, {title}")
+def joint_torques(t: np.ndarray, tau: np.ndarray, robot: int, title: str,
+                  names: Sequence[str] | None = None) -> Figure:
+    """Robot ``robot``'s (from 1) wheel and joint torques τ (records × n_ζ; Figs. 4 and 6),
+    labelled by what they drive (default the paper robot's four); "" names a padding column."""
+    labels = TAU_LABELS if names is None else [f"τ {n}" if n else "" for n in names]
+    kept = [k for k, label in enumerate(labels) if label]
+    return _panels(t, tau[:, kept], [labels[k] for k in kept], f"Joint torques of robot {robot}, {title}")
 
 
 def joint_velocities(t: np.ndarray, zeta_dot: np.ndarray, names: Sequence[str], title: str) -> Figure:
@@ -99,8 +109,9 @@ def tracking_error(t: np.ndarray, e_o: np.ndarray, title: str) -> Figure:
     """The object's tracking error e_o, each component and its norm."""
     fig = _figure(7, 3.5, bottom=0.14, top=0.9)
     ax = fig.subplots()
+    labels = E_LABELS if e_o.shape[1] == 4 else E6_LABELS
     for k in range(e_o.shape[1]):
-        ax.plot(t, e_o[:, k], lw=1, label=f"e_o,{E_LABELS[k]}")
+        ax.plot(t, e_o[:, k], lw=1, label=f"e_o,{labels[k]}")
     ax.plot(t, np.linalg.norm(e_o, axis=1), "k", lw=1.2, label="‖e_o‖")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("tracking error [m, rad]")
@@ -279,8 +290,12 @@ def run_figures(arrays: dict[str, np.ndarray], summary: dict) -> Figures:
     yield "fig2_internal_force.png", internal_force(t, arrays["lambda_I"], arrays["lambda_Id"], title)
     for i in range(arrays["q"].shape[1]):
         numbers = {0: ("fig3_", "fig4_"), 1: ("fig5_", "fig6_")}.get(i, ("", ""))
-        yield f"{numbers[0]}joint_positions_robot{i + 1}.png", joint_positions(t, arrays["q"][:, i], i + 1, title)
-        yield f"{numbers[1]}joint_torques_robot{i + 1}.png", joint_torques(t, arrays["tau"][:, i], i + 1, title)
+        q_names = arrays["q_names"][i] if "q_names" in arrays and arrays["q"].shape[2] != 5 else None
+        tau_names = arrays["tau_names"][i] if "tau_names" in arrays and arrays["tau"].shape[2] != 4 else None
+        yield (f"{numbers[0]}joint_positions_robot{i + 1}.png",
+               joint_positions(t, arrays["q"][:, i], i + 1, title, q_names))
+        yield (f"{numbers[1]}joint_torques_robot{i + 1}.png",
+               joint_torques(t, arrays["tau"][:, i], i + 1, title, tau_names))
     yield "tracking_error.png", tracking_error(t, arrays["e_o"], title)
     yield "parameter_estimates.png", parameter_estimates(t, arrays["theta_hat"], arrays["theta_names"],
                                                          f"Parameter estimates ϑ̂ (coupled base set), {title}")

@@ -28,7 +28,9 @@ SUMMARY = "summary.json"
 TRAJECTORY_ARRAYS = ("t", "x_o", "xdot_o", "x_od", "xdot_od", "xddot_od", "xddot_o", "q",
                      "zeta_dot", "lambda_I", "lambda_Id", "tau", "theta_hat", "e_o", "r",
                      "closure_residual", "cond_J_e", "kappa", "rMr", "dissipation",
-                     "object_true", "theta_names", "zeta_dot_names")
+                     "object_true", "theta_names", "zeta_dot_names", "q_names", "tau_names")
+PAPER_TORQUES = ("wheel_left", "wheel_right", "theta_1", "theta_2")
+"""What a TOML robot's torques drive (its manifest names none): the wheels, then the arm's joints."""
 
 
 def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
@@ -45,6 +47,9 @@ def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
         "object_true": result.schedule,
         "theta_names": np.array(result.structure.theta_names),
         "zeta_dot_names": _padded_names([rob.zeta_dot_names for rob in result.setup.team.robots]),
+        "q_names": _padded_names([rob.coordinates for rob in result.setup.team.robots]),
+        "tau_names": _padded_names([rob.manifest.get("torques") or PAPER_TORQUES
+                                    for rob in result.setup.team.robots]),
     }
     # the integral force law's z and estimate π̂ (its covariance and filters stay internal)
     if "force_integral" in s:
