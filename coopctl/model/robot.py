@@ -422,12 +422,19 @@ class RobotModel(_RobotKernelCalls):
                 f"{self.dims.standard} standard, {self.dims.base} base parameters>")
 
 
+JOINT_PARAMETERS = ("fv", "Ia")
+"""A free joint's own standard parameters (``<joint>.fv`` viscous friction, ``<joint>.Ia``
+armature, MODEL §9); every other ``<name>.<param>`` is a body's inertial parameter."""
+
+
 def body_groups(standard_names: Sequence[str]) -> dict[str, list[str]]:
-    """Each body's parameter names, in order, from ``<body>.<param>`` names."""
+    """Each body's inertial parameter names, in order, from ``<body>.<param>`` names (a joint's
+    :data:`JOINT_PARAMETERS` left out)."""
     bodies: dict[str, list[str]] = {}
     for name in standard_names:
         body, param = name.split(".", 1)
-        bodies.setdefault(body, []).append(param)
+        if param not in JOINT_PARAMETERS:
+            bodies.setdefault(body, []).append(param)
     return bodies
 
 

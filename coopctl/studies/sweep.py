@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from coopctl.sim.closed_loop import CompiledClosedLoop
-from coopctl.model.robot import RobotModel
+from coopctl.model.robot import JOINT_PARAMETERS, RobotModel
 from coopctl.model_format.inertial import body_parameters
 from coopctl.sim.held_loop import HeldLoop
 from coopctl.sim.rollout import Rollout, drive
@@ -53,6 +53,8 @@ Point = tuple[tuple[str, float], ...]
 
 def _perturb_robot(rob: RobotModel, parameters: np.ndarray, rng: np.random.Generator,
                    spread: float) -> np.ndarray:
+    """A robot's true standard parameters, every body's mass, centre of mass and inertia and
+    every joint's armature and friction scaled by its own factor 1 + U(−spread, spread)."""
     out = parameters.copy()
     inertials = rob.inertials(parameters)
     for body, params in rob.body_parameter_names.items():
@@ -63,6 +65,9 @@ def _perturb_robot(rob: RobotModel, parameters: np.ndarray, rng: np.random.Gener
                                 inertia=tuple(tuple(k_inertia * x for x in row) for row in inertial.inertia))
         for p, v in zip(params, body_parameters(scaled, params, None, body)):
             out[rob.standard_names.index(f"{body}.{p}")] = v
+    for index, name in enumerate(rob.standard_names):       # the joints' armature and friction
+        if name.rpartition(".")[2] in JOINT_PARAMETERS:
+            out[index] = parameters[index] * (1 + rng.uniform(-spread, spread))
     return out
 
 
@@ -106,7 +111,8 @@ def perturbed_plant(setup: Setup, spec: PlantSpec) -> Scenario:
                    for r, rob in zip(scenario.plant.robots, setup.team.robots))
     k_mass, k_inertia = 1 + rng.uniform(-spec.spread, spec.spread, 2)
     schedule = ObjectSchedule(scenario.plant.object_true.period,
-                              tuple((m * k_mass, i * k_inertia) for m, i in scenario.plant.object_true.values))
+                              tuple((v[0] * k_mass, *(x * k_inertia for x in v[1:]))
+                                    for v in scenario.plant.object_true.values))   # [m_o, its inertia's entries]
     return scenario.with_changes(plant=scenario.plant.with_changes(robots=robots, object_true=schedule))
 
 
