@@ -23,14 +23,16 @@ from coopctl.symbolic.layout import Layout
 POSE = ("x", "y", "z", "phi")
 
 INPUTS = {
-    "x_o": "measured object pose [x, y, z, phi] in the world frame [m, m, m, rad]",
-    "xdot_o": "measured object velocity, the rate of x_o [m/s, m/s, m/s, rad/s]",
+    "x_o": "measured object pose in the world frame: [x, y, z, phi] [m, m, m, rad] (planar4), or "
+           "[x, y, z, qw, qx, qy, qz], position [m] and unit quaternion (spatial6)",
+    "xdot_o": "measured object velocity: the rate of x_o [m/s, m/s, m/s, rad/s] (planar4), or the "
+              "twist [v; omega] in world axes [m/s, rad/s] (spatial6)",
     "q": "measured configuration of each robot, one robot a row: positions [m], angles [rad]",
     "theta_hat": "the estimate theta_hat on the coupled base set: the caller integrates the output "
                  "theta_hat_dot (theta_hat(0): coopctl_theta_hat0 of params_default.h)",
     "lambda_I": "measured internal force lambda_I (MODEL section 2) [N, N m]",
-    "zeta_dot": "measured quasi-velocities of each robot, one robot a row (the integral force "
-                "law's estimator differences them)",
+    "zeta_dot": "measured quasi-velocities of each robot, one robot a row (redundant robots' "
+                "null-space law uses them; the integral force law's estimator differences them)",
 }
 """The step's measured inputs (:func:`~coopctl.control.controller.controller_step_functions`)."""
 
@@ -63,6 +65,10 @@ PARAMETERS = {
     "gamma": "adaptation gains: the diagonal of Gamma, one per entry of theta_hat",
     "lambda_Id": "desired internal force lambda_Id [N, N m]",
     "desired": "desired motion",
+    "posture": "a redundant robot's preferred joint positions q[3:], robot i's in column i [m, rad]",
+    "null_gain": "K_n: the rate at which a redundant robot's null-space motion is damped [1/s]",
+    "posture_gain": "k_0: the rate of its secondary motion toward the posture [1/s]",
+    "limit_weight": "w: the weight of the joint-limit barrier beside the posture",
 }
 """The blocks of P (:attr:`~coopctl.control.structure.ControllerStructure.parameter_layout`)."""
 
