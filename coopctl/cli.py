@@ -1,4 +1,4 @@
-"""``coopctl``: run, compare, sweep and plot scenarios, check scenario and sweep files, describe
+"""``coopctl``: run, compare, sweep and plot scenarios, check scenario, sweep and robot files, describe
 models, write a scenario's MuJoCo scene (see the README).
 
 Exit status: 0 done, 2 bad input (a file, a key or an option, named in the message),
@@ -640,12 +640,20 @@ def _mjcf(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     """``coopctl check FILE``: a scenario or sweep file validated — loaded, its poses solved,
-    its structure checked, nothing compiled or run."""
+    its structure checked, nothing compiled or run; a robot file by the generator's reader."""
+    from coopctl.model_format.robot_file import check_robot_file, robot_file_tables
+    from coopctl.scenario.schema import SCENARIO
     from coopctl.scenario.scenario_file import load_scenario
     from coopctl.sim.setup import setup
     from coopctl.sim.simulate import check_model_plant_law
     from coopctl.studies.sweep_file import is_sweep_file, load_sweep_file
 
+    tables = robot_file_tables(args.file)
+    if tables is not None and not set(tables) & (set(SCENARIO.names()) - {"name", "description"}):
+        checked = check_robot_file(args.file)
+        print(checked.stdout, end="")
+        print(checked.stderr, end="", file=sys.stderr)
+        return checked.returncode
     grid = load_sweep_file(args.file) if is_sweep_file(args.file) else None
     scenario = load_scenario(args.file if grid is None else grid.scenario)
     if grid is not None:
@@ -833,8 +841,9 @@ def main(argv: list[str] | None = None) -> int:
     export.add_argument("scenario", help="a shipped scenario's name or a path to a TOML file")
     export.add_argument("--out", required=True, help="the package's folder (new, empty, or written by coopctl before)")
     export.set_defaults(run=_export_controller)
-    check = commands.add_parser("check", help="validate a scenario or sweep file without running it")
-    check.add_argument("file", help="a shipped scenario's name, a scenario file or a sweep file")
+    check = commands.add_parser("check", help="validate a scenario, sweep or robot file without running or "
+                                              "generating anything")
+    check.add_argument("file", help="a shipped scenario's name, a scenario file, a sweep file or a robot file")
     check.set_defaults(run=_check)
     for command in commands.choices.values():
         _verbosity_options(command, defaults=False)

@@ -1,4 +1,5 @@
-"""``python -m modelgen generate|urdf ROBOT.toml``: regenerate a model, or write its URDF."""
+"""``python -m modelgen generate|urdf|check ROBOT.toml``: regenerate a model, write its URDF, or
+validate the robot file without generating."""
 from __future__ import annotations
 
 import argparse
@@ -115,6 +116,18 @@ def _urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check(args: argparse.Namespace) -> int:
+    """The robot file read and validated as generation reads it (URDFs included), nothing
+    derived or written."""
+    from modelgen.robot_file import load_robot_file
+
+    description = load_robot_file(args.robot)
+    form = "URDF robot" if description.urdf_hashes() else "two-link robot"
+    print(f"ok: robot file {description.name} ({description.source}): {form}, "
+          f"{len(description.parameter_names())} standard parameters")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m modelgen", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -128,11 +141,15 @@ def main(argv: list[str] | None = None) -> int:
     urdf.add_argument("robot", help="robot TOML file")
     urdf.add_argument("--out", help="output file (default: standard output)")
     urdf.set_defaults(run=_urdf)
+    check = commands.add_parser("check", help="validate a robot file without generating")
+    check.add_argument("robot", help="robot TOML file")
+    check.set_defaults(run=_check)
     args = parser.parse_args(argv)
     try:
         return args.run(args)
     except CoopctlError as error:
-        print(f"error: {error}", file=sys.stderr)
+        for line in str(error).splitlines():
+            print(f"error: {line}", file=sys.stderr)
         return 2
     except OSError as error:
         print(f"error: {error.filename or ''}: {error.strerror}", file=sys.stderr)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coopctl.model_format.errors import InputError
+from coopctl.model_format.errors import InputError, InputErrors
 from coopctl.model_format.inertial import (AXISYMMETRIC_Y_PARAMETERS, STANDARD_PARAMETERS, Inertial,
                                            body_parameters, parse_inertial)
 from coopctl.model_format.limits import MAX_COND_J_E
@@ -120,17 +120,43 @@ def best_gripper_condition(geometry: Mapping[str, float], quasi_velocities: str)
     return best
 
 
-def two_link_description(data: Mapping, source: Path, raw: bytes) -> RobotDescription:
-    """The two-link robot of MODEL §1 from a robot file's tables, or :class:`InputError`."""
-    unknown = sorted(set(data) - set(_TOP_KEYS))
-    if unknown:
-        raise InputError(source, unknown[0], f"unknown key; a robot file has {', '.join(_TOP_KEYS)}")
-    name, description = name_and_description(data, source)
+MAX_ERRORS = 20
+"""Errors of one file reported at once, as for scenario files."""
+
+
+class _Errors:
+    """The errors of one robot file's independent parts, collected so that the file is refused
+    once with all of them (:class:`InputErrors`)."""
+
+    def __init__(self):
+        self.found: list[InputError] = []
+
+    def attempt(self, check, *args):
+        """``check(*args)``, or None when it refused (the error kept)."""
+        try:
+            return check(*args)
+        except InputError as error:
+            self.found.append(error)
+            return None
+
+
+def _body(data: Mapping, body: str, params: tuple[str, ...], source: Path) -> Inertial:
+    if body not in data:
+        raise InputError(source, body, "missing inertial table (mass, com, inertia)")
+    inertial = parse_inertial(data[body], source, body)
+    body_parameters(inertial, params, source, body)
+    return inertial
+
+
+def _quasi_velocities(data: Mapping, source: Path) -> str:
     quasi = data.get("quasi_velocities", "unicycle")
     if quasi not in QUASI_VELOCITIES:
         raise InputError(source, "quasi_velocities",
                          f"expected one of {', '.join(QUASI_VELOCITIES)}, got {quasi!r}")
-    geometry = _geometry(data.get("geometry"), source)
+    return quasi
+
+
+def _conditioned(geometry: Mapping[str, float], quasi: str, source: Path) -> None:
     condition = best_gripper_condition(geometry, quasi)
     if condition > MAX_COND_J_E:
         raise InputError(source, "geometry",
@@ -139,17 +165,32 @@ def two_link_description(data: Mapping, source: Path, raw: bytes) -> RobotDescri
                          f"{geometry['d']:g}, l_2 = {geometry['l_2']:g} are too small beside the "
                          "other lengths)")
 
-    inertials: dict[str, Inertial] = {}
-    for body, params in BODY_PARAMETERS.items():
-        if body not in data:
-            raise InputError(source, body, "missing inertial table (mass, com, inertia)")
-        inertials[body] = parse_inertial(data[body], source, body)
-        body_parameters(inertials[body], params, source, body)
-    com_x = inertials["platform"].com[0]
+
+def _mass_centre_agrees(platform: Inertial, geometry: Mapping[str, float], source: Path) -> None:
+    com_x = platform.com[0]
     if abs(com_x - geometry["d_c"]) > 1e-12 * max(1.0, abs(com_x)):
         raise InputError(source, "platform.com",
                          f"x = {com_x} disagrees with geometry.d_c = {geometry['d_c']} "
                          "(both are the platform's mass-centre offset)")
+
+
+def two_link_description(data: Mapping, source: Path, raw: bytes) -> RobotDescription:
+    """The two-link robot of MODEL §1 from a robot file's tables, or :class:`InputErrors` with
+    the errors of every part that could be checked (a check that needs a refused part waits)."""
+    errors = _Errors()
+    for key in sorted(set(data) - set(_TOP_KEYS)):
+        errors.found.append(InputError(source, key, f"unknown key; a robot file has {', '.join(_TOP_KEYS)}"))
+    named = errors.attempt(name_and_description, data, source)
+    quasi = errors.attempt(_quasi_velocities, data, source)
+    geometry = errors.attempt(_geometry, data.get("geometry"), source)
+    if geometry is not None and quasi is not None:
+        errors.attempt(_conditioned, geometry, quasi, source)
+    inertials = {body: errors.attempt(_body, data, body, params, source) for body, params in BODY_PARAMETERS.items()}
+    if geometry is not None and inertials["platform"] is not None:
+        errors.attempt(_mass_centre_agrees, inertials["platform"], geometry, source)
+    if errors.found:
+        raise InputErrors(errors.found[:MAX_ERRORS], max(0, len(errors.found) - MAX_ERRORS))
+    name, description = named
     return RobotDescription(name=name, description=description, quasi_velocities=quasi,
                             geometry=geometry, inertials=inertials, source=source,
                             source_sha256=hashlib.sha256(raw).hexdigest())

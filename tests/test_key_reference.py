@@ -1,17 +1,23 @@
 """The docs' key reference is rendered from the declarations the validators use, and the
-validators take their defaults and ranges from them."""
+validators take their defaults and ranges from them; the robot-file reference from the keys the
+robot-file readers accept, its defaults and ranges checked against what the readers do."""
 import numpy as np
 import pytest
 
-from conftest import PROJECT, run_module, scenario_text, write_scenario
+from conftest import PROJECT, ROBOTS, run_module, scenario_text, write_scenario
+from coopctl.model_format.errors import InputError
 from coopctl.scenario import schema
 from coopctl.scenario.keys import REQUIRED, TABLE, TABLES, Derived
 from coopctl.scenario.scenario_file import load_scenario
 from coopctl.studies import sweep_schema
 from coopctl.studies.sweep import AXES
+from modelgen import robot_file_keys
+from modelgen.robot_file import load_robot_file
+from modelgen.toml_file import LENGTH_RANGE
 
 REFERENCES = {"scenario-keys.md": ("coopctl.scenario.schema", schema.reference),
-              "sweep-keys.md": ("coopctl.studies.sweep_schema", sweep_schema.reference)}
+              "sweep-keys.md": ("coopctl.studies.sweep_schema", sweep_schema.reference),
+              "robot-keys.md": ("modelgen.robot_file_keys", robot_file_keys.reference)}
 
 
 @pytest.mark.parametrize("name", sorted(REFERENCES))
@@ -67,3 +73,29 @@ def test_required_keys_have_no_default_and_computed_ones_say_how():
             assert key.default is REQUIRED or not key.required, dotted
             if isinstance(key.default, Derived):
                 assert key.default.text, dotted
+
+
+def test_the_robot_file_reference_says_what_the_readers_do(tmp_path):
+    """Left out, name, description and quasi_velocities are the file's name, "" and unicycle;
+    a length at the range's bounds is read, one beyond them refused naming its key."""
+    text = (ROBOTS / "paper.toml").read_text()
+    for line in ('name = "paper"\n', 'quasi_velocities = "unicycle"\n'):
+        assert line in text
+        text = text.replace(line, "")
+    text = "\n".join(line for line in text.splitlines() if not line.startswith("description")) + "\n"
+    path = tmp_path / "my_robot.toml"
+    path.write_text(text)
+    read = load_robot_file(path)
+    assert (read.name, read.description, read.quasi_velocities) == ("my_robot", "", "unicycle")
+    reference = robot_file_keys.reference()
+    assert '| `name` | string |  | the file\'s name |' in reference and '| `quasi_velocities` |' in reference
+    low, high = LENGTH_RANGE
+    assert f"| {robot_file_keys._number(low)} to {robot_file_keys._number(high)} m |" in reference
+    for value, accepted in ((low, True), (high, True), (low * 0.99, False), (high * 1.01, False)):
+        path.write_text(text.replace("l_1 = ", f"l_1 = {value!r}  # ", 1))
+        if accepted:
+            assert load_robot_file(path).geometry["l_1"] == value
+        else:
+            with pytest.raises(InputError) as refused:
+                load_robot_file(path)
+            assert refused.value.key == "geometry.l_1"

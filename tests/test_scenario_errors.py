@@ -323,12 +323,6 @@ def test_check_validates_a_scenario_without_compiling_or_running(tmp_path):
     assert refused.returncode == 2 and refused.stdout == "" and f"[{key}]" in refused.stderr and reason in refused.stderr
 
 
-def test_check_of_a_robot_file_says_what_checks_it(capsys):
-    status, out, err = run_cli(capsys, "check", str(ROBOTS / "paper.toml"))
-    assert status == 2 and out == "" and err.count("\n") == 1, err
-    assert "not a scenario file" in err and "python -m modelgen generate" in err
-
-
 def test_check_validates_a_sweep_file_and_its_scenario(tmp_path, capsys):
     good = write_scenario(tmp_path, 'scenario = "paper"\nruns_per_point = 3\n[axes]\nK_p = [1.0, 2.0]\n'
                                     'Gamma = [0.0, 0.5, 1.0]\n', "grid")
