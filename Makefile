@@ -9,11 +9,11 @@ MODELS := paper tall tiago ur5_base so101_base
 # the committed models, generated from modelgen/robots/<name>.toml into generated/<name>/
 export COOPCTL_CACHE := $(CURDIR)/.cache
 
-.PHONY: run test generate bench mutation-test clean
+.PHONY: run test generate bench mutation-test docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,mujoco,dask]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,mujoco,dask,docs]'
 	touch $(STAMP)
 
 generate: $(STAMP)
@@ -32,6 +32,10 @@ bench: generate
 mutation-test: generate
 	$(PY) tests/mutation_check.py
 
+# the site of docs/ into site/, the API reference from the docstrings; a warning fails it
+docs: $(STAMP)
+	$(PY) -m mkdocs build --strict --site-dir site
+
 clean:
-	rm -rf results .cache build .pytest_cache
+	rm -rf results .cache build .pytest_cache site
 	find . -path ./$(VENV) -prune -o -name __pycache__ -print -exec rm -rf {} +

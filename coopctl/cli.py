@@ -723,8 +723,11 @@ def _info(args: argparse.Namespace) -> int:
     q, zd = rng.normal(size=rob.dims.coordinates), rng.normal(size=rob.dims.quasi_velocities)
     p = rob.standard_defaults()
     print("  per-call time from Python (median of 5 x 2000 calls):")
+    # the gripper's Jacobian: J_e of a two-link robot, the 6-D one of a URDF robot (MODEL §9)
+    jacobian = ("J_e", lambda: rob.J_e(q)) if "J_e" in rob.functions else \
+        ("gripper_jacobian", lambda: rob.gripper_jacobian(q))
     for name, call in (("M1", lambda: rob.M1(q, p)), ("C1", lambda: rob.C1(q, zd, p)),
-                       ("Y", lambda: rob.Y(q, zd, zd, zd)), ("J_e", lambda: rob.J_e(q))):
+                       ("Y", lambda: rob.Y(q, zd, zd, zd)), jacobian):
         times = []
         for _ in range(5):
             start = time.perf_counter()

@@ -45,7 +45,7 @@ class Described:
 
 TOP = {
     "name": Described("string", default="the file's name",
-                      meaning="the model's name, `generated/<name>/`: [a-z][a-z0-9_]*, at most 64 characters"),
+                      meaning="the model's name, `generated/<name>/`: `[a-z][a-z0-9_]*`, at most 64 characters"),
     "description": Described("string", default='`""`', meaning="one line on what the robot is"),
     "quasi_velocities": Described(" or ".join(f'`"{q}"`' for q in two_link_file.QUASI_VELOCITIES),
                                   default='`"unicycle"`',

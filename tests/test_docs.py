@@ -1,33 +1,62 @@
-"""docs/urdf-robots.md runs as written: its blocks in order in an empty folder — each TOML
-block written to the file its ``<!-- file: … -->`` names (and equal to the shipped robot file
-of that name), each shell block run by bash with this Python's scripts first on PATH, each
-Python block run by this Python."""
+"""Every code block of README.md and of every page under docs/ runs as written (the
+convention of tests/doc_blocks.py, which docs/index.md states), each page in an empty folder
+of its own; docs/deploy-c.md is run by tests/test_deploy_docs.py, which also checks what it
+prints. The walk-through of docs/urdf-robots.md writes the shipped robot files as they are."""
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
-from pathlib import Path
 
+import pytest
+
+import coopctl
 from conftest import PROJECT, ROBOTS
+from doc_blocks import blocks, run_page
 
-DOC = PROJECT / "docs" / "urdf-robots.md"
-BLOCK = re.compile(r"(?:<!-- file: (?P<file>\S+) -->\n)?```(?P<language>\w+)\n(?P<body>.*?)```", re.S)
+PAGES = sorted([PROJECT / "README.md", *(PROJECT / "docs").rglob("*.md")])
+OWN_TEST = {PROJECT / "docs" / "deploy-c.md"}
 
 
-def test_the_urdf_walk_through_runs_as_written(tmp_path):
-    blocks = [m.groupdict() for m in BLOCK.finditer(DOC.read_text())]
-    assert [b["language"] for b in blocks] == ["sh", "toml", "sh", "python", "toml", "sh", "python"]
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-           "PIP_DISABLE_PIP_VERSION_CHECK": "1"}
-    for block in blocks:
-        if block["language"] == "toml":
-            assert block["body"] == (ROBOTS / block["file"]).read_text(), block["file"]
-            (tmp_path / block["file"]).write_text(block["body"])
-            continue
-        command = ["bash", "-euo", "pipefail", "-c"] if block["language"] == "sh" else [sys.executable, "-c"]
-        result = subprocess.run([*command, block["body"]], cwd=tmp_path, env=env, capture_output=True, text=True)
-        assert result.returncode == 0, f"{block['body']}\n{result.stdout}\n{result.stderr}"
-    assert (tmp_path / "generated" / "tiago" / "manifest.json").is_file()
-    assert (tmp_path / "ur5_base.urdf").read_text().startswith("<?xml")
+@pytest.mark.parametrize("page", [p for p in PAGES if p not in OWN_TEST and blocks(p)],
+                         ids=lambda p: str(p.relative_to(PROJECT)))
+def test_every_block_runs_as_written(page, tmp_path):
+    run_page(page, tmp_path)
+
+
+def test_every_page_with_code_is_run():
+    """No page is left out: those with blocks are the parametrized ones or have a test of their own."""
+    assert OWN_TEST <= set(PAGES)
+    assert {p.name for p in PAGES if blocks(p)} >= {"README.md", "urdf-robots.md", "deploy-c.md"}
+
+
+def test_the_urdf_walk_through_writes_the_shipped_robot_files():
+    files = [b for b in blocks(PROJECT / "docs" / "urdf-robots.md") if b["marker"] == "file"]
+    assert [b["value"] for b in files] == ["tiago.toml", "ur5_base.toml"]
+    for block in files:
+        assert block["body"] == (ROBOTS / block["value"]).read_text(), block["value"]
+
+
+def test_the_site_builds_without_a_warning(tmp_path):
+    """`make docs`'s build: mkdocs --strict (a warning, a broken link or anchor, a docstring
+    mkdocstrings cannot render, fails it), the API pages rendered from the docstrings and
+    MODEL included from modelgen/MODEL.md itself."""
+    site = tmp_path / "site"
+    built = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
+                           cwd=PROJECT, capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr[-3000:]
+    api = (site / "api" / "index.html").read_text()
+    for name, module in coopctl._API.items():                 # every name the package exports
+        assert f'id="{module}.{name}"' in api, name
+    assert 'id="coopctl.model.robot.RobotModel.M1"' in api     # a kernel, inherited by the model
+    model = (site / "model" / "index.html").read_text()
+    first = (PROJECT / "modelgen" / "MODEL.md").read_text().splitlines()[0].lstrip("# ")
+    assert first in model
+
+
+def test_the_readmes_links_lead_somewhere():
+    text = (PROJECT / "README.md").read_text()
+    targets = re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text)
+    assert targets
+    missing = [t for t in targets if "://" not in t and not (PROJECT / t).exists()]
+    assert missing == []

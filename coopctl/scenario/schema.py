@@ -22,7 +22,7 @@ N_LAMBDA = "n_λ"
 N_O = "n_o"
 """The size of the object's task space: 4 (planar4), 6 (spatial6)."""
 
-NAME = Key("name", STRING, "names the results folder, `results/<name>/`: [a-z][a-z0-9_]*, at most 64 "
+NAME = Key("name", STRING, "names the results folder, `results/<name>/`: `[a-z][a-z0-9_]*`, at most 64 "
                            "characters", Derived("the file's name"))
 
 _PARAMETERS = {
