@@ -60,3 +60,19 @@ def test_the_readmes_links_lead_somewhere():
     assert targets
     missing = [t for t in targets if "://" not in t and not (PROJECT / t).exists()]
     assert missing == []
+
+
+def test_the_architecture_page_lists_every_module():
+    listed = set(re.findall(r"^\| `((?:coopctl|modelgen)/[\w/]+\.py)` \|", (PROJECT / "docs" / "architecture.md").read_text(),
+                            re.MULTILINE))
+    modules = {p.relative_to(PROJECT).as_posix() for package in ("coopctl", "modelgen")
+               for p in (PROJECT / package).rglob("*.py") if p.name != "__init__.py"}
+    assert listed == modules
+
+
+def test_the_citation_and_the_changelog_name_this_version():
+    citation = (PROJECT / "CITATION.cff").read_text()
+    assert re.search(rf'^version: "{re.escape(coopctl.__version__)}"$', citation, re.MULTILINE)
+    assert "Adaptive Tracking Control of Coordinated Nonholonomic Mobile Manipulators" in citation
+    assert f"## [{coopctl.__version__}]" in (PROJECT / "CHANGELOG.md").read_text()
+    assert "BSD 3-Clause" in (PROJECT / "LICENSE").read_text()

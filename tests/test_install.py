@@ -63,3 +63,14 @@ def test_the_wheel_runs_the_paper_scenario_from_any_folder(installed, tmp_path):
     assert export.returncode == 0, export.stderr            # the C package's templates ship too
     assert (work / "paper_c" / "example" / "main.c").exists() and (work / "paper_c" / "Makefile").exists()
     assert _files(site) == before                          # nothing written into site-packages
+
+
+def test_the_wheel_ships_its_type_marker_licence_and_version(installed, tmp_path):
+    python, site = installed
+    assert (site / "coopctl" / "py.typed").is_file()
+    licences = list(site.glob("coopctl-*.dist-info/licenses/LICENSE"))
+    assert licences and "BSD 3-Clause" in licences[0].read_text()
+    version = subprocess.run([str(python), "-m", "coopctl", "--version"], capture_output=True, text=True, cwd=tmp_path)
+    imported = subprocess.run([str(python), "-c", "import coopctl; print(coopctl.__version__)"],
+                              capture_output=True, text=True, cwd=tmp_path)
+    assert version.returncode == 0 and version.stdout == f"coopctl {imported.stdout.strip()}\n"
