@@ -23,6 +23,7 @@ libraries are built on first use into the user cache (:func:`~coopctl.model_form
 from __future__ import annotations
 
 import os
+import json
 import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -463,14 +464,25 @@ def model_folders(extra: Sequence[Path] = ()) -> list[Path]:
     return [*map(Path, extra), *configured, Path.cwd() / "generated", SHIPPED_MODELS]
 
 
-def find_model(robot: str | Path, folders: Sequence[Path] = ()) -> Path:
-    """A robot name (looked up in :func:`model_folders`) or the path of a model folder."""
+def find_model(robot: str | Path, folders: Sequence[Path] = (), robot_file: Path | None = None) -> Path:
+    """A robot name (looked up in :func:`model_folders`) or the path of a model folder; with
+    ``robot_file``, the first model of that name generated from that file as it is, else the
+    first of that name (which the caller finds stale): a model of the same name generated
+    from another file (a user's own ``./generated/tiago``) does not hide the one asked for."""
     path = Path(robot)
     if (path / MANIFEST).is_file():
         return path
-    for folder in model_folders(folders):
-        if (folder / str(robot) / MANIFEST).is_file():
-            return folder / str(robot)
+    found = [folder / str(robot) for folder in model_folders(folders) if (folder / str(robot) / MANIFEST).is_file()]
+    if robot_file is not None and len(found) > 1:
+        digest = sha256(robot_file)
+        for candidate in found:
+            try:
+                if json.loads((candidate / MANIFEST).read_text(encoding="utf-8")).get("robot_file_sha256") == digest:
+                    return candidate
+            except (OSError, ValueError, AttributeError):
+                continue
+    if found:
+        return found[0]
     known = sorted({p.parent.name for f in model_folders(folders) for p in f.glob(f"*/{MANIFEST}")})
     raise InputError(None, None, f"no generated model {str(robot)!r} (looked in "
                                  f"{', '.join(map(str, model_folders(folders)))}; found: "
@@ -486,7 +498,7 @@ def load_robot(robot: str | Path, robot_file: Path | None = None,
     """The model of a generated robot (by name or folder), its library built on first use;
     with ``robot_file``, refused unless generated from that file as it is now. Loaded once
     per process and manifest, even when threads ask together."""
-    directory = find_model(robot, folders).resolve()
+    directory = find_model(robot, folders, robot_file).resolve()
     key = (directory, sha256(directory / MANIFEST))
     with _MODELS_LOCK:
         if key not in _MODELS:

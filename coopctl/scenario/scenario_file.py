@@ -91,7 +91,7 @@ def _model(section: Section, folders: list[Path] | None, cache: dict) -> _Model:
         raise section.error(key, f"robot file {robot_file} has no valid name (got {str(name)[:80]!r}); "
                                  f"check it with `python -m modelgen generate {robot_file}`")
     try:
-        folder = find_model(name, folders)
+        folder = find_model(name, folders, robot_file)
         manifest = load_manifest(folder, robot_file)
     except InputError:
         raise section.error(key, f"no generated model for {robot_file}; run `python -m modelgen "
@@ -497,9 +497,12 @@ def _gamma(ctrl: Section) -> float | np.ndarray:
     return ctrl.number("Gamma")
 
 
-def _force_gain(ctrl: Section, n_lambda: int | None) -> np.ndarray:
-    """K_f, within what the compiled force loop (I + K_f)⁻¹ solves accurately."""
-    depends_on(n_lambda)
+def _force_gain(ctrl: Section, n_lambda: int | None, force_law: ForceLaw | None) -> np.ndarray:
+    """K_f, within what the compiled force loop (I + K_f)⁻¹ solves accurately; the integral
+    law, which does not use it, may leave it out (0)."""
+    depends_on(n_lambda, force_law)
+    if force_law.law == "integral" and not ctrl.has("K_f"):
+        return np.zeros((n_lambda, n_lambda))
     K_f = ctrl.gain("K_f", n_lambda)
     loop = np.eye(n_lambda) + K_f
     if np.abs(K_f).max() > MAX_FORCE_GAIN or np.linalg.cond(loop) > MAX_FORCE_GAIN:
@@ -527,7 +530,7 @@ def _controller(top: Section, m: int | None, task: TaskSpace | None
     kappa = ctrl.attempt(_kappa, ctrl, force_law, m, task)
     gamma = ctrl.attempt(_gamma, ctrl)
     K_p, K_o = ctrl.attempt(ctrl.gain, "K_p", n), ctrl.attempt(ctrl.gain, "K_o", n)
-    K_f = ctrl.attempt(_force_gain, ctrl, n_lambda)
+    K_f = ctrl.attempt(_force_gain, ctrl, n_lambda, force_law)
     lambda_Id = ctrl.attempt(_lambda_Id, ctrl, n_lambda)
     null = {name: ctrl.attempt(ctrl.number, name) for name in ("null_gain", "posture_gain", "limit_weight")}
     depends_on(adaptive, force_law, kappa, gamma, K_p, K_o, K_f, lambda_Id, *null.values())

@@ -133,7 +133,8 @@ CONTROLLER = Table((
     Key("K_p", GAIN, "K_p of (16): −K_p r", unit="N s/m, N m s/rad", range=POSITIVE, shape=N_O),
     Key("K_o", GAIN, "K_o of r = ė_o + K_o e_o", unit="1/s", range=POSITIVE, shape=N_O),
     Key("K_f", GAIN, f"the internal-force gain of (17); largest entry and cond(I + K_f) below "
-                     f"{value_text(MAX_FORCE_GAIN)}", unit="–", range=POSITIVE, shape=N_LAMBDA),
+                     f"{value_text(MAX_FORCE_GAIN)}", unit="–", range=POSITIVE, shape=N_LAMBDA,
+        required='unless force_law = "integral"'),
     Key("Gamma", NUMBER_OR_NUMBERS, "Γ of (18): a number (× I) or one per parameter of the coupled "
                                     "base set", 0.5, range=NON_NEGATIVE),
     Key("lambda_Id", NUMBERS, "the desired internal force λ_Id, n_λ = n_o (m − 1)", unit="N, N m",
