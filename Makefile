@@ -19,8 +19,9 @@ $(STAMP): pyproject.toml
 generate: $(STAMP)
 	for name in $(MODELS); do $(PY) -m modelgen generate modelgen/robots/$$name.toml || exit 1; done
 
+# the suite on every core (pytest-xdist): 647 tests take ≈ 10 CPU minutes
 test: generate
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
 
 run: generate
 	$(PY) -m coopctl run paper
