@@ -211,10 +211,17 @@ def load_team(description: ControllerDescription) -> Team:
 
 
 def controller_structure(description: ControllerDescription, team: Team | None = None) -> ControllerStructure:
-    """The structure of a description (its robots' models loaded unless ``team`` is given)."""
+    """The structure of a description (its robots' models loaded unless ``team`` is given); a
+    robot with fewer quasi-velocities than the task has directions is refused (the set-up step
+    names the directions it misses)."""
     team = team if team is not None else load_team(description)
+    task = description.task_space
+    for i, rob in enumerate(team.robots):
+        if rob.dims.quasi_velocities < task.size:
+            raise InputError(description.source, f"robot[{i}].robot_file",
+                             f"{rob.name} cannot realise the object's {task.name} task: its gripper has "
+                             f"{rob.dims.quasi_velocities} quasi-velocities for the task's {task.size} directions")
     law: ForceLaw = description.force_law
     gains = description.force_gains()[0].values()
     return structure_of(team, [r.grasp for r in description.robots], description.kappa, description.desired,
-                        force_gain_blocks(sum(np.abs(g) for g in gains)), law.law, law.estimator,
-                        description.task_space)
+                        force_gain_blocks(sum(np.abs(g) for g in gains)), law.law, law.estimator, task)

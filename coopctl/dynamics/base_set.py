@@ -34,7 +34,10 @@ def random_object_pose(task: TaskSpace, rng: np.random.Generator, height: float)
 def middle_posture(rob) -> np.ndarray:
     """The middle of each joint's range (0 where it has none)."""
     lower, upper = rob.joint_limits()
-    return np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2, 0.0)
+    bounded = np.isfinite(lower) & np.isfinite(upper)
+    middle = np.zeros(len(lower))
+    middle[bounded] = (lower[bounded] + upper[bounded]) / 2      # −∞ + ∞ would warn
+    return middle
 
 
 def facing_heading(rob, task: TaskSpace, target: np.ndarray, posture: np.ndarray) -> float:

@@ -13,11 +13,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from coopctl.control.structure import controller_structure
+from coopctl.control.structure import controller_structure, load_team
 from coopctl.control.description import ControlledRobot
 from coopctl.dynamics.closure import (closure_residual, grasp_configuration, grasp_task_pose, task_configuration,
                                       wrap_angle)
 from coopctl.dynamics.base_set import middle_posture
+from coopctl.dynamics.chain import redundancy
 from coopctl.dynamics.task import PLANAR4, TaskSpace
 from coopctl.dynamics.team import Team
 from coopctl.model.robot import RobotModel
@@ -114,11 +115,29 @@ def _initial_configuration(scenario: Scenario, robot: PlantRobot, controlled: Co
     return q0
 
 
+def _refuse_joints_at_limits(scenario: Scenario, robot: PlantRobot, rob: RobotModel, q0: np.ndarray) -> None:
+    """A redundant robot starting with a joint at (or beyond) its limit is refused: its null
+    space's joint-limit barrier (:mod:`coopctl.control.null_space`) is infinite there, so the
+    run could not take one step."""
+    if redundancy(rob, scenario.controller.task_space) <= 0:
+        return
+    lower, upper = rob.joint_limits()
+    for j, (value, lo, hi) in enumerate(zip(q0[3:], lower, upper)):
+        if np.isfinite(lo) and np.isfinite(hi) and not lo < value < hi:
+            raise InputError(scenario.source, f"{robot.key}.{'q0' if robot.q0 is not None else 'heading'}",
+                             f"the initial pose puts {rob.name}'s joint {rob.coordinates[3 + j]} at {value:g}, "
+                             f"on its limit [{lo:g}, {hi:g}], where the null space's joint-limit barrier is "
+                             f"infinite: change the heading, the posture or the object's initial pose")
+
+
 def initial_configurations(scenario: Scenario, team: Team) -> tuple[np.ndarray, ...]:
     """Each robot's q(0): given, or solved from its heading (and a paper arm's pitch, another
     arm's posture) so that its gripper is at its grasp on the object's initial pose (MODEL §3)."""
-    return tuple(_initial_configuration(scenario, robot, c, rob)
-                 for robot, c, rob in zip(scenario.plant.robots, scenario.controller.robots, team.robots))
+    q0 = tuple(_initial_configuration(scenario, robot, c, rob)
+               for robot, c, rob in zip(scenario.plant.robots, scenario.controller.robots, team.robots))
+    for robot, rob, q in zip(scenario.plant.robots, team.robots, q0):
+        _refuse_joints_at_limits(scenario, robot, rob, q)
+    return q0
 
 
 def with_initial_postures(scenario: Scenario, q0: Sequence[np.ndarray]) -> Scenario:
@@ -133,9 +152,11 @@ def setup(scenario: Scenario, compile: bool = True) -> Setup:
     """Load, solve and compile what ``scenario`` needs (see the module docstring); with
     ``compile=False`` every check is made but the closed loop is compiled on first use (what
     ``coopctl check`` asks)."""
-    controller = controller_structure(scenario.controller)
-    team = controller.team
+    # the closure's refusals (a grasp out of reach, a task the arms cannot realise) come
+    # before the structure, whose coupled base set needs arms that realise the task
+    team = load_team(scenario.controller)
     q0 = initial_configurations(scenario, team)
+    controller = controller_structure(scenario.controller, team)
     scenario = with_initial_postures(scenario, q0)
     structure = closed_loop_structure(controller)
     parameters = structure.parameters(scenario.controller, scenario.plant)   # refuses a Γ of the wrong size
