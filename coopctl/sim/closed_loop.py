@@ -440,7 +440,24 @@ def closed_loop_structure(controller: ControllerStructure) -> ClosedLoopStructur
         return _STRUCTURES[controller]
 
 
-class CompiledClosedLoop:
+class PipelinedSource:
+    """A chunk source that may own a worker thread (``_pool``) for the outputs of its chunks,
+    shut down when the source is closed or its ``with`` block ends."""
+
+    _pool: ThreadPoolExecutor | None = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class CompiledClosedLoop(PipelinedSource):
     """The chunk source of the model plant (see :mod:`coopctl.sim.rollout`): ``runs`` runs of one
     structure advance together through the compiled rollout (mapped over the runs), then
     the outputs of the chunk's records are computed from their states. With ``pipeline``
@@ -464,16 +481,6 @@ class CompiledClosedLoop:
         self._outputs = structure.outputs_over_steps(CHUNK - split, self.runs)
         self._pool = ThreadPoolExecutor(max_workers=1) if self.pipeline else None
         self._states = self._advance(s0.T, 0)
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-
-    def __enter__(self) -> CompiledClosedLoop:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     @staticmethod
     def time_grid(steps: int, dt: float) -> np.ndarray:

@@ -25,10 +25,9 @@ thread while the next chunk rolls out.
 """
 from __future__ import annotations
 
-import threading
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -38,7 +37,8 @@ from coopctl.control.force_law import SHARED_STATE
 from coopctl.dynamics.coupled import ObjectSpaceModel, RobotTerms
 from coopctl.dynamics.grasps import ObjectGrasps
 from coopctl.model_format.errors import InputError
-from coopctl.sim.closed_loop import CHUNK, CHUNK_LEVELS, ClosedLoopStructure, plant_state_layout, repeated, rk4
+from coopctl.sim.closed_loop import (CHUNK, CHUNK_LEVELS, ClosedLoopStructure, PipelinedSource, plant_state_layout,
+                                     repeated, rk4)
 from coopctl.sim.description import Scenario
 from coopctl.symbolic.compiled import CompiledFunctions
 from coopctl.symbolic.kernel import Kernel
@@ -220,19 +220,14 @@ class HeldPlant:
         return s0
 
 
-_HELD: dict[ClosedLoopStructure, HeldPlant] = {}
-_HELD_LOCK = threading.Lock()
-
-
+@lru_cache(maxsize=None)
 def held_plant(structure: ClosedLoopStructure) -> HeldPlant:
-    """The (cached) torque-driven plant of a closed-loop structure, built once under a lock."""
-    with _HELD_LOCK:
-        if structure not in _HELD:
-            _HELD[structure] = HeldPlant(structure)
-        return _HELD[structure]
+    """The (cached) held loop of a closed-loop structure; its compiled code is the controller
+    structure's, compiled once under that structure's lock whichever instance asks."""
+    return HeldPlant(structure)
 
 
-class HeldLoop:
+class HeldLoop(PipelinedSource):
     """The chunk source of the held loop (see the module docstring): one run, CHUNK control
     periods a chunk, one compiled call; with ``pipeline`` the outputs of a chunk are computed
     on a second thread while the next chunk rolls out."""
@@ -263,16 +258,6 @@ class HeldLoop:
         self._pool = ThreadPoolExecutor(max_workers=1) if pipeline else None
         start = held.initial_loop_state(setup)
         self._next = self._advance(start, 0)
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-
-    def __enter__(self) -> HeldLoop:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def _objects(self, begin: int, count: int) -> np.ndarray:
         return np.atleast_2d(self.setup.scenario.plant.object_true.at((begin + np.arange(count)) * self.dt))
