@@ -16,7 +16,8 @@ from coopctl.control.controller import Controller
 from coopctl.control.structure import load_team
 from coopctl.model_format.errors import InputError
 from coopctl.scenario.scenario_file import load_scenario
-from coopctl.sim.setup import TASK_DIRECTIONS, initial_configurations, setup
+from coopctl.dynamics.closure import JOINT_MARGIN
+from coopctl.sim.setup import TASK_DIRECTIONS, _refuse_joints_at_limits, initial_configurations, setup
 
 TIAGO_PAIR = (SCENARIOS / "tiago_pair.toml").read_text()
 POSTURE = "posture = [0.152, 0.628, 0.633, -0.986, 2.029, 1.108, 1.102, -1.685]"
@@ -120,18 +121,30 @@ def test_a_mixed_team_names_the_robot_that_cannot_realise_the_task(tmp_path):
     assert len(_missing(str(error.value))) == 2
 
 
-@pytest.mark.parametrize("height, limit", [(0.6, "0"), (1.5, "0.35")])
-def test_a_start_on_a_joint_limit_is_refused(height, limit, tmp_path):
-    """The box low (0.6 m) or high (1.5 m): the closure's inverse kinematics holds TIAGo's
-    torso at the end of its 0–0.35 m travel, where the null space's joint-limit barrier is
-    infinite (the state derivative was NaN at t = 0: ``check`` said ok and the run stopped at
-    its first record as "diverged"). Refused naming the robot, the joint and its range."""
+@pytest.mark.parametrize("height", [0.6, 1.5])
+def test_the_closure_keeps_the_joints_off_their_limits(height, tmp_path):
+    """The box low (0.6 m) or high (1.5 m), where TIAGo's torso would end its 0–0.35 m travel: the
+    closure's inverse kinematics keeps every joint JOINT_MARGIN of its range inside its limits
+    (it once left the torso on a limit, where the null space's barrier is infinite: the state
+    derivative was NaN at t = 0)."""
     path = write_scenario(tmp_path, scenario_text((HEIGHT, f"x0 = [0.0, 0.0, {height}, 0.0]"), base=TIAGO_PAIR))
+    prepared = setup(load_scenario(path), compile=False)
+    for rob, q in zip(prepared.team.robots, prepared.q0):
+        lower, upper = rob.joint_limits()
+        margin = JOINT_MARGIN * (upper - lower) * (1 - 1e-9)
+        assert np.all(q[3:] >= lower + margin) and np.all(q[3:] <= upper - margin)
+
+
+def test_a_start_on_a_joint_limit_is_refused():
+    """A redundant robot whose initial pose puts a joint on its limit is refused, naming the
+    robot, the joint and its range (the barrier is infinite there)."""
+    scenario = load_scenario("tiago_pair")
+    prepared = setup(scenario, compile=False)
+    rob, q = prepared.team.robots[0], prepared.q0[0].copy()
+    q[3] = 0.0                                      # the torso at the bottom of its travel
     with pytest.raises(InputError) as error:
-        setup(load_scenario(path), compile=False)
-    message = str(error.value)
-    assert re.search(r"\[robot\[[01]\]\.heading\]", message), message
-    assert f"tiago's joint torso_lift_joint at {limit}, on its limit [0, 0.35]" in message
+        _refuse_joints_at_limits(scenario, scenario.plant.robots[0], rob, q)
+    assert "tiago's joint torso_lift_joint at 0, on its limit [0, 0.35]" in str(error.value)
 
 
 def test_the_shipped_team_starts_inside_its_joint_limits():

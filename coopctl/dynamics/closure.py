@@ -108,6 +108,10 @@ def _task_columns(rob: RobotModel, task: TaskSpace, q: np.ndarray, moved: list[i
     return columns[:, moved]
 
 
+JOINT_MARGIN = 0.05
+"""The share of a joint's range that the grasp's inverse kinematics keeps from each limit."""
+
+
 def task_configuration(rob: RobotModel, task: TaskSpace, target: np.ndarray, heading: float,
                        posture: np.ndarray, tolerance: float = 1e-12, iterations: int = 400,
                        free_heading: bool = False) -> tuple[np.ndarray, float]:
@@ -119,8 +123,11 @@ def task_configuration(rob: RobotModel, task: TaskSpace, target: np.ndarray, hea
     kept only if it lowers the error; a joint that a step would push through its limit is held
     at the limit and left out of that step (an active set), so that the others finish the
     task. Then steps in the task's null space toward the posture, each followed by Newton
-    steps back onto the task."""
+    steps back onto the task. The joints stay :data:`JOINT_MARGIN` of their range inside their
+    limits, where the null-space law's barrier (MODEL §11) pulls no harder than the posture."""
     lower, upper = rob.joint_limits()
+    span = np.where(np.isfinite(upper - lower), upper - lower, 0.0)
+    lower, upper = lower + JOINT_MARGIN * span, upper - JOINT_MARGIN * span
     q = np.concatenate([[0.0, 0.0, heading], np.clip(posture, lower, upper)])
     q[:2] = _position(task, target)[:2] - _position(task, gripper_task_pose(rob, task, q))[:2]
     coordinates = [0, 1, 2, *range(3, len(q))] if free_heading else [0, 1, *range(3, len(q))]
