@@ -200,6 +200,20 @@ class BodyTree:
     def wheel_bodies(self) -> tuple[int, int]:
         return self.wheels.left, self.wheels.right
 
+    def wheel_rates(self) -> np.ndarray:
+        """The 2 × 2 map of the platform's [v, ω] to the wheels' spin rates [ψ̇_left, ψ̇_right]
+        (MODEL §9): ψ̇ = v_w · (a × ẑ) / (r |a × ẑ|²), v_w the wheel centre's velocity and a its
+        axle (platform axes); the platform's origin moves at (v + ω c_y, −ω c_x)."""
+        w, up = self.wheels, np.array([0.0, 0.0, 1.0])
+        rows = []
+        for body, side in zip(self.wheel_bodies, (1.0, -1.0)):
+            axle = self.bodies[body].placement.rotation @ self.bodies[body].joint.axis
+            rolling = np.cross(axle, up) / (w.radius * (1 - axle[2] ** 2))
+            centre = w.midpoint + side * w.half_axle * np.array([0.0, 1.0, 0.0])
+            turning = np.array([w.midpoint[1], -w.midpoint[0], 0.0]) + np.cross(up, centre)
+            rows.append([rolling[0], rolling @ turning])
+        return np.array(rows)
+
     def local_frames(self, q, spins=(0.0, 0.0)) -> list[tuple]:
         """Each body's (rotation, translation) in its parent's at q and wheel spin angles
         (CasADi expressions: numbers give DM, symbols SX); the platform's is its pose in the

@@ -35,7 +35,7 @@ import numpy as np
 
 from coopctl.sim.closed_loop import CompiledClosedLoop
 from coopctl.model.robot import RobotModel
-from coopctl.model_format.inertial import body_parameters
+from coopctl.model_format.inertial import STANDARD_PARAMETERS, body_parameters
 from coopctl.sim.rollout import drive
 from coopctl.sim.description import ObjectSchedule, Scenario
 from coopctl.sim.setup import Setup
@@ -50,11 +50,16 @@ Point = tuple[tuple[str, float], ...]
 """A grid point: (axis, value) pairs in the order of the grid's axes; () is the scenario."""
 
 
-def _perturb_robot(rob: RobotModel, parameters: np.ndarray, rng: np.random.Generator,
-                   spread: float) -> np.ndarray:
+def perturbed_parameters(rob: RobotModel, parameters: np.ndarray, rng: np.random.Generator,
+                         spread: float) -> np.ndarray:
+    """``parameters`` with every rigid body's mass, centre of mass and inertia about it scaled
+    by independent factors 1 + U(−spread, spread); a joint's armature and damping (MODEL §9)
+    are no inertial and stay."""
     out = parameters.copy()
     inertials = rob.inertials(parameters)
     for body, params in rob.body_parameter_names.items():
+        if not set(params) <= set(STANDARD_PARAMETERS):
+            continue
         inertial = inertials[body]
         k_mass, k_com, k_inertia = 1 + rng.uniform(-spread, spread, 3)
         scaled = type(inertial)(mass=inertial.mass * k_mass,
@@ -101,7 +106,7 @@ def perturbed_plant(setup: Setup, spec: PlantSpec) -> Scenario:
     """The plant of one run around a set-up scenario's (see the module docstring)."""
     rng = np.random.default_rng([spec.seed, spec.draw])
     scenario = at_point(setup.scenario, spec.point)
-    robots = tuple(replace(r, true_parameters=_perturb_robot(rob, r.true_parameters, rng, spec.spread))
+    robots = tuple(replace(r, true_parameters=perturbed_parameters(rob, r.true_parameters, rng, spec.spread))
                    for r, rob in zip(scenario.plant.robots, setup.team.robots))
     k_mass, k_inertia = 1 + rng.uniform(-spec.spread, spec.spread, 2)
     schedule = ObjectSchedule(scenario.plant.object_true.period,

@@ -90,8 +90,7 @@ class RobotPlant:
         self._midpoint = w.midpoint[:2]
         self._centres = [w.midpoint + s * w.half_axle * np.array([0.0, 1.0, 0.0]) for s in (1.0, -1.0)]
         self._axles = [tree.bodies[b].placement.rotation @ tree.bodies[b].joint.axis for b in tree.wheel_bodies]
-        # per wheel a × ẑ over r |a × ẑ|² (a its axle, platform axes): ψ̇ = v_centre · this
-        self._rolling = [np.cross(a, [0.0, 0.0, 1.0]) / (w.radius * (1 - a[2] ** 2)) for a in self._axles]
+        self._wheel_rates = tree.wheel_rates()
         self._heading = 0.0
         self._wrench: np.ndarray | None = None
         self.t = 0.0
@@ -121,8 +120,7 @@ class RobotPlant:
         R = np.array(rotation(c, 0.0, 0.0, s))
         d.qvel[self._base_v:self._base_v + 6] = [*(R @ local), 0.0, 0.0, omega]
         d.qvel[self._joint_v] = zeta_dot[2:]
-        for dof, centre, rolling in zip(self._wheel_v, self._centres, self._rolling):
-            d.qvel[dof] = (local + np.cross([0.0, 0.0, omega], centre)) @ rolling
+        d.qvel[self._wheel_v] = self._wheel_rates @ [v, omega]
         self._heading = float(q[2])
         self._wrench = None
         self.t = d.time = float(t)
