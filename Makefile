@@ -13,7 +13,7 @@ export COOPCTL_CACHE := $(CURDIR)/.cache
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,mujoco,dask]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,mujoco,dask,identify]'
 	touch $(STAMP)
 
 generate: $(STAMP)

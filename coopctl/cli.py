@@ -696,6 +696,13 @@ def _plant_options(parser: argparse.ArgumentParser) -> None:
                              "state (default) or from the wrist sensors (the grasp constraint forces)")
 
 
+def _identify_commands():
+    """:mod:`coopctl.report.identify_commands`, imported when one of its commands runs."""
+    from coopctl.report import identify_commands
+
+    return identify_commands
+
+
 def _info(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -836,6 +843,40 @@ def main(argv: list[str] | None = None) -> int:
     check = commands.add_parser("check", help="validate a scenario or sweep file without running it")
     check.add_argument("file", help="a shipped scenario's name, a scenario file or a sweep file")
     check.set_defaults(run=_check)
+    # identification of one robot from its logs (issue 20): coopctl.report.identify_commands
+    excite = commands.add_parser("excite", help="an excitation trajectory for one robot, optimised for the "
+                                                "condition number of its regressor (a file `coopctl drive` runs)")
+    excite.add_argument("robot_file", help="the robot file (its generated model must be current)")
+    excite.add_argument("--duration", type=_number(float, 0.0, strict=True),
+                        help="seconds to drive it (default 60)")
+    excite.add_argument("--dt", type=_number(float, 0.0, strict=True), help="step [s] (default 1 ms)")
+    excite.add_argument("--period", type=_number(float, 0.0, strict=True),
+                        help="the Fourier series' period [s] (default 10)")
+    excite.add_argument("--harmonics", type=_number(int, 1), help="harmonics (default 5)")
+    excite.add_argument("--iterations", type=_number(int, 0), help="optimiser steps (default 500)")
+    excite.add_argument("--seed", type=_number(int, 0), help="random seed ≥ 0 (default 0)")
+    excite.add_argument("--out", help="the excitation file (default ./<robot>_excitation.toml)")
+    excite.set_defaults(run=lambda args: _identify_commands().excite_command(args))
+    drive = commands.add_parser("drive", help="drive an excitation on one robot of a plant into a log "
+                                              "(trajectory.npz)")
+    drive.add_argument("excitation", help="an excitation file (`coopctl excite`)")
+    drive.add_argument("--plant", choices=PLANTS, default="model", help="the model plant (default) or MuJoCo")
+    drive.add_argument("--spread", type=_number(float, 0.0, below=1.0), default=0.0,
+                       help="the plant's inertials perturbed by ±S (default 0: the robot file's)")
+    drive.add_argument("--seed", type=_number(int, 0), default=0, help="the perturbation's seed (default 0)")
+    drive.add_argument("--out", help="output folder (new, empty, or written by coopctl before)")
+    drive.set_defaults(run=lambda args: _identify_commands().drive_command(args))
+    identify = commands.add_parser("identify", help="identify a robot's base parameters from its logs")
+    identify.add_argument("robot_file", help="the robot file (its generated model must be current)")
+    identify.add_argument("logs", nargs="+", metavar="LOG", help="logs: trajectory.npz (or its folder) or CSV")
+    identify.add_argument("--heldout", nargs="+", metavar="LOG",
+                          help="logs to validate on (default: the last quarter of each log)")
+    identify.add_argument("--cutoff", type=_number(float, 0.0, strict=True),
+                          help="the zero-phase low-pass filter's cut-off [Hz] (default 10)")
+    identify.add_argument("--no-lmi", action="store_true", help="least squares only, no physically consistent fit")
+    identify.add_argument("--out", help="output folder (new, empty, or written by coopctl before)")
+    _figures_option(identify, "draw no figure of the held-out torques")
+    identify.set_defaults(run=lambda args: _identify_commands().identify_command(args))
     for command in commands.choices.values():
         _verbosity_options(command, defaults=False)
     started_utc = datetime.now(timezone.utc)

@@ -13,7 +13,8 @@
 9. the same sweep on a local Dask cluster of 1 and 2 worker processes (tests/bench_dask.py);
 10. URDF robots: cold generation, kernels against Pinocchio, growth with the joints
     (tests/bench_urdf.py);
-11. the controller exported as C: ns and instructions per step (tests/bench_deploy.py).
+11. the controller exported as C: ns and instructions per step (tests/bench_deploy.py);
+12. identification from 60 s of 1 kHz TIAGo logs, least squares and the LMI (tests/bench_identify.py).
 
 Prints a table with each target and writes results/bench.json. Not a test: nothing here
 asserts; the test suite checks correctness, this measures speed.
@@ -199,6 +200,10 @@ def main() -> int:
     from bench_urdf import bench_urdf, print_urdf  # it times with python_call_time, from here
     report["urdf"] = bench_urdf()
     print_urdf(report["urdf"])
+    print("\nidentification ...", flush=True)
+    from bench_identify import bench_identify, print_identify  # TIAGo's logs, LS and the LMI
+    report["identify"] = bench_identify()
+    print_identify(report["identify"])
     out = PROJECT / "results" / "bench.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(report, indent=1) + "\n")

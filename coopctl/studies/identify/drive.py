@@ -77,4 +77,4 @@ def drive(rob: RobotModel, exc: Excitation, plant: str, parameters: np.ndarray,
         mujoco_plant.step(tau[k])
         if progress is not None and k % 1000 == 0:
             progress(t[k], exc.duration)
-    return RobotLog(rob.directory, t, q, zeta_dot, tau)
+    return RobotLog(rob.directory, t, q, zeta_dot, tau, tau_held=True)

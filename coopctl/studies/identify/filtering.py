@@ -14,7 +14,9 @@ bandwidth — an excitation of ``coopctl excite`` has none above its highest har
 default, where the filter passes 1 − 1e-8 of it — and below the sensors' noise. Every signal
 of the reduced equations (q, ζ̇, ζ̈ and τ) passes the same filter, so that the equations hold
 between the filtered signals as between the raw ones, up to the product terms of the
-filtered noise. After filtering the samples are thinned to :data:`SAMPLES_PER_CUTOFF`
+filtered noise. Torques a digital loop held from each sample to the next (a log's
+``tau_held``) act, below the cut-off, as the samples delayed by half a step, and are filtered
+so delayed. After filtering the samples are thinned to :data:`SAMPLES_PER_CUTOFF`
 per cut-off period: neighbours closer than that carry no information the filter left.
 """
 from __future__ import annotations
@@ -31,16 +33,19 @@ from coopctl.studies.identify.logs import RobotLog
 ORDER = 4
 DEFAULT_CUTOFF = 10.0
 """Hz."""
-EDGE_PERIODS = 6.0
-"""Periods of the cut-off (0.6 s at 10 Hz) reflected at each end, and dropped after filtering:
+EDGE_PERIODS = 8.0
+"""Periods of the cut-off (0.8 s at 10 Hz) reflected at each end, and dropped after filtering:
 the reflection's kink in curvature has decayed below 1e-8 of the signal there."""
-SAMPLES_PER_CUTOFF = 20
-"""Samples kept per period of the cut-off (200 Hz at a 10 Hz cut-off)."""
+SAMPLES_PER_CUTOFF = 10
+"""Samples kept per period of the cut-off (100 Hz at a 10 Hz cut-off: five times the rate the
+filtered signals need)."""
 
 
-def lowpass(x: np.ndarray, dt: float, cutoff: float) -> tuple[np.ndarray, np.ndarray]:
+def lowpass(x: np.ndarray, dt: float, cutoff: float,
+            delay: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The zero-phase filtered signal and its time derivative (module docstring); ``x`` is
-    samples × channels, sampled every ``dt`` seconds."""
+    samples × channels, sampled every ``dt`` seconds, and each channel is delayed by its
+    ``delay`` [s] (default none) — the phase e^(−2πi f delay), exact for a band-limited signal."""
     x = np.asarray(x, dtype=float)
     n = x.shape[0]
     pad = min(n - 1, math.ceil(EDGE_PERIODS / (cutoff * dt)))
@@ -50,6 +55,9 @@ def lowpass(x: np.ndarray, dt: float, cutoff: float) -> tuple[np.ndarray, np.nda
     line = extended[0] + slope * (dt * np.arange(m))[:, None]
     f = np.fft.rfftfreq(m, dt)
     spectrum = np.fft.rfft(extended - line, axis=0) * (1.0 / (1.0 + (f / cutoff) ** (2 * ORDER)))[:, None]
+    if delay is not None:
+        spectrum = spectrum * np.exp(-2j * np.pi * np.outer(f, delay))
+        line = line - slope * np.asarray(delay)
     smooth = np.fft.irfft(spectrum, m, axis=0) + line
     rate = np.fft.irfft(spectrum * (2j * np.pi * f)[:, None], m, axis=0) + slope
     return smooth[pad:pad + n], rate[pad:pad + n]
@@ -92,7 +100,10 @@ def filtered(log: RobotLog, cutoff: float = DEFAULT_CUTOFF) -> FilteredLog:
                                           f"{EDGE_PERIODS / cutoff:g} s at each end")
     parts = [log.q, log.zeta_dot, log.tau] + ([] if log.gripper_wrench is None else [log.gripper_wrench])
     widths = np.cumsum([0] + [p.shape[1] for p in parts])
-    smooth, rate = lowpass(np.hstack(parts), dt, cutoff)
+    delay = np.zeros(widths[-1])
+    if log.tau_held:
+        delay[widths[2]:widths[3]] = dt / 2
+    smooth, rate = lowpass(np.hstack(parts), dt, cutoff, delay)
     keep = slice(edge, log.t.size - edge, step)
     block = [smooth[keep, a:b] for a, b in zip(widths[:-1], widths[1:])]
     zeta_ddot = rate[keep, widths[1]:widths[2]]

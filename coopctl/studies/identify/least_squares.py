@@ -67,7 +67,9 @@ def _solve(A: np.ndarray, u: np.ndarray, names: Sequence[str], sources: str):
         raise InputError(sources, None, f"the logs do not excite {silent.size} base parameter(s) at all: "
                                         f"{', '.join(names[k] for k in silent[:8])}"
                                         f"{', …' if silent.size > 8 else ''}; log a richer motion (`coopctl excite`)")
-    Q, R = np.linalg.qr(A / scale)
+    # the triangular factor of [A | u] alone (Q is never formed): R and Qᵀu
+    augmented = np.linalg.qr(np.column_stack([A / scale, u]), mode="r")
+    R, projected = augmented[:-1, :-1], augmented[:-1, -1]
     _, sigma, Vt = np.linalg.svd(R)
     weak = sigma < RANK_TOLERANCE * sigma[0]
     if weak.any():
@@ -75,7 +77,7 @@ def _solve(A: np.ndarray, u: np.ndarray, names: Sequence[str], sources: str):
                                         f"parameters (rank {int((~weak).sum())} of {len(names)}): "
                                         f"{_directions(Vt[weak].T, names)}; log a richer motion "
                                         "(`coopctl excite`)")
-    z = np.linalg.solve(R, Q.T @ u)
+    z = np.linalg.solve(R, projected)
     x = z / scale
     return x, u - A @ x, R, scale, sigma
 

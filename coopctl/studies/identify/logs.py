@@ -8,8 +8,10 @@ Two forms, one row per sample, uniformly sampled:
   quasi-velocities [v, ω, joint rates]; ``tau`` (N, n − 1) the torques applied, in the
   model's order (left wheel, right wheel, then the joints) [N m, N]; optionally
   ``gripper_wrench`` (N, 6), the wrench [f; m] the load exerts on the gripper, in the gripper
-  frame's axes, about its origin (a wrist force/torque sensor's reading moved there), and
-  ``robot``, the model's name (checked).
+  frame's axes, about its origin (a wrist force/torque sensor's reading moved there),
+  ``tau_held`` (true when ``tau[k]`` is a command held from t_k to t_k+1, as a digital loop
+  holds it — coopctl's MuJoCo drive — rather than a torque measured at t_k) and ``robot``,
+  the model's name (checked).
 - ``.csv`` (a real robot's, ROS ``JointState`` names): a header row, then numbers: ``t``;
   ``<joint>.position`` for every joint coordinate (q[3:]); ``<joint>.velocity`` for every joint
   coordinate and both wheel joints (the wheels' spin rates [rad/s]); ``<joint>.effort`` for
@@ -34,6 +36,7 @@ from coopctl.model_format.errors import InputError
 TRAJECTORY = "trajectory.npz"
 REQUIRED = ("t", "q", "zeta_dot", "tau")
 WRENCH = "gripper_wrench"
+HELD = "tau_held"
 WRENCH_COLUMNS = tuple(f"gripper.{c}" for c in ("fx", "fy", "fz", "mx", "my", "mz"))
 SAMPLING_TOLERANCE = 0.01
 """A log's steps may differ from their mean by this fraction of it (a real robot's jitter)."""
@@ -49,6 +52,7 @@ class RobotLog:
     zeta_dot: np.ndarray
     tau: np.ndarray
     gripper_wrench: np.ndarray | None = None
+    tau_held: bool = False
 
     @property
     def dt(self) -> float:
@@ -65,6 +69,8 @@ class RobotLog:
         out = {"t": self.t, "q": self.q, "zeta_dot": self.zeta_dot, "tau": self.tau, "robot": np.array(robot)}
         if self.gripper_wrench is not None:
             out[WRENCH] = self.gripper_wrench
+        if self.tau_held:
+            out[HELD] = np.array(True)
         return out
 
 
@@ -132,7 +138,11 @@ def _npz(path: Path, rob: RobotModel) -> RobotLog:
             if not np.issubdtype(arrays[name].dtype, np.number):
                 raise InputError(path, name, f"expected numbers, got {arrays[name].dtype}")
             numbers[name] = np.asarray(arrays[name], dtype=float)
-    return RobotLog(path, numbers["t"], numbers["q"], numbers["zeta_dot"], numbers["tau"], numbers.get(WRENCH))
+    held = arrays.get(HELD, np.array(False))
+    if held.shape != () or held.dtype != bool:
+        raise InputError(path, HELD, f"expected one boolean, got an array of shape {held.shape} ({held.dtype})")
+    return RobotLog(path, numbers["t"], numbers["q"], numbers["zeta_dot"], numbers["tau"], numbers.get(WRENCH),
+                    bool(held))
 
 
 def csv_columns(rob: RobotModel) -> dict[str, list[str]]:
