@@ -74,6 +74,28 @@ def test_the_excitation_keeps_the_limits_and_the_nominal_torques_within_the_effo
     assert np.abs(rates).max(axis=0).min() > 0                 # every quasi-velocity moves
 
 
+@pytest.mark.slow
+def test_on_mujoco_the_base_parameters_and_held_out_torques_are_the_truths(tiago, truth, excitations):
+    """Against a truth coopctl did not write: the excitation driven on MuJoCo (TIAGo from its
+    URDF, inertials ±30 %; RK4, soft contacts, 1 kHz held torques) for 20 s, held out on another
+    10 s. Of the base parameters whose relative standard deviation is ≤ 5 % (54), all but at
+    most three are within 2 % of the truth; those (measured: arm_5's products Ixz, Iyz and
+    arm_7's Izz, all below 2e-5 kg m², off by 2.6–7.5 %) within 10 %; the held-out torque
+    RMS is ≤ 10 % of the nominal model's on every actuator (measured ≤ 1.4 %)."""
+    pytest.importorskip("mujoco")
+    logs = [drive(tiago, exc, "mujoco", truth) for exc in excitations]
+    result = identify(tiago, [logs[0]], [logs[1]])
+    true_base = tiago.to_base(truth)
+    sure = (result.wls.relative_std <= 0.05) & (true_base != 0)
+    error = np.abs(result.wls.estimate - true_base) / np.where(true_base != 0, np.abs(true_base), 1.0)
+    assert sure.sum() >= 50
+    off = sure & (error > 0.02)
+    assert off.sum() <= 3 and np.all(np.abs(true_base[off]) < 2e-5), dict(zip(np.array(result.base_names)[off],
+                                                                               error[off]))
+    assert error[sure].max() < 0.1
+    assert np.all(result.heldout_rms <= 0.1 * result.nominal_rms), result.heldout_rms / result.nominal_rms
+
+
 def test_the_excitation_file_gives_back_the_trajectory(tmp_path, tiago, excitations):
     exc = excitations[1]
     out = tmp_path / "exc.toml"
@@ -111,15 +133,15 @@ def test_the_model_plant_conserves_the_energy_of_a_free_robot_without_damping():
 
 
 def test_noise_free_model_plant_logs_give_the_truths_base_parameters_to_1e_6(tiago, truth, identified):
-    """Every base parameter the log determines to a relative standard deviation of 1e-8 (49 of
-    67 here, within 1.0e-7; the rest are the wrist's products of inertia down to 1e-9 kg m²,
-    whose errors the filter's remaining bias sets at up to 100 of their deviations, and the
+    """Every base parameter the log determines to a relative standard deviation of 1e-7 (52 of
+    67 here, within 5.5e-7; the rest are the wrist's products of inertia down to 1e-9 kg m²,
+    whose errors the filter's remaining bias sets at up to 13 of their deviations, and the
     parameters the truth has at 0) is the truth's to 1e-6, and the held-out torques are the
     truth's: their residual's RMS is below 1e-6 of the nominal model's on every actuator."""
     true_base = tiago.to_base(truth)
     wls = identified.wls
-    sure = wls.relative_std <= 1e-8
-    assert sure.sum() >= 45
+    sure = wls.relative_std <= 1e-7
+    assert sure.sum() >= 48
     error = np.abs(wls.estimate - true_base)[sure] / np.abs(true_base[sure])
     assert error.max() < 1e-6, dict(zip(np.array(identified.base_names)[sure], error))
     assert np.all(identified.heldout_rms_wls <= 1e-6 * identified.nominal_rms)
@@ -131,7 +153,7 @@ def test_noise_free_model_plant_logs_give_the_truths_base_parameters_to_1e_6(tia
 def test_the_consistent_fit_is_physical_and_keeps_what_the_data_determine(tiago, truth, identified):
     """The LMI's standard parameters are physical (every body passes the robot file's own check,
     the joints' armature and damping are ≥ 0) and their base parameters are the weighted
-    estimate's where it is determined to 1e-8 (the truth is physical, so the data need no
+    estimate's where it is determined to 1e-7 (the truth is physical, so the data need no
     compromise there)."""
     fit = identified.consistent
     assert fit is not None and fit.status in ("optimal", "optimal_inaccurate")
@@ -140,7 +162,7 @@ def test_the_consistent_fit_is_physical_and_keeps_what_the_data_determine(tiago,
             check_physical(inertial, "fit", body)
     joints = [k for k, n in enumerate(tiago.standard_names) if n.endswith((".Ia", ".fv"))]
     assert np.all(fit.standard[joints] >= 0)
-    sure = identified.wls.relative_std <= 1e-8
+    sure = identified.wls.relative_std <= 1e-7
     assert np.allclose(fit.base[sure], identified.wls.estimate[sure], rtol=1e-5, atol=0)
     assert np.allclose(tiago.to_base(fit.standard), fit.base)
 

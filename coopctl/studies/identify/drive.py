@@ -8,7 +8,8 @@ The tracking law is computed torque on the nominal model (the robot file's param
 with K_p = ω_n², K_d = 2 ζ ω_n (the excitation's gains): the base's forward speed is
 tracked by its rate only (its distance matters to no dynamics), the heading and the joints by
 position and rate. The model plant evaluates it at every RK4 stage (a continuous-time law);
-MuJoCo holds it over each control period ``dt`` (a digital one). Either plant starts at the
+MuJoCo (integrated by RK4, :data:`MUJOCO_SCENE`) holds it over each control period ``dt`` (a
+digital one: the log says so, ``tau_held``). Either plant starts at the
 trajectory's state at t = 0 (moving: a real robot would ramp into it). The log holds q, ζ̇ and
 the torques the motors applied (saturated at the effort limits) at every step.
 
@@ -23,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from coopctl.model.robot import RobotModel
+from coopctl.sim.mujoco.mjcf import SceneOptions
 from coopctl.sim.one_robot import OneRobotPlant
 from coopctl.studies.identify.excitation import Excitation
 from coopctl.studies.identify.logs import RobotLog
@@ -30,6 +32,12 @@ from coopctl.studies.sweep import perturbed_parameters
 from coopctl.symbolic.kernel import Kernel
 
 PLANTS = ("model", "mujoco")
+MUJOCO_SCENE = SceneOptions(integrator="RK4")
+"""MuJoCo's scene for a drive: its implicit integrators (the default ``implicitfast``, and
+``Euler``) take joint damping implicitly, (M + hD) v̇ = f, so a damped joint moves as if its
+inertia were h·D larger — TIAGo's wrist by 2.5 % of its armature at h = 0.5 ms, its torso by
+0.5 kg — a bias of the simulator that identification would report as the robot's; RK4 has
+none (and TIAGo's damped wrist, which needs the armature, is not too stiff for it at 0.5 ms)."""
 
 
 def true_parameters(rob: RobotModel, spread: float, seed: int) -> np.ndarray:
@@ -64,7 +72,7 @@ def drive(rob: RobotModel, exc: Excitation, plant: str, parameters: np.ndarray,
         return RobotLog(rob.directory, run.t, run.q, run.zeta_dot, run.tau)
     from coopctl.sim.mujoco.robot_plant import RobotPlant
 
-    mujoco_plant = RobotPlant.of(rob, parameters, control_period=exc.dt)
+    mujoco_plant = RobotPlant.of(rob, parameters, control_period=exc.dt, options=MUJOCO_SCENE)
     mujoco_plant.reset(q0, rate0)
     effort, command = rob.limits.effort, Kernel(law)
     steps = exc.steps

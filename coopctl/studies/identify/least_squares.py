@@ -5,10 +5,14 @@ condition number (reported of the scaled columns, the units of the parameters fa
 and of the raw ones) measures the excitation, not the units. Weighted least squares weights
 each equation row (one per quasi-velocity) by 1/σ_i, σ_i the RMS of its ordinary
 least-squares residual with the degrees of freedom counted; the covariance of the estimate
-is s² (Y_wᵀ Y_w)⁻¹ with s² the weighted residual's variance, and a base parameter's relative
-standard deviation is its standard deviation over |estimate|. Filtered samples are correlated
-over a cut-off period, so these deviations are those of independent rows: they rank the
-parameters, they are not calibrated probabilities.
+is s² (Y_wᵀ Y_w)⁻¹ with s² the weighted residual's variance if the rows were independent. They
+are not: filtered samples are correlated over a cut-off period, and a plant's departures from
+the model (a soft contact's tilt, an integrator's damping) leave residuals correlated over the
+motion itself. So each deviation is the larger of that and the block sandwich (batch means)
+(Y_wᵀY_w)⁻¹ (Σ_b g_b g_bᵀ) (Y_wᵀY_w)⁻¹, g_b = Σ_{rows of block b} y_r e_r over consecutive
+blocks of :data:`BLOCK_SAMPLES` samples of each log, which counts a block's correlated
+residuals once. A base parameter's relative standard deviation is its deviation over
+|estimate|; it ranks the parameters, it is no calibrated probability of a bias.
 
 A direction of the base parameters the logs do not excite (a singular value below
 :data:`RANK_TOLERANCE` of the largest, columns scaled) is refused, naming the parameters it
@@ -24,6 +28,8 @@ import numpy as np
 from coopctl.model_format.errors import InputError
 from coopctl.studies.identify.regression import Equations
 
+BLOCK_SAMPLES = 100
+"""Filtered samples per block of the sandwich covariance (1 s at the default cut-off)."""
 RANK_TOLERANCE = 1e-8
 """Singular values of the column-scaled stacked regressor below this fraction of the largest
 are directions the logs do not excite (the base parameters' own method uses the same, MODEL §4)."""
@@ -93,6 +99,7 @@ def fit(eq: Equations, names: Sequence[str], sources: str, weighted: bool = True
     Y, u = eq.Y.reshape(rows, nb), eq.u.reshape(rows)
     sigma_rows = np.ones(nz)
     x, residual, R, scale, sigma = _solve(Y, u, names, sources)
+    w = np.ones(rows)
     if weighted:
         per_row = np.sqrt((residual.reshape(eq.samples, nz) ** 2).sum(axis=0) / (eq.samples - nb / nz))
         floor = 1e-9 * per_row.max(initial=0.0)
@@ -100,12 +107,20 @@ def fit(eq: Equations, names: Sequence[str], sources: str, weighted: bool = True
         w = np.tile(1.0 / sigma_rows, eq.samples)
         x, weighted_residual, R, scale, sigma = _solve(Y * w[:, None], u * w, names, sources)
         residual = weighted_residual / w
-        s2 = float(weighted_residual @ weighted_residual) / (rows - nb)
-    else:
-        s2 = float(residual @ residual) / (rows - nb)
+    e = residual * w
+    s2 = float(e @ e) / (rows - nb)
     R_inv = np.linalg.inv(R)
-    covariance = s2 * (R_inv @ R_inv.T) / np.outer(scale, scale)
-    std = np.sqrt(np.diag(covariance))
+    unscaled = R_inv @ R_inv.T
+    independent = s2 * np.diag(unscaled)
+    # the sandwich over blocks: S = Σ_b g_b g_bᵀ, g_b the block's sum of (scaled, weighted) rows × residuals
+    scores = ((Y * w[:, None] / scale) * e[:, None]).reshape(eq.samples, nz, nb).sum(axis=1)
+    blocks = np.concatenate([np.arange(count) // BLOCK_SAMPLES + 1e6 * k for k, count in enumerate(eq.counts)])
+    _, block = np.unique(blocks, return_inverse=True)
+    sums = np.zeros((block.max() + 1, nb))
+    np.add.at(sums, block, scores)
+    correlated = np.einsum("ij,bj->bi", unscaled, sums)
+    sandwich = (correlated ** 2).sum(axis=0) * rows / (rows - nb)
+    std = np.sqrt(np.maximum(independent, sandwich)) / scale
     with np.errstate(divide="ignore"):
         relative = np.where(x != 0, std / np.abs(x), np.inf)
     information = (R * scale) / np.sqrt(s2) if s2 > 0 else R * scale
