@@ -342,3 +342,20 @@ def test_robot_log_rows_keep_every_array(model_logs):
     log = model_logs[1]
     part = log.rows(10, 20)
     assert isinstance(part, RobotLog) and part.t.size == 10 and np.array_equal(part.tau, log.tau[10:20])
+
+
+def test_without_cvxpy_least_squares_still_identifies_and_says_what_to_install(tmp_path, capsys, monkeypatch,
+                                                                               model_logs, tiago):
+    """The LMI is an optional extra: without it identify writes the weighted estimate, says
+    how to get the consistent fit, and the robot file (when the least change of the robot
+    file's parameters is physical) or why there is none."""
+    monkeypatch.setattr(consistent, "available", lambda: False)
+    path = _write(tmp_path / "log.npz", model_logs[0].arrays(tiago.name))
+    status, _, err = run_cli(capsys, "identify", str(TIAGO), path, "--out", str(tmp_path / "id"), "--no-figures")
+    assert status == 0, err
+    assert "coopctl[identify]" in err
+    report = __import__("json").loads((tmp_path / "id" / "identify.json").read_text())
+    assert report["base_consistent"] is None and report["consistent"] is None
+    assert "coopctl[identify]" in report["consistent_note"]
+    assert report["robot_file_written"] or report["robot_file_not_written"]
+    assert not (tmp_path / "id" / "heldout_torques.png").exists()

@@ -69,7 +69,7 @@ def torque_figure(result: Identification, actuators: Sequence[str]):
 
     n = len(actuators)
     fig = Figure(figsize=(8, 1.3 * n + 0.8), dpi=110)
-    fig.subplots_adjust(left=0.14, right=0.97, top=1 - 0.5 / (1.3 * n + 0.8), bottom=0.5 / (1.3 * n + 0.8),
+    fig.subplots_adjust(left=0.2, right=0.97, top=1 - 0.5 / (1.3 * n + 0.8), bottom=0.5 / (1.3 * n + 0.8),
                         hspace=0.15)
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     order = np.argsort(result.heldout_t, kind="stable")
