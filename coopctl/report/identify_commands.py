@@ -69,6 +69,7 @@ def drive_command(args: argparse.Namespace) -> int:
 
 def identify_command(args: argparse.Namespace) -> int:
     """``coopctl identify ROBOT_FILE LOG... [--heldout LOG...] [--out DIR]``."""
+    from coopctl.model.body_tree import body_tree
     from coopctl.model_format.errors import InputError
     from coopctl.report.identification import identification_summary, torque_figure, write_identification
     from coopctl.report.output_folder import OutputFolder
@@ -93,7 +94,7 @@ def identify_command(args: argparse.Namespace) -> int:
     except InputError as error:
         files, not_written = {}, str(error)
         notice(f"no robot file written: {error}")
-    actuators = list(rob.manifest.get("torques") or [f"tau_{k}" for k in range(rob.dims.quasi_velocities)])
+    actuators = list(body_tree(rob).torques)
     summary = identification_summary(result, actuators, rob.standard_names, Path(args.robot_file), args.logs,
                                      args.heldout or (), sorted(files), not_written)
     figure = None

@@ -9,6 +9,7 @@ one. The kernels are evaluated over all samples in one mapped call each.
 """
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -22,7 +23,8 @@ from coopctl.studies.identify.filtering import FilteredLog
 
 
 @lru_cache(maxsize=64)
-def _map(function: ca.Function, samples: int) -> Kernel:
+def _map(function: ca.Function, samples: int, thread: int) -> Kernel:
+    """The function mapped over ``samples``, its buffers bound once per thread."""
     return Kernel(function.map(samples))
 
 
@@ -30,7 +32,8 @@ def mapped(rob: RobotModel, kernel: str, *columns: np.ndarray) -> np.ndarray:
     """``kernel`` at every sample (rows of ``columns``): samples × its output's shape (one
     mapped call through bound buffers)."""
     samples = columns[0].shape[0]
-    out = _map(rob.functions[kernel], samples)(*(np.asarray(c, dtype=float).T for c in columns))
+    out = _map(rob.functions[kernel], samples, threading.get_ident())(*(np.asarray(c, dtype=float).T
+                                                                          for c in columns))
     if out.ndim == 1:
         out = out[:, None]
     rows = out.shape[0]
