@@ -359,3 +359,37 @@ def test_without_cvxpy_least_squares_still_identifies_and_says_what_to_install(t
     assert "coopctl[identify]" in report["consistent_note"]
     assert report["robot_file_written"] or report["robot_file_not_written"]
     assert not (tmp_path / "id" / "heldout_torques.png").exists()
+
+
+def test_a_urdf_robot_file_regenerated_from_the_identified_one_has_the_identified_base_parameters(tmp_path, capsys,
+                                                                                                 monkeypatch):
+    """The paper robot written as a URDF and generated through the URDF path, perturbed ±30 %
+    and driven on the model plant: identify writes a [urdf] robot file and a copy of the URDF
+    with the identified inertials (on each body's own link; merged links carry none) and
+    damping, and modelgen generates from them a model whose base parameters are the identified
+    ones (TIAGo's, regenerated the same way outside the suite: to 4e-15)."""
+    from test_urdf_model import PAPER_AS_URDF
+    from conftest import run_module
+
+    folder = tmp_path / "robot"
+    folder.mkdir()
+    result = run_module("modelgen", "urdf", str(ROBOTS / "paper.toml"), "--out", str(folder / "paper.urdf"))
+    assert result.returncode == 0, result.stderr
+    (folder / "paper_urdf.toml").write_text(PAPER_AS_URDF)
+    assert generate(folder / "paper_urdf.toml", tmp_path / "models" / "paper_urdf").returncode == 0
+    monkeypatch.setenv("COOPCTL_MODELS", str(tmp_path / "models"))
+    rob = load_robot("paper_urdf")
+    exc, _ = optimise(rob, iterations=20, seed=1, duration=12.0)
+    truth = true_parameters(rob, 0.3, 2)
+    path = _write(tmp_path / "log.npz", drive(rob, exc, "model", truth).arrays(rob.name))
+    status, _, err = run_cli(capsys, "identify", str(folder / "paper_urdf.toml"), path, "--out", str(tmp_path / "id"),
+                             "--cutoff", "25", "--no-figures")
+    assert status == 0, err
+    written = tomllib.loads((tmp_path / "id" / "paper_urdf_identified.toml").read_text())
+    assert written["urdf"]["file"] == "paper_urdf_identified.urdf"
+    assert generate(tmp_path / "id" / "paper_urdf_identified.toml", tmp_path / "again").returncode == 0
+    regenerated = load_robot(tmp_path / "again")
+    report = __import__("json").loads((tmp_path / "id" / "identify.json").read_text())
+    identified = np.array(report["base_consistent"] or report["base_estimate"])
+    assert regenerated.base_names == rob.base_names
+    assert np.allclose(regenerated.to_base(regenerated.standard_defaults()), identified, rtol=1e-9, atol=1e-12)

@@ -13,7 +13,7 @@ parameters π with
 to 0): R the information root of the weighted least-squares fit (a
 deviation of one standard deviation in any direction costs 1), b̂ its estimate, π₀ the robot
 file's parameters and s their scales (per body and kind — mass, first moments, inertias — the
-largest of the robot file's values of that kind);
+largest of the robot file's values of that kind, :func:`scales`);
 λ = 1 weighs a deviation of one scale as one standard deviation of the data, so the robot
 file's values decide where the data do not excite a direction and nowhere else (λ is raised
 to :data:`PRIOR_FLOOR` of the data's strongest direction when the data are far more precise,
@@ -23,7 +23,9 @@ so that the solver still sees it). J_i is body i's pseudo-inertia
 
 positive semi-definite exactly when the body's mass is non-negative and its inertia about
 its mass centre satisfies the triangle inequality; δ = :data:`MARGIN` keeps it clear of the
-boundary the robot file's check (:func:`coopctl.model_format.inertial.check_physical`) refuses.
+boundary the robot file's check (:func:`coopctl.model_format.inertial.check_physical`) refuses,
+and |h| ≤ ½ MAX_OFFSET m keeps the mass centre within that check's bound (a massless wheel's
+near-zero mass would otherwise put it kilometres away).
 """
 from __future__ import annotations
 
@@ -34,11 +36,14 @@ import numpy as np
 
 from coopctl.model.robot import RobotModel
 from coopctl.model_format.errors import CoopctlError, InputError
-from coopctl.model_format.inertial import STANDARD_PARAMETERS, check_physical, implied_parameters
+from coopctl.model_format.inertial import MAX_OFFSET, STANDARD_PARAMETERS, check_physical, implied_parameters
 from coopctl.studies.identify.least_squares import Fit
 
 INSTALL_HINT = "the physically consistent fit needs cvxpy and a conic solver: pip install 'coopctl[identify]'"
-MARGIN = 1e-12
+MARGIN = 1e-8
+"""kg, kg m²: how far inside the cone each pseudo-inertia is kept — above the solver's accuracy
+(a flat disc sits on the triangle inequality's boundary), below any second moment that
+matters to a motion."""
 PRIOR_FLOOR = 1e-16
 SOLVER_OPTIONS = {"CLARABEL": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10, "max_iter": 500},
                   "SCS": {"eps": 1e-9, "max_iters": 100000}}
@@ -81,16 +86,23 @@ def _full(names: list[str]) -> np.ndarray:
 
 def scales(rob: RobotModel, nominal: np.ndarray) -> np.ndarray:
     """Per standard parameter its scale s: the largest of the robot file's values of its body
-    and kind (a joint's armature and damping each their own), 1 where those are all 0."""
+    and kind (a joint's armature and damping each their own kind); where those are all 0 (a
+    massless wheel's mass and first moments), the median of the other bodies' scales of that
+    kind, else 1."""
     index = {name: k for k, name in enumerate(rob.standard_names)}
-    out = np.ones(rob.dims.standard)
+    groups: dict[str, list[list[int]]] = {}
     for body, names in rob.body_parameter_names.items():
-        kinds = _KINDS.values() if set(names) <= set(STANDARD_PARAMETERS) else [[n] for n in names]
-        for kind in kinds:
-            members = [index[f"{body}.{p}"] for p in names if p in kind]
-            if members:
-                largest = np.abs(nominal[members]).max()
-                out[members] = largest if largest > 0 else 1.0
+        kinds = _KINDS.items() if set(names) <= set(STANDARD_PARAMETERS) else [(n, [n]) for n in names]
+        for kind, members in kinds:
+            found = [index[f"{body}.{p}"] for p in names if p in members]
+            if found:
+                groups.setdefault(kind, []).append(found)
+    out = np.ones(rob.dims.standard)
+    for members in groups.values():
+        largest = [float(np.abs(nominal[m]).max()) for m in members]
+        given = [v for v in largest if v > 0]
+        for m, value in zip(members, largest):
+            out[m] = value if value > 0 else (float(np.median(given)) if given else 1.0)
     return out
 
 
@@ -136,6 +148,7 @@ def consistent_fit(rob: RobotModel, fit: Fit, nominal: np.ndarray | None = None)
         rows = [[half_trace - Ixx, -Ixy, -Ixz, h[0]], [-Ixy, half_trace - Iyy, -Iyz, h[1]],
                 [-Ixz, -Iyz, half_trace - Izz, h[2]], [h[0], h[1], h[2], m]]
         constraints += [J[i, j] == rows[i][j] - (MARGIN if i == j else 0.0) for i in range(4) for j in range(i, 4)]
+        constraints += [cp.abs(h) <= MAX_OFFSET / 2 * m]
     joints = [k for k, name in enumerate(rob.standard_names) if name.endswith((".Ia", ".fv"))]
     if joints:
         constraints.append(pi[joints] >= 0)
