@@ -15,7 +15,8 @@
     (tests/bench_urdf.py);
 11. the controller exported as C: ns and instructions per step (tests/bench_deploy.py);
 12. teams of real robots: tiago_pair's rollout, its controller step, the first command with an
-    empty cache, rings of 2, 4, 8 TIAGos (tests/bench_teams.py).
+    empty cache, rings of 2, 4, 8 TIAGos (tests/bench_teams.py);
+13. identification from 60 s of 1 kHz TIAGo logs, least squares and the LMI (tests/bench_identify.py).
 
 Prints a table with each target and writes results/bench.json. Not a test: nothing here
 asserts; the test suite checks correctness, this measures speed.
@@ -205,6 +206,10 @@ def main() -> int:
     from bench_teams import bench_teams, print_teams
     report["real_teams"] = bench_teams()
     print_teams(report["real_teams"])
+    print("\nidentification ...", flush=True)
+    from bench_identify import bench_identify, print_identify  # TIAGo's logs, LS and the LMI
+    report["identify"] = bench_identify()
+    print_identify(report["identify"])
     out = PROJECT / "results" / "bench.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(report, indent=1) + "\n")

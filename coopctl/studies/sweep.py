@@ -51,10 +51,10 @@ Point = tuple[tuple[str, float], ...]
 """A grid point: (axis, value) pairs in the order of the grid's axes; () is the scenario."""
 
 
-def _perturb_robot(rob: RobotModel, parameters: np.ndarray, rng: np.random.Generator,
-                   spread: float) -> np.ndarray:
-    """A robot's true standard parameters, every body's mass, centre of mass and inertia and
-    every joint's armature and friction scaled by its own factor 1 + U(−spread, spread)."""
+def perturbed_parameters(rob: RobotModel, parameters: np.ndarray, rng: np.random.Generator,
+                         spread: float) -> np.ndarray:
+    """``parameters`` with every body's mass, centre of mass and inertia and every joint's
+    armature and friction scaled by its own factor 1 + U(−spread, spread)."""
     out = parameters.copy()
     inertials = rob.inertials(parameters)
     for body, params in rob.body_parameter_names.items():
@@ -107,7 +107,7 @@ def perturbed_plant(setup: Setup, spec: PlantSpec) -> Scenario:
     """The plant of one run around a set-up scenario's (see the module docstring)."""
     rng = np.random.default_rng([spec.seed, spec.draw])
     scenario = at_point(setup.scenario, spec.point)
-    robots = tuple(replace(r, true_parameters=_perturb_robot(rob, r.true_parameters, rng, spec.spread))
+    robots = tuple(replace(r, true_parameters=perturbed_parameters(rob, r.true_parameters, rng, spec.spread))
                    for r, rob in zip(scenario.plant.robots, setup.team.robots))
     k_mass, k_inertia = 1 + rng.uniform(-spec.spread, spec.spread, 2)
     schedule = ObjectSchedule(scenario.plant.object_true.period,
