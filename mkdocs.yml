@@ -25,6 +25,7 @@ nav:
       - The controller on its own: controller.md
       - The controller as C: deploy-c.md
       - The MuJoCo plant: mujoco.md
+      - Identification: identification.md
   - Reference:
       - Scenario-file keys: reference/scenario-keys.md
       - Sweep-file keys: reference/sweep-keys.md
