@@ -147,6 +147,11 @@ class Wheels:
     half_axle: float
     midpoint: np.ndarray
 
+    @property
+    def centres(self) -> np.ndarray:
+        """The left and the right wheel's centre (platform frame, rows): c ± l ŷ."""
+        return self.midpoint + np.outer([1.0, -1.0], [0.0, self.half_axle, 0.0])
+
 
 @dataclass(frozen=True)
 class Support:

@@ -29,8 +29,8 @@ prefixed ``r{i}_``:
   exerts on it, in the sensor's axes, about its origin: with nothing beyond it but the grasp,
   minus the wrench the load exerts on the gripper.
 - Torque motors ``r{i}_<joint>`` in the order of the model's τ (left wheel, right wheel, then
-  the joints), gear 1, ``ctrlrange`` ± the URDF's effort limit where it has one: a command
-  beyond it is saturated.
+  the joints), gear 1, ``ctrlrange`` ± the effort limit where there is one (the robot's
+  ``effort``, else the URDF's): a command beyond it is saturated.
 
 The object ``object`` and the grasps, two tasks:
 
@@ -109,12 +109,14 @@ class RigidGrasp:
 @dataclass(frozen=True)
 class SceneRobot:
     """One robot: its body tree, the standard parameters of its bodies, its initial
-    configuration q0 = [x, y, θ, joints…] and its grasp (None: it grasps nothing)."""
+    configuration q0 = [x, y, θ, joints…], its grasp (None: it grasps nothing) and its torque
+    limits in the order of the tree's torques (None: the URDF's efforts; ∞: no limit)."""
 
     tree: BodyTree
     parameters: Sequence[float]
     q0: Sequence[float]
     grasp: PlanarGrasp | RigidGrasp | None = None
+    effort: Sequence[float] | None = None
 
 
 @dataclass(frozen=True)
@@ -356,7 +358,7 @@ class _RobotWriter:
         tree = self.tree
         side = WHEELS[tree.wheel_bodies.index(k)]
         w = tree.wheels
-        centre_platform = w.midpoint + (1.0 if side == "left" else -1.0) * w.half_axle * np.array([0.0, 1.0, 0.0])
+        centre_platform = w.centres[WHEELS.index(side)]
         placement = tree.bodies[k].placement
         centre = placement.rotation.T @ (centre_platform - placement.translation)
         axis = tree.bodies[k].joint.axis
@@ -389,10 +391,12 @@ class _RobotWriter:
     def actuators(self) -> str:
         tree, p = self.tree, self.p
         effort = {b.joint.name: b.joint.effort for b in tree.bodies if b.joint is not None}
+        if self.spec.effort is not None:
+            effort = dict(zip(tree.torques, self.spec.effort))
         out = []
         for joint in tree.torques:
             limit = effort.get(joint)
-            bound = f' ctrlrange="{_f(-limit, limit)}"' if limit else ""
+            bound = f' ctrlrange="{_f(-limit, limit)}"' if limit and math.isfinite(limit) else ""
             out.append(f'\n    <motor name="{p}{joint}" joint="{p}{joint}" gear="1"{bound}/>')
         return "".join(out)
 

@@ -1,25 +1,36 @@
-"""A MuJoCo plant of the scene: reset to a state, apply torques and disturbances, step at the
-control period, read out the measured quantities.
+"""A MuJoCo plant of a team's scene: reset to a state, apply torques and disturbances, step at
+the control period, read out the measured quantities — for every robot the generator knows
+(two-link robots, URDF robots, teams of different robots) and both tasks.
 
-Coordinates: the model's q_i = [x, y, θ, θ1, θ2] are the platform's free joint (axle
-midpoint x, y; heading θ, the yaw of its x axis, unwrapped continuously), and the hinges θ1,
-θ2; x_o = [x, y, z, φ] are the object's three slides and its yaw hinge.
+Coordinates as the models' (:mod:`coopctl.sim.mujoco.robot_dofs`): q_i = [x, y, θ, joints…] the
+platform's free joint (θ its heading, unwrapped continuously) and its joints; ζ̇_i = [v, ω,
+joint rates]. The object: ``planar4`` x_o = [x, y, z, φ], its three slides and its yaw hinge;
+``spatial6`` x_o = [p; quaternion (w, x, y, z)], its free joint, and the twist ẋ_o = [ṗ; ω]
+with ω in world axes (MuJoCo's free joint has it in the object's).
 
 Disturbances d_i (MODEL §6) are generalized forces in q coordinates entering the model as
 ``M q̈ + C q̇ + G + d = B τ + …``, so MuJoCo receives −d_i as ``qfrc_applied``: on the free
 joint's world-frame translational dofs −(d_x, d_y) (the free joint's linear velocity is the
-frame origin's, the axle midpoint), on its rotational dofs, whose velocity is the angular
+platform frame origin's, q's (x, y)), on its rotational dofs, whose velocity is the angular
 velocity in the body frame, the moment −d_θ about the *world* vertical, i.e. −d_θ R[2, :]
-with R the platform's rotation (θ̇ = R[2, :] ω_body), and −d_θ1, −d_θ2 on the hinges.
+with R the platform's rotation (θ̇ = R[2, :] ω_body), and −d_j on the joints. Disturbances are
+held over each control period at their value at its midpoint.
 
-Disturbances are held over each control period at their value at its midpoint.
+Grasp wrenches F_e,i (MODEL §2, §11: the wrench the object exerts on gripper i, world axes) are
+what MuJoCo applied over the last substep (a sensor's reading half a substep old), computed
+together with the site frames of that instant, vectorised:
 
-Grasp wrenches F_e,i = [f_x, f_y, f_z, τ_β] (MODEL §2: the force the object exerts on the
-gripper, at the tip, and the moment about the vertical) come from the grasp rows' constraint
-forces of the last MuJoCo step: the ``connect`` force f_c on the tip and the yaw tendon's
-tension T along n = (A − B)/|A − B| at its gripper site A, so f = f_c + T n and
-τ_β = ((A − tip) × T n)_z. They are the forces MuJoCo applied over the last substep (a
-sensor's reading half a substep old), computed together with the positions used, vectorised.
+- ``planar4`` [f_x, f_y, f_z, τ_β] from the grasp rows' constraint forces: the ``connect``
+  force f_c on the tip and the yaw tendon's tension T along n = (A − B)/|A − B| at its gripper
+  site A, so f = f_c + T n and τ_β = ((A − tip) × T n)_z;
+- ``spatial6`` [f; m], the moment about the gripper frame's origin, from the wrist's six-axis
+  force/torque sensor (``r{i}_wrist_force``, ``r{i}_wrist_torque``: the wrench [f_s; t_s] the
+  arm exerts on the massless wrist body, in the sensor's axes R_s, about its origin p_s; with
+  nothing beyond the wrist but the grasp, minus the object's): f = −R_s f_s and
+  m = −R_s t_s + (p_s − p_g) × f, p_g the gripper frame's origin.
+
+Torques: each actuator saturates at its ``ctrlrange`` (the scene's effort limits,
+:attr:`MujocoPlant.effort`); MuJoCo clamps a command beyond it.
 
 The model's wheels roll without slip at any traction. Per robot the plant reads what its
 two wheel contacts did over the last substep (their contact sensors): ``wheel_friction``,
@@ -38,7 +49,12 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from coopctl.sim.mujoco.mjcf import WHEELS, Scene, object_body_inertia
+from coopctl.control.controller import robot_rows
+from coopctl.model_format.inertial import Inertial
+from coopctl.sim.mujoco.mjcf import WHEELS, Scene, admissible_inertial, object_body_inertia, quaternion
+from coopctl.sim.mujoco.robot_dofs import QUASI_VELOCITIES, RESET_PENETRATION, RobotDofs
+
+__all__ = ["RESET_PENETRATION", "BoundFunction", "Disturbances", "Measurement", "MujocoPlant", "rotation"]
 
 WARNINGS: deque[str] = deque(maxlen=20)
 """MuJoCo's latest warning messages. MuJoCo would print them and append them to a
@@ -48,9 +64,8 @@ reports an unstable simulation through :attr:`MujocoPlant.unstable`)."""
 if mujoco.get_mju_user_warning() is None:
     mujoco.set_mju_user_warning(WARNINGS.append)
 
-RESET_PENETRATION = 1e-6
-"""Depth [m] the wheels and supports are pressed into the ground at a reset: MuJoCo leaves a
-contact at exactly zero distance inactive."""
+TASK_SIZES = {"planar4": (4, 4), "spatial6": (7, 6)}
+"""(pose entries, velocity and wrench entries) of the object in each task."""
 
 
 class BoundFunction:
@@ -77,26 +92,29 @@ class BoundFunction:
 
 @dataclass(frozen=True)
 class Disturbances:
-    """d_i(t) = bias_i + amplitude_i ∘ sin(ω_i t + ϕ_i) in q coordinates, for m robots."""
+    """d_i(t) = bias_i + amplitude_i ∘ sin(ω_i t + ϕ_i) in q coordinates, for m robots (rows
+    of each robot's coordinates)."""
 
-    bias: np.ndarray          # (m, 5)
-    amplitude: np.ndarray     # (m, 5)
+    bias: Sequence[np.ndarray]
+    amplitude: Sequence[np.ndarray]
     frequency: np.ndarray     # (m,)
     phase: np.ndarray         # (m,)
 
 
 @dataclass
 class Measurement:
-    """What the plant's sensors read at one instant (views refreshed by :meth:`MujocoPlant.read`)."""
+    """What the plant's sensors read at one instant (views refreshed by :meth:`MujocoPlant.read`).
+    Per-robot readings are one robot a row: an m × n array, or a tuple of rows for robots of
+    different sizes."""
 
     t: float
-    x_o: np.ndarray           # (4,)
-    xdot_o: np.ndarray        # (4,)
-    q: np.ndarray             # (m, 5)
-    qdot: np.ndarray          # (m, 5)
-    zeta_dot: np.ndarray      # (m, 4) in the scene's quasi-velocities
-    F_e: np.ndarray           # (m, 4) grasp wrenches [f_x, f_y, f_z, τ_β], last substep
-    lateral_slip: np.ndarray  # (m,) platform's sideways speed [m/s], signed (left positive)
+    x_o: np.ndarray           # (4,) [x, y, z, φ], or (7,) [p; quaternion]
+    xdot_o: np.ndarray        # (4,), or the twist (6,) [ṗ; ω]
+    q: np.ndarray | tuple     # per robot
+    qdot: np.ndarray | tuple  # per robot
+    zeta_dot: np.ndarray | tuple  # per robot, in its quasi-velocities
+    F_e: np.ndarray           # (m, 4) [f_x, f_y, f_z, τ_β], or (m, 6) [f; m]: grasp wrenches, last substep
+    lateral_slip: np.ndarray  # (m,) the axle midpoint's sideways speed [m/s], signed (left positive)
     tilt: np.ndarray          # (m,) platform's angle from level [rad] (the model has 0)
     wheel_friction: np.ndarray  # (m,) largest |f_t|/f_n of the two wheel contacts
     wheel_load: np.ndarray    # (m,) smallest normal force of the two wheel contacts [N] (0: off the ground)
@@ -113,30 +131,88 @@ class MujocoPlant:
                  quasi_velocities: Sequence[str] | None = None,
                  disturbances: Disturbances | None = None,
                  sensor_map: ca.Function | None = None):
-        """``quasi_velocities``: each robot's (``unicycle``, the default, or ``paper``).
-        ``sensor_map``: x_o → −(WᵀW)⁻¹Wᵀ (n_λ × 4m, W the internal-force basis at the
-        object's pose, MODEL §2) as a CasADi function; then :meth:`read` also gives
+        """``quasi_velocities``: each robot's (``unicycle`` or ``paper``; default its tree's).
+        ``sensor_map``: x_o → −(WᵀW)⁻¹Wᵀ (n_λ × n_o m, W the internal-force basis at the
+        object's pose, MODEL §2, §11) as a CasADi function; then :meth:`read` also gives
         λ_I = −(WᵀW)⁻¹Wᵀ F_e, what wrist force/torque sensors give."""
         self.scene = scene
-        self.model = mujoco.MjModel.from_xml_string(scene.xml)
-        self.data = mujoco.MjData(self.model)
-        h = self.model.opt.timestep
+        self.model = mdl = mujoco.MjModel.from_xml_string(scene.xml)
+        self.data = mujoco.MjData(mdl)
+        h = mdl.opt.timestep
         substeps = round(control_period / h)
         if substeps < 1 or abs(substeps * h - control_period) > 1e-9 * control_period:
             raise ValueError(f"control period {control_period} is not a multiple of the "
                              f"timestep {h}")
         self.substeps, self.control_period, self.timestep = substeps, control_period, h
         self.m = m = scene.robots
-        if any(len(tree.coordinates) != 5 for tree in scene.trees) or scene.task not in (None, "planar4"):
-            raise ValueError("this plant runs teams of two-link robots (MODEL §1) with a planar4 object; "
-                             "one robot of any model runs on coopctl.sim.mujoco.robot_plant")
-        quasi_velocities = tuple(quasi_velocities or ("unicycle",) * m)
-        if len(quasi_velocities) != m or not set(quasi_velocities) <= {"unicycle", "paper"}:
+        quasi_velocities = tuple(quasi_velocities or (tree.quasi_velocities for tree in scene.trees))
+        if len(quasi_velocities) != m or not set(quasi_velocities) <= set(QUASI_VELOCITIES):
             raise ValueError(f"expected the quasi-velocities (unicycle or paper) of {m} robots, "
                              f"got {quasi_velocities!r}")
+        if any(k == "paper" and np.any(tree.wheels.midpoint[:2] != 0) for k, tree in zip(quasi_velocities, scene.trees)):
+            raise ValueError("the paper's quasi-velocities need the platform's origin at its axle midpoint")
         self.quasi_velocities = quasi_velocities
         self.disturbances = disturbances
-        mdl = self.model
+        self.robots = [RobotDofs.of(mdl, tree, f"r{i}_") for i, tree in enumerate(scene.trees)]
+        self.coordinates = [len(tree.coordinates) for tree in scene.trees]
+        self.rates = [len(tree.torques) for tree in scene.trees]
+        if np.concatenate([r.actuators for r in self.robots]).tolist() != list(range(mdl.nu)):
+            raise ValueError("scene actuators are not in the order of the robots' torques, robot by robot")
+        self._qpos_index = [r.qpos_index for r in self.robots]
+        self._qvel_index = [r.qvel_index for r in self.robots]
+        self._wheel_v = [r.wheel_v for r in self.robots]
+        self._force_index = [r.force_index for r in self.robots]
+        self.half_axle = np.array([tree.wheels.half_axle for tree in scene.trees])    # l
+        self.wheel_radius = np.array([tree.wheels.radius for tree in scene.trees])    # r
+        self.effort = np.where(mdl.actuator_ctrllimited.astype(bool), mdl.actuator_ctrlrange[:, 1], np.inf)
+        """Each actuator's torque limit, in the order of the stacked τ (∞: none)."""
+        self._now = np.zeros(1)
+        self._disturbance_forces = (BoundFunction(self._disturbance_function(), [self._now, self.data.qpos],
+                                                  [self.data.qfrc_applied]) if disturbances else None)
+        self.task = scene.task
+        self.has_object = scene.has_object
+        self.pose_size, self.object_size = TASK_SIZES[scene.task or "planar4"]
+        self._grasp_rows = 0
+        if self.has_object:
+            self._init_object(mdl)
+        self._wheel_contacts = np.array([[mdl.sensor_adr[mujoco.mj_name2id(
+            mdl, mujoco.mjtObj.mjOBJ_SENSOR, f"r{i}_wheel_{side}_contact")] for side in WHEELS]
+            for i in range(m)])
+        self._heading = np.zeros(m)
+        self._rows = np.zeros(max(self._grasp_rows, 1))
+        self.sensor_map = sensor_map
+        self.object_acceleration = np.zeros(self.object_size)
+        """ẍ_o at the start of the last period (the state and the torques the period began
+        with): MuJoCo's qacc of its first substep (the angular part in world axes)."""
+        # views of MuJoCo's arrays, made once (each attribute access makes a new one)
+        self._ctrl = self.data.ctrl
+        self._object_qacc = self.data.qacc[self._object_dofs] if self.has_object else np.zeros(self.object_size)
+        n_o = self.object_size
+        shapes = {"x_o": self.pose_size, "xdot_o": n_o, "q": self.coordinates, "qdot": self.coordinates,
+                  "zeta_dot": self.rates, "F_e": [n_o] * m, "lateral_slip": m, "tilt": m,
+                  "wheel_friction": m, "wheel_load": m, "wheel_slip": m}
+        if sensor_map is not None:
+            shapes["lambda_I"] = sensor_map.size1_out(0)
+        self._layout, offset = {}, 0
+        for name, shape in shapes.items():
+            size = int(np.sum(shape))
+            self._layout[name] = (slice(offset, offset + size), shape)
+            offset += size
+        self.t = 0.0
+        self.sensor_vector = np.zeros(offset)
+        self._sensors = BoundFunction(self._sensor_function(), [
+            self.data.qpos, self.data.qvel, self._rows, self.data.site_xpos.reshape(-1),
+            self.data.site_xmat.reshape(-1), self._heading, self.data.sensordata], [self.sensor_vector])
+        self.measurement = Measurement(t=0.0, **{name: self._view(name) for name in self._layout})
+        q = self._layout["q"][0]
+        self._headings_in_vector = [self.sensor_vector[q.start + start + 2:q.start + start + 3]
+                                    for start in np.cumsum([0, *self.coordinates[:-1]])]
+
+    def _init_object(self, mdl: mujoco.MjModel) -> None:
+        """The object's and the grasps' addresses: slides and yaw hinge (planar4) or free joint
+        (spatial6); the sites and equality rows a planar grasp's wrench is read from, or the
+        wrist sensors a spatial one's is."""
+        m = self.m
 
         def jid(name):
             return mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_JOINT, name)
@@ -144,129 +220,99 @@ class MujocoPlant:
         def sid(name):
             return mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_SITE, name)
 
-        base_q = np.array([mdl.jnt_qposadr[jid(f"r{i}_base")] for i in range(m)])
-        base_v = np.array([mdl.jnt_dofadr[jid(f"r{i}_base")] for i in range(m)])
-        arm_q = np.array([[mdl.jnt_qposadr[jid(f"r{i}_theta_{k}")] for k in (1, 2)] for i in range(m)])
-        arm_v = np.array([[mdl.jnt_dofadr[jid(f"r{i}_theta_{k}")] for k in (1, 2)] for i in range(m)])
-        wheel_v = np.array([[mdl.jnt_dofadr[jid(f"r{i}_wheel_{s}")] for s in ("left", "right")]
-                            for i in range(m)])
-        # gathers: per robot [x, y, z, qw, qx, qy, qz, θ1, θ2] and [vx, vy, vz, ωx, ωy, ωz, θ̇1, θ̇2]
-        self._qpos_index = np.column_stack([base_q[:, None] + np.arange(7), arm_q])
-        self._qvel_index = np.column_stack([base_v[:, None] + np.arange(6), arm_v])
-        self._wheel_v = wheel_v
-        self._force_index = np.column_stack([base_v[:, None] + np.array([0, 1, 3, 4, 5]), arm_v])
-        self._now = np.zeros(1)
-        self._disturbance_forces = (BoundFunction(self._disturbance_function(), [self._now, self.data.qpos],
-                                                  [self.data.qfrc_applied]) if disturbances else None)
-        self.half_axle = np.array([tree.wheels.half_axle for tree in scene.trees])    # l
-        self.wheel_radius = np.array([tree.wheels.radius for tree in scene.trees])    # r
-        actuators = [mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_ACTUATOR, f"r{i}_{joint}")
-                     for i, tree in enumerate(scene.trees) for joint in tree.torques]
-        if actuators != list(range(4 * m)):
-            raise ValueError("scene actuators are not in the order r0 τ_l, τ_r, τ_1, τ_2, r1 …")
-        self.has_object = scene.has_object
-        if self.has_object:
+        self._object_body = mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_BODY, "object")
+        eq_types = [mdl.eq_type[e] for e in range(mdl.neq)]
+        if self.task == "spatial6":
+            free = jid("object_base")
+            self._object_q = mdl.jnt_qposadr[free] + np.arange(7)
+            self._object_v = mdl.jnt_dofadr[free] + np.arange(6)
+            if eq_types != [mujoco.mjtEq.mjEQ_WELD] * m:
+                raise ValueError("scene equalities are not one weld per robot")
+            self._wrist = np.array([sid(f"r{i}_wrist") for i in range(m)])
+            self._tip = np.array([sid(f"r{i}_gripper") for i in range(m)])
+            self._wrist_sensors = np.array([[mdl.sensor_adr[mujoco.mj_name2id(
+                mdl, mujoco.mjtObj.mjOBJ_SENSOR, f"r{i}_wrist_{kind}")] for kind in ("force", "torque")]
+                for i in range(m)])
+        else:
             obj = [jid(f"object_{n}") for n in ("x", "y", "z", "yaw")]
             self._object_q = np.array([mdl.jnt_qposadr[j] for j in obj])
             self._object_v = np.array([mdl.jnt_dofadr[j] for j in obj])
-            if not np.array_equal(self._object_v, self._object_v[0] + np.arange(4)):
-                raise ValueError("the object's dofs are not consecutive")
-            self._object_dofs = slice(int(self._object_v[0]), int(self._object_v[0]) + 4)
-            self._object_body = mujoco.mj_name2id(mdl, mujoco.mjtObj.mjOBJ_BODY, "object")
             self._tip = np.array([sid(f"r{i}_gripper") for i in range(m)])
             self._yaw_gripper = np.array([sid(f"r{i}_yaw") for i in range(m)])
             self._yaw_object = np.array([sid(f"object_yaw{i}") for i in range(m)])
             self._grasp_rows = 4 * m
-            eq_types = [mdl.eq_type[e] for e in range(mdl.neq)]
-            expected = [mujoco.mjtEq.mjEQ_CONNECT, mujoco.mjtEq.mjEQ_TENDON] * m
-            if mdl.neq != 2 * m or eq_types != expected:
+            if eq_types != [mujoco.mjtEq.mjEQ_CONNECT, mujoco.mjtEq.mjEQ_TENDON] * m:
                 raise ValueError("scene equalities are not connect, tendon per robot")
-        self._wheel_contacts = np.array([[mdl.sensor_adr[mujoco.mj_name2id(
-            mdl, mujoco.mjtObj.mjOBJ_SENSOR, f"r{i}_wheel_{side}_contact")] for side in WHEELS]
-            for i in range(m)])
-        self._heading = np.zeros(m)
-        self._rows = np.zeros(4 * m)
-        self.sensor_map = sensor_map
-        self.object_acceleration = np.zeros(4)
-        """ẍ_o at the start of the last period (the state and the torques the period began
-        with): MuJoCo's qacc of its first substep."""
-        # views of MuJoCo's arrays, made once (each attribute access makes a new one)
-        self._ctrl = self.data.ctrl
-        self._object_qacc = self.data.qacc[self._object_dofs] if self.has_object else np.zeros(4)
-        shapes = {"x_o": (4,), "xdot_o": (4,), "q": (m, 5), "qdot": (m, 5), "zeta_dot": (m, 4),
-                  "F_e": (m, 4), "lateral_slip": (m,), "tilt": (m,), "wheel_friction": (m,),
-                  "wheel_load": (m,), "wheel_slip": (m,)}
-        if sensor_map is not None:
-            shapes["lambda_I"] = (sensor_map.size1_out(0),)
-        self._layout, offset = {}, 0
-        for name, shape in shapes.items():
-            size = int(np.prod(shape))
-            self._layout[name] = (slice(offset, offset + size), shape)
-            offset += size
-        self.t = 0.0
-        self.sensor_vector = np.zeros(offset)
-        self._sensors = BoundFunction(self._sensor_function(), [
-            self.data.qpos, self.data.qvel, self._rows, self.data.site_xpos.reshape(-1), self._heading,
-            self.data.sensordata], [self.sensor_vector])
-        self.measurement = Measurement(t=0.0, **{name: self.sensor_vector[sl].reshape(shape)
-                                                 for name, (sl, shape) in self._layout.items()})
-        self._headings_in_vector = self.sensor_vector[self._layout["q"][0]][2::5]     # a view
+        if not np.array_equal(self._object_v, self._object_v[0] + np.arange(self.object_size)):
+            raise ValueError("the object's dofs are not consecutive")
+        self._object_dofs = slice(int(self._object_v[0]), int(self._object_v[0]) + self.object_size)
+
+    def _view(self, name: str) -> np.ndarray | tuple:
+        """The reading ``name`` as a view of :attr:`sensor_vector` (per-robot ones a robot a row)."""
+        sl, shape = self._layout[name]
+        view = self.sensor_vector[sl]
+        return robot_rows(view, shape) if isinstance(shape, list) else view
 
     # ---- state ---------------------------------------------------------------------
-    def set_object_inertials(self, mass: float, inertia: float) -> None:
-        """The object's true m_o, I_o (for schedules); raised to the scene's minima."""
+    def set_object_inertials(self, mass: float, *inertia: float) -> None:
+        """The object's true mass and inertia (for schedules): planar4 its yaw inertia I_o,
+        spatial6 the tensor's entries (I_xx, I_xy, I_xz, I_yy, I_yz, I_zz) about its mass
+        centre; raised to the scene's minima."""
         opts = self.scene.options
-        self.model.body_mass[self._object_body] = max(float(mass), opts.min_mass)
-        self.model.body_inertia[self._object_body] = object_body_inertia(inertia, opts.min_inertia)
+        body = self._object_body
+        if self.task == "spatial6":
+            xx, xy, xz, yy, yz, zz = (float(v) for v in inertia)
+            raised, _ = admissible_inertial(Inertial(mass=float(mass), com=(0.0, 0.0, 0.0),
+                                                     inertia=((xx, xy, xz), (xy, yy, yz), (xz, yz, zz))),
+                                            opts.min_mass, opts.min_inertia, "object")
+            moments, axes = np.linalg.eigh(raised.tensor())
+            if np.linalg.det(axes) < 0:
+                axes[:, 0] = -axes[:, 0]
+            self.model.body_mass[body] = raised.mass
+            self.model.body_inertia[body] = moments
+            self.model.body_iquat[body] = quaternion(axes)
+            return
+        self.model.body_mass[body] = max(float(mass), opts.min_mass)
+        self.model.body_inertia[body] = object_body_inertia(inertia[0], opts.min_inertia)
 
-    def qdot_from_zeta_dot(self, q: np.ndarray, zeta_dot: np.ndarray) -> np.ndarray:
-        """q̇_i = H̄(q_i) ζ̇_i for each robot's quasi-velocities (MODEL §1)."""
-        q, zeta_dot = np.atleast_2d(q), np.atleast_2d(zeta_dot)
-        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        paper = np.array([k == "paper" for k in self.quasi_velocities])
-        qdot = np.zeros_like(q)
-        qdot[:, 0] = np.where(paper, c / np.where(paper, s, 1.0), c) * zeta_dot[:, 0]
-        qdot[:, 1] = np.where(paper, 1.0, s) * zeta_dot[:, 0]
-        qdot[:, 2] = zeta_dot[:, 1]
-        qdot[:, 3:] = zeta_dot[:, 2:]
-        return qdot
+    @staticmethod
+    def _rows_of(values: np.ndarray | Sequence, name: str, sizes: Sequence[int]) -> list[np.ndarray]:
+        """Per-robot rows of ``values``: rows already, or one vector stacked robot by robot."""
+        if isinstance(values, np.ndarray) and values.ndim == 1 and values.size == sum(sizes):
+            values = np.split(values, np.cumsum(sizes)[:-1])
+        rows = [np.asarray(row, dtype=float).ravel() for row in values]
+        if [row.size for row in rows] != list(sizes):
+            raise ValueError(f"{name}: expected rows of sizes {list(sizes)}, one per robot")
+        return rows
 
-    def reset(self, q: np.ndarray, x_o: Sequence[float] | None = None,
-              xdot_o: Sequence[float] | None = None, zeta_dot: np.ndarray | None = None,
+    def reset(self, q: np.ndarray | Sequence, x_o: Sequence[float] | None = None,
+              xdot_o: Sequence[float] | None = None, zeta_dot: np.ndarray | Sequence | None = None,
               t: float = 0.0) -> None:
-        """Put the robots at q (m × 5), level on the ground, the object at x_o with velocity
-        ẋ_o; robot velocities from ζ̇ (m × 4), or, when None, those that keep every grasp,
-        wheel and support constraint (the least-squares solution of MuJoCo's constraint
-        Jacobian for the object's velocity: the closure ζ̇_i = L_i ẋ_o). Wheels roll."""
+        """Put the robots at q (one robot a row), level on the ground, the object at x_o with
+        velocity ẋ_o; robot velocities from ζ̇ (one robot a row), or, when None, those that
+        keep every grasp, wheel and support constraint (the least-squares solution of
+        MuJoCo's constraint Jacobian for the object's velocity: the closure ζ̇_i = L_i ẋ_o of
+        a square robot). Wheels roll."""
         d, mdl = self.data, self.model
         mujoco.mj_resetData(mdl, d)
-        q = np.asarray(q, dtype=float).reshape(self.m, 5)
-        pos = np.zeros((self.m, 9))
-        pos[:, 0:2], pos[:, 2] = q[:, 0:2], -RESET_PENETRATION
-        pos[:, 3], pos[:, 6] = np.cos(q[:, 2] / 2), np.sin(q[:, 2] / 2)
-        pos[:, 7:9] = q[:, 3:5]
-        d.qpos[self._qpos_index] = pos
-        self._heading = q[:, 2].copy()
+        qs = self._rows_of(q, "q", self.coordinates)
+        zetas = [None] * self.m if zeta_dot is None else self._rows_of(zeta_dot, "zeta_dot", self.rates)
+        for robot, q_i, z_i, kind in zip(self.robots, qs, zetas, self.quasi_velocities):
+            robot.place(d.qpos, d.qvel, q_i, z_i, kind)
+        self._heading[:] = [q_i[2] for q_i in qs]
         if self.has_object:
             d.qpos[self._object_q] = np.asarray(x_o, dtype=float)
-            d.qvel[self._object_v] = np.zeros(4) if xdot_o is None else np.asarray(xdot_o, dtype=float)
-        if zeta_dot is not None:
-            self._set_robot_velocities(q, self.qdot_from_zeta_dot(q, zeta_dot))
-        elif self.has_object and np.any(d.qvel[self._object_v] != 0):
+            velocity = np.zeros(self.object_size) if xdot_o is None else np.array(xdot_o, dtype=float)
+            if self.task == "spatial6":             # MuJoCo's angular velocity is in the object's axes
+                velocity[3:] = np.array(rotation(*d.qpos[self._object_q[3:]])).T @ velocity[3:]
+            d.qvel[self._object_v] = velocity
+        if zeta_dot is None and self.has_object and np.any(d.qvel[self._object_v] != 0):
             self._closure_velocities()
         self.t = float(t)
         d.time = self.t
         mujoco.mj_forward(mdl, d)
-        if self.has_object and not np.all(d.efc_type[:self._grasp_rows] == mujoco.mjtConstraint.mjCNSTR_EQUALITY):
+        if self._grasp_rows and not np.all(d.efc_type[:self._grasp_rows] == mujoco.mjtConstraint.mjCNSTR_EQUALITY):
             raise RuntimeError("the grasp rows are not the first constraint rows")
-
-    def _set_robot_velocities(self, q: np.ndarray, qdot: np.ndarray) -> None:
-        vel = np.zeros((self.m, 8))
-        vel[:, 0:2], vel[:, 5], vel[:, 6:8] = qdot[:, 0:2], qdot[:, 2], qdot[:, 3:5]
-        self.data.qvel[self._qvel_index] = vel
-        forward = np.cos(q[:, 2]) * qdot[:, 0] + np.sin(q[:, 2]) * qdot[:, 1]
-        spin = (forward[:, None] + np.outer(self.half_axle * qdot[:, 2], [-1.0, 1.0])) / self.wheel_radius[:, None]
-        self.data.qvel[self._wheel_v] = spin
 
     def _closure_velocities(self) -> None:
         mdl, d = self.model, self.data
@@ -278,31 +324,43 @@ class MujocoPlant:
         d.qvel[robot] = v_robot
 
     # ---- stepping ------------------------------------------------------------------
-    def step(self, tau: np.ndarray) -> bool:
-        """Hold τ (m × 4: τ_l, τ_r, τ_1, τ_2) and the disturbances over one control period
-        (its substeps); the disturbances are evaluated at the period's midpoint, which is
-        second-order accurate for their impulse over the period. False when MuJoCo found the
-        simulation unstable (see :attr:`unstable`) and reset its data."""
-        self._ctrl[:] = np.ravel(tau)
+    def step(self, tau: np.ndarray | Sequence) -> bool:
+        """Hold τ (the robots' torques, wheels first, stacked or one robot a row; saturated at
+        :attr:`effort`) and the disturbances over one control period (its substeps); the
+        disturbances are evaluated at the period's midpoint, which is second-order accurate
+        for their impulse over the period. False when MuJoCo found the simulation unstable
+        (see :attr:`unstable`) and reset its data."""
+        self._hold(tau)
         if self._disturbance_forces is not None:
             self.apply_disturbances(self.t + self.control_period / 2)
         mujoco.mj_step(self.model, self.data)
-        self.object_acceleration[:] = self._object_qacc
+        self._store_acceleration()
         if self.substeps > 1:
             mujoco.mj_step(self.model, self.data, self.substeps - 1)
         self.t += self.control_period
         # MuJoCo's reset after a bad acceleration sets its clock back to zero
         return abs(self.data.time - self.t) < 0.5 * self.timestep
 
-    def accelerate(self, tau: np.ndarray) -> np.ndarray:
+    def _hold(self, tau: np.ndarray | Sequence) -> None:
+        self._ctrl[:] = np.concatenate(tau) if isinstance(tau, tuple) else np.ravel(tau)
+
+    def _store_acceleration(self) -> None:
+        """ẍ_o from MuJoCo's qacc and the object's rotation of the same instant (``xmat`` is
+        the one the last acceleration was computed at)."""
+        self.object_acceleration[:] = self._object_qacc
+        if self.task == "spatial6":
+            R = self.data.xmat[self._object_body].reshape(3, 3)
+            self.object_acceleration[3:] = R @ self._object_qacc[3:]
+
+    def accelerate(self, tau: np.ndarray | Sequence) -> np.ndarray:
         """ẍ_o now under the torques τ and the disturbances (MuJoCo's forward dynamics,
         without stepping): what :attr:`object_acceleration` holds after a step, for a state
         that is not stepped from (a run's last)."""
-        self._ctrl[:] = np.ravel(tau)
+        self._hold(tau)
         if self._disturbance_forces is not None:
             self.apply_disturbances(self.t)
         mujoco.mj_forward(self.model, self.data)
-        self.object_acceleration[:] = self._object_qacc
+        self._store_acceleration()
         return self.object_acceleration
 
     @property
@@ -321,47 +379,55 @@ class MujocoPlant:
         self._disturbance_forces.evaluate()
 
     def _disturbance_function(self) -> ca.Function:
-        """(t, qpos) → qfrc_applied: −d_i(t) on the dofs [v_x, v_y, ω_x, ω_y, ω_z, θ̇1, θ̇2] of
+        """(t, qpos) → qfrc_applied: −d_i(t) on the dofs [v_x, v_y, ω_x, ω_y, ω_z, joints] of
         each robot (the moment −d_θ about the world vertical is −d_θ R[2, :] in body axes),
         zero on the wheels and the object."""
         dist = self.disturbances
         t, qpos = ca.SX.sym("t"), ca.SX.sym("qpos", self.model.nq)
         out = [ca.SX(0)] * self.model.nv
-        for i in range(self.m):
+        for i, robot in enumerate(self.robots):
             d_i = ca.DM(dist.bias[i]) + ca.DM(dist.amplitude[i]) * ca.sin(float(dist.frequency[i]) * t
                                                                    + float(dist.phase[i]))
-            row = rotation(*(qpos[int(j)] for j in self._qpos_index[i, 3:7]))[2]
-            for dof, force in zip(self._force_index[i], [-d_i[0], -d_i[1], *(-d_i[2] * r for r in row),
-                                                         -d_i[3], -d_i[4]]):
+            row = rotation(*(qpos[robot.base_q + k] for k in range(3, 7)))[2]
+            forces = [-d_i[0], -d_i[1], *(-d_i[2] * r for r in row), *(-d_i[k] for k in range(3, d_i.numel()))]
+            for dof, force in zip(robot.force_index, forces):
                 out[int(dof)] = force
         return ca.Function("disturbance_forces", [t, qpos], [ca.densify(ca.vertcat(*out))], {"cse": True})
 
     # ---- read-out -------------------------------------------------------------------
     def _sensor_function(self) -> ca.Function:
-        """(qpos, qvel, grasp-row forces, site positions, previous headings, sensor data) →
-        every reading as one flat vector (see :meth:`read`): one compiled evaluation instead
-        of dozens of small numpy operations."""
+        """(qpos, qvel, grasp-row forces, site positions, site rotations, previous headings,
+        sensor data) → every reading as one flat vector (see :meth:`read`): one compiled
+        evaluation instead of dozens of small numpy operations."""
         mdl, m = self.model, self.m
         qpos, qvel = ca.SX.sym("qpos", mdl.nq), ca.SX.sym("qvel", mdl.nv)
-        rows, sites = ca.SX.sym("rows", 4 * m), ca.SX.sym("sites", 3 * mdl.nsite)
+        rows, sites = ca.SX.sym("rows", self._rows.size), ca.SX.sym("sites", 3 * mdl.nsite)
+        frames = ca.SX.sym("frames", 9 * mdl.nsite)
         previous = ca.SX.sym("heading", m)
         sensordata = ca.SX.sym("sensordata", mdl.nsensordata)
         q, qdot, zeta_dot, slip, tilt, wrench = [], [], [], [], [], []
         friction, load, wheel_slip = [], [], []
-        for i in range(m):
-            pos = [qpos[int(j)] for j in self._qpos_index[i]]
-            vel = [qvel[int(j)] for j in self._qvel_index[i]]
+
+        def site(index):
+            return ca.vertcat(*(sites[3 * int(index) + k] for k in range(3)))
+
+        for i, robot in enumerate(self.robots):
+            pos = [qpos[int(j)] for j in robot.qpos_index]
+            vel = [qvel[int(j)] for j in robot.qvel_index]
             w, x, y, z = pos[3:7]
             R = rotation(w, x, y, z)
             raw = ca.atan2(R[1][0], R[0][0])
             heading = previous[i] + ca.atan2(ca.sin(raw - previous[i]), ca.cos(raw - previous[i]))
             yaw_rate = R[2][0] * vel[3] + R[2][1] * vel[4] + R[2][2] * vel[5]
             c, s = ca.cos(heading), ca.sin(heading)
-            q += [pos[0], pos[1], heading, pos[7], pos[8]]
-            qdot += [vel[0], vel[1], yaw_rate, vel[6], vel[7]]
-            first = vel[1] if self.quasi_velocities[i] == "paper" else c * vel[0] + s * vel[1]
-            zeta_dot += [first, yaw_rate, vel[6], vel[7]]
-            slip.append(-s * vel[0] + c * vel[1])
+            q += [pos[0], pos[1], heading, *pos[7:]]
+            qdot += [vel[0], vel[1], yaw_rate, *vel[6:]]
+            cx, cy, _ = (float(v) for v in robot.tree.wheels.midpoint)
+            forward = c * vel[0] + s * vel[1]            # the origin's; the axle midpoint's is v
+            first = vel[1] if self.quasi_velocities[i] == "paper" else (forward - yaw_rate * cy if cy else forward)
+            zeta_dot += [first, yaw_rate, *vel[6:]]
+            lateral = -s * vel[0] + c * vel[1]
+            slip.append(lateral + yaw_rate * cx if cx else lateral)
             # cos(tilt) = R[2, 2]; asin of the horizontal part keeps small angles accurate
             tilt.append(ca.asin(ca.fmin(1, 2 * ca.sqrt(x * x + y * y) * ca.sqrt(w * w + z * z))))
             used, normals = [], []
@@ -373,10 +439,10 @@ class MujocoPlant:
                 normals.append(ca.if_else(touching, normal, 0))
             friction.append(ca.fmax(*used))
             load.append(ca.fmin(*normals))
-            wheel_slip.append(self._wheel_slip(i, pos, vel, qvel))
-            if self.has_object:
-                def site(index):
-                    return ca.vertcat(*(sites[3 * int(index) + k] for k in range(3)))
+            wheel_slip.append(self._wheel_slip(robot, pos, vel, qvel))
+            if self.task == "spatial6":
+                wrench += self._wrist_wrench(i, sensordata, frames, site)
+            elif self.has_object:
                 A, B, tip = site(self._yaw_gripper[i]), site(self._yaw_object[i]), site(self._tip[i])
                 n = A - B
                 pull = rows[4 * i + 3] * n / ca.norm_2(n)
@@ -386,27 +452,39 @@ class MujocoPlant:
         if self.has_object:
             x_o = [qpos[int(j)] for j in self._object_q]
             xdot_o = [qvel[int(j)] for j in self._object_v]
+            if self.task == "spatial6":
+                R_o = ca.vertcat(*(ca.horzcat(*row) for row in rotation(*x_o[3:7])))
+                xdot_o[3:] = ca.vertsplit(ca.mtimes(R_o, ca.vertcat(*xdot_o[3:])))
         else:
-            x_o = xdot_o = [0.0] * 4
-            wrench = [0.0] * (4 * m)
+            x_o, xdot_o = [0.0] * self.pose_size, [0.0] * self.object_size
+            wrench = [0.0] * (self.object_size * m)
         out = [*x_o, *xdot_o, *q, *qdot, *zeta_dot, *wrench, *slip, *tilt, *friction, *load, *wheel_slip]
         if self.sensor_map is not None:
             out += ca.vertsplit(ca.mtimes(self.sensor_map(ca.vertcat(*x_o)), ca.vertcat(*wrench)))
-        return ca.Function("sensors", [qpos, qvel, rows, sites, previous, sensordata],
+        return ca.Function("sensors", [qpos, qvel, rows, sites, frames, previous, sensordata],
                            [ca.vertcat(*out)], {"cse": True})
 
-    def _wheel_slip(self, i: int, pos: list, vel: list, qvel: ca.SX) -> ca.SX:
-        """The larger ground speed of robot i's two wheels' contact points (the material
-        point of each wheel under its centre, r below it): v_centre + ω_wheel × (−r e_z),
+    def _wrist_wrench(self, i: int, sensordata: ca.SX, frames: ca.SX, site) -> list[ca.SX]:
+        """Robot i's grasp wrench [f; m] from its wrist sensor (see the module docstring)."""
+        force_adr, torque_adr = (int(a) for a in self._wrist_sensors[i])
+        R_s = ca.reshape(frames[9 * int(self._wrist[i]):9 * int(self._wrist[i]) + 9], 3, 3).T   # row-major
+        f = -ca.mtimes(R_s, sensordata[force_adr:force_adr + 3])
+        moment = -ca.mtimes(R_s, sensordata[torque_adr:torque_adr + 3]) + ca.cross(
+            site(self._wrist[i]) - site(self._tip[i]), f)
+        return [*ca.vertsplit(f), *ca.vertsplit(moment)]
+
+    def _wheel_slip(self, robot: RobotDofs, pos: list, vel: list, qvel: ca.SX) -> ca.SX:
+        """The larger ground speed of a robot's two wheels' contact points (the material point
+        of each wheel under its centre, r below it): v_centre + ω_wheel × (−r e_z),
         horizontal part; zero when the wheels roll without slip."""
         R = ca.vertcat(*(ca.horzcat(*row) for row in rotation(*pos[3:7])))
         v, omega = ca.vertcat(*vel[0:3]), ca.vertcat(*vel[3:6])
-        l, r = float(self.half_axle[i]), float(self.wheel_radius[i])
+        r = float(robot.tree.wheels.radius)
         speeds = []
-        for side, dof in zip((1.0, -1.0), self._wheel_v[i]):
-            centre = v + ca.mtimes(R, ca.cross(omega, ca.DM([0.0, side * l, r])))
-            spin = ca.mtimes(R, omega + ca.vertcat(0, qvel[int(dof)], 0))
-            point = centre + ca.cross(spin, ca.DM([0.0, 0.0, -r]))
+        for centre, axle, dof in zip(robot.tree.wheels.centres, robot.axles, robot.wheel_v):
+            centre_velocity = v + ca.mtimes(R, ca.cross(omega, ca.DM(centre)))
+            spin = ca.mtimes(R, omega + qvel[int(dof)] * ca.DM(axle))
+            point = centre_velocity + ca.cross(spin, ca.DM([0.0, 0.0, -r]))
             speeds.append(ca.sqrt(point[0] ** 2 + point[1] ** 2))
         return ca.fmax(*speeds)
 
@@ -415,16 +493,18 @@ class MujocoPlant:
         tilt, the wheels' friction, load and slip (and λ_I when the plant has a sensor map):
         :attr:`measurement`, whose arrays are views of :attr:`sensor_vector`, refreshed in
         place by every read."""
-        if self.has_object:
+        if self._grasp_rows:
             self._rows[:] = self.data.efc_force[:self._grasp_rows]
         self._sensors.evaluate()
-        self._heading[:] = self._headings_in_vector
+        for k, heading in enumerate(self._headings_in_vector):
+            self._heading[k] = heading[0]
         self.measurement.t = self.t
         return self.measurement
 
     @property
-    def sensor_layout(self) -> dict[str, tuple[slice, tuple[int, ...]]]:
-        """Where each reading sits in :attr:`sensor_vector`: name → (slice, shape)."""
+    def sensor_layout(self) -> dict[str, tuple[slice, int | list[int]]]:
+        """Where each reading sits in :attr:`sensor_vector`: name → (slice, size, or the
+        robots' sizes of a per-robot reading)."""
         return dict(self._layout)
 
 

@@ -25,7 +25,8 @@ import numpy as np
 from coopctl.model.body_tree import BodyTree, body_tree
 from coopctl.model.robot import RobotModel
 from coopctl.sim.mujoco.mjcf import WHEELS, SceneOptions, SceneRobot, scene_mjcf
-from coopctl.sim.mujoco.plant import RESET_PENETRATION, rotation
+from coopctl.sim.mujoco.plant import rotation
+from coopctl.sim.mujoco.robot_dofs import RobotDofs
 
 
 @dataclass
@@ -69,15 +70,9 @@ class RobotPlant:
         def named(kind, name: str) -> int:
             return mujoco.mj_name2id(mdl, kind, f"r0_{name}")
 
-        joint, dof = mdl.jnt_qposadr, mdl.jnt_dofadr
-        base = named(mujoco.mjtObj.mjOBJ_JOINT, "base")
-        self._base_q, self._base_v = int(joint[base]), int(dof[base])
-        coordinates = sorted((b.joint.coordinate, named(mujoco.mjtObj.mjOBJ_JOINT, b.joint.name))
-                             for b in tree.bodies if b.joint is not None and b.joint.kind != "wheel")
-        self._joint_q = np.array([joint[j] for _, j in coordinates], dtype=int)
-        self._joint_v = np.array([dof[j] for _, j in coordinates], dtype=int)
-        self._wheel_v = np.array([dof[named(mujoco.mjtObj.mjOBJ_JOINT, tree.bodies[b].joint.name)]
-                                  for b in tree.wheel_bodies], dtype=int)
+        self.dofs = dofs = RobotDofs.of(mdl, tree, "r0_")
+        self._base_q, self._base_v = dofs.base_q, dofs.base_v
+        self._joint_q, self._joint_v, self._wheel_v = dofs.joint_q, dofs.joint_v, dofs.wheel_v
         self._wheel_geoms = [named(mujoco.mjtObj.mjOBJ_GEOM, f"wheel_{side}") for side in WHEELS]
         self._support_geoms = [named(mujoco.mjtObj.mjOBJ_GEOM, f"support_{k}") for k in range(len(tree.supports))]
         self._wrist = named(mujoco.mjtObj.mjOBJ_BODY, "wrist")
@@ -86,12 +81,7 @@ class RobotPlant:
         sensor = mdl.sensor_adr
         self._force = int(sensor[named(mujoco.mjtObj.mjOBJ_SENSOR, "wrist_force")])
         self._torque = int(sensor[named(mujoco.mjtObj.mjOBJ_SENSOR, "wrist_torque")])
-        w = tree.wheels
-        self._midpoint = w.midpoint[:2]
-        self._centres = [w.midpoint + s * w.half_axle * np.array([0.0, 1.0, 0.0]) for s in (1.0, -1.0)]
-        self._axles = [tree.bodies[b].placement.rotation @ tree.bodies[b].joint.axis for b in tree.wheel_bodies]
-        # per wheel a × ẑ over r |a × ẑ|² (a its axle, platform axes): ψ̇ = v_centre · this
-        self._rolling = [np.cross(a, [0.0, 0.0, 1.0]) / (w.radius * (1 - a[2] ** 2)) for a in self._axles]
+        self._midpoint = tree.wheels.midpoint[:2]
         self._heading = 0.0
         self._wrench: np.ndarray | None = None
         self.t = 0.0
@@ -111,18 +101,7 @@ class RobotPlant:
         mdl, d = self.model, self.data
         mujoco.mj_resetData(mdl, d)
         q = np.asarray(q, dtype=float)
-        zeta_dot = np.zeros(q.size - 1) if zeta_dot is None else np.asarray(zeta_dot, dtype=float)
-        c, s = np.cos(q[2] / 2), np.sin(q[2] / 2)
-        d.qpos[self._base_q:self._base_q + 7] = [q[0], q[1], -RESET_PENETRATION, c, 0.0, 0.0, s]
-        d.qpos[self._joint_q] = q[3:]
-        v, omega = zeta_dot[0], zeta_dot[1]
-        cx, cy = self._midpoint
-        local = np.array([v + omega * cy, -omega * cx, 0.0])      # the origin's velocity, platform axes
-        R = np.array(rotation(c, 0.0, 0.0, s))
-        d.qvel[self._base_v:self._base_v + 6] = [*(R @ local), 0.0, 0.0, omega]
-        d.qvel[self._joint_v] = zeta_dot[2:]
-        for dof, centre, rolling in zip(self._wheel_v, self._centres, self._rolling):
-            d.qvel[dof] = (local + np.cross([0.0, 0.0, omega], centre)) @ rolling
+        self.dofs.place(d.qpos, d.qvel, q, zeta_dot)
         self._heading = float(q[2])
         self._wrench = None
         self.t = d.time = float(t)
@@ -216,7 +195,7 @@ class RobotPlant:
             elif geom in self._support_geoms:
                 supports[self._support_geoms.index(geom)] += on_robot @ R[:, 2]
         slip = []
-        for centre, axle, dof in zip(self._centres, self._axles, self._wheel_v):
+        for centre, axle, dof in zip(self.tree.wheels.centres, self.dofs.axles, self._wheel_v):
             spin = omega_world + d.qvel[dof] * (R @ axle)
             point = vel[:3] + np.cross(omega_world, R @ centre) + np.cross(spin, [0.0, 0.0, -self.tree.wheels.radius])
             slip.append(np.hypot(point[0], point[1]))

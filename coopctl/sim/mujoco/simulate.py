@@ -125,7 +125,7 @@ def simulate_mujoco(setup: Setup, force: str = "model", options: SceneOptions | 
     explain = (PAPER_LAW_ON_MEASURED_FORCES.format(K_f=float(np.abs(sc.controller.gains.K_f).max()))
                if force == "measured" and sc.controller.force_law.law == "paper" else None)
     monitor = MujocoMonitor(run_monitor(setup), source, source.layout, explain)
-    metrics = MujocoMetrics(run_metrics(setup, 1), source.layout)
+    metrics = MujocoMetrics(run_metrics(setup, 1, source.layout), source.layout)
     rollout = drive(source, sc.steps, sc.dt, monitor, metrics, record_every, progress, stop)
     plant = source.plant
     return RunResult.of_rollout(
