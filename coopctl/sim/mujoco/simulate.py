@@ -22,6 +22,7 @@ import numpy as np
 from coopctl.symbolic.layout import Layout
 from coopctl.sim.metrics import Peak, RunMetrics
 from coopctl.sim.monitor import Monitor
+from coopctl.sim.description import WHEEL_FRICTION
 from coopctl.sim.mujoco.chunk_source import MujocoLoop
 from coopctl.sim.mujoco.mjcf import SceneOptions
 from coopctl.sim.rollout import drive
@@ -46,11 +47,14 @@ def wheels_off_the_ground(load: np.ndarray) -> np.ndarray:
 class MujocoMonitor:
     """The model plant's stop checks (:func:`coopctl.sim.simulate.run_monitor`), MuJoCo's
     instability as the cause of the records it spoiled, the tilt bound, wheels off the
-    ground, and a diagnosis that says why the paper's force law fails on measured forces."""
+    ground, and a diagnosis that says why the paper's force law fails on measured forces and,
+    for a wheel off the ground, what the wheels did just before."""
 
     def __init__(self, base: Monitor, source: MujocoLoop, layout: Layout, explain: str | None):
         self.base, self.source, self.explain = base, source, explain
         self._tilt, self._load = layout.slice("tilt"), layout.slice("wheel_load")
+        self._friction = layout.slice("wheel_friction")
+        self._lifted: np.ndarray | None = None        # the robots of a wheel-off stop of run 0
 
     def first_problems(self, states: np.ndarray, outputs: np.ndarray) -> list[tuple[int, str] | None]:
         found = self.base.first_problems(states, outputs)
@@ -63,7 +67,10 @@ class MujocoMonitor:
 
         with np.errstate(invalid="ignore"):
             tilted = outputs[..., self._tilt].max(axis=-1) > MAX_TILT
-        first(wheels_off_the_ground(outputs[..., self._load]).any(axis=-1), self._off_the_ground)
+        off = wheels_off_the_ground(outputs[..., self._load])
+        first(off.any(axis=-1), self._off_the_ground)
+        if found[0] is not None and self._lifted is None and off[0, found[0][0]].any():
+            self._lifted = np.flatnonzero(off[0, found[0][0]])
         first(tilted, lambda _: f"a platform tilted beyond {MAX_TILT:g} rad: it is tipping over, "
                                 "which the planar model excludes")
         failure = self.source.failure
@@ -76,8 +83,24 @@ class MujocoMonitor:
         return f"a wheel left the ground on {robots}: it no longer rolls as the model's wheels do"
 
     def diagnosis(self, state: np.ndarray, output: np.ndarray, at_start: bool) -> str:
-        told = self.base.diagnosis(state, output, at_start)
+        told = self._wheels(output, at_start) if self._lifted is not None else self.base.diagnosis(state, output, at_start)
         return told if self.explain is None else f"{told}. {self.explain}"
+
+    def _wheels(self, output: np.ndarray, at_start: bool) -> str:
+        """How much of the friction the lifted robots' wheels used, and their loads, at a
+        record: at the limit μ, the motion asks for more traction than the tyres give (MuJoCo
+        holds a wheel that would slide on its friction cone, pressing it into the ground, and
+        past that lifts it, MODEL §10); below it, the load moved off the wheel."""
+        mu = self.source.plant.scene.options.friction
+        mu = WHEEL_FRICTION if mu is None else mu
+        used, load = output[self._friction][self._lifted], output[self._load][self._lifted]
+        where = "at the initial state" if at_start else "at the last good step"
+        parts = ", ".join(f"robot {i + 1}'s wheels used |f_t|/f_n = {u:.3g} with a load of {n:.3g} N"
+                          for i, u, n in zip(self._lifted, used, load))
+        verdict = (f"at the friction limit μ = {mu:g}: the motion asks for more traction than the wheels' "
+                   f"friction gives" if used.max() >= 0.999 * mu else
+                   "below the friction limit: the platform's load moved off the wheel")
+        return f"{where} {parts}: {verdict}"
 
 
 class MujocoMetrics:
