@@ -9,7 +9,7 @@ MODELS := paper tall tiago ur5_base so101_base
 # the committed models, generated from modelgen/robots/<name>.toml into generated/<name>/
 export COOPCTL_CACHE := $(CURDIR)/.cache
 
-.PHONY: run test generate bench mutation-test clean
+.PHONY: run test test-slow generate bench mutation-test clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,10 @@ generate: $(STAMP)
 
 test: generate
 	$(PY) -m pytest -q
+
+# the tests marked slow (kill loops at many instants); `make test` leaves them out
+test-slow: generate
+	$(PY) -m pytest -q -m slow
 
 run: generate
 	$(PY) -m coopctl run paper

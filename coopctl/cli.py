@@ -29,10 +29,14 @@ EXIT_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 2, 3, 130
 
 
 def _delay() -> float:
-    """Seconds a bar waits before it shows: 1, or ``TQDM_DELAY`` when set (tqdm's own
-    environment overrides give way to explicit arguments, so this one is honoured here — a
-    log or a test can ask for the bar at once)."""
-    return float(os.environ.get("TQDM_DELAY", 1.0))
+    """Seconds a bar waits before it shows: 1, or ``TQDM_DELAY`` when set to a number ≥ 0
+    (tqdm's own environment overrides give way to explicit arguments, so this one is honoured
+    here — a log or a test can ask for the bar at once); any other value is ignored."""
+    try:
+        delay = float(os.environ.get("TQDM_DELAY", 1.0))
+    except ValueError:
+        return 1.0
+    return delay if 0.0 <= delay < math.inf else 1.0
 
 
 def _bar(**options):
@@ -60,7 +64,8 @@ class Progress:
             self.bar = _bar(total=total, initial=done, desc=self.label, unit="s",
                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} s "
                                        "simulated [{elapsed}<{remaining}]")
-            self.bar.start_t -= waited                 # its elapsed time and delay: the run's
+            if not self.bar.disable:                   # TQDM_DISABLE: a bar without a clock
+                self.bar.start_t -= waited             # its elapsed time and delay: the run's
         self.bar.update(done - self.bar.n)
 
     def close(self) -> None:
@@ -234,7 +239,13 @@ def _print_summary(data: dict, out: Path) -> None:
     print(f"  results in {out}", flush=True)
 
 
-def _exit_status(summaries: list[dict]) -> int:
+def _exit_status(summaries: list[dict], stop=None) -> int:
+    """0, 3 (a run stopped) or 128 + the signal that interrupted the command (``stop``, the
+    rollouts' stop event: 130 for Ctrl-C), even when it came after the last rollout."""
+    from coopctl.model_format.interrupt import exit_status
+
+    if stop is not None and stop.is_set():
+        return exit_status(stop.signal)
     if any(d["interrupted"] for d in summaries):
         return EXIT_INTERRUPTED
     return EXIT_STOPPED if any(not d["completed"] for d in summaries) else 0
@@ -251,7 +262,7 @@ def _run(args: argparse.Namespace) -> int:
         data, _ = _run_one(scenario, folder, started, args, stop, Figures(not args.no_figures))
     if not data["completed"]:
         print(f"error: {data['message']}; partial results in {folder.path}", file=sys.stderr)
-    return _exit_status([data])
+    return _exit_status([data], stop)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -278,7 +289,7 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
             runs[adaptive], arrays[adaptive] = _run_one(scenarios[adaptive], folders[adaptive], started,
                                                         args, stop, figures)
     if len(runs) < 2:
-        return _exit_status(list(runs.values()))
+        return _exit_status(list(runs.values()), stop)
     a, b = runs[True], runs[False]
     ratio = _ratios(runs, False, ("max_e_o_last_half", "rms_e_o_last_half", "max_e_o_window",
                                   "rms_e_o_window", "max_e_I_after_1s"))[True]
@@ -289,7 +300,7 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
                   "adaptive_summary": a, "non_adaptive_summary": b}
 
     def write(folder: Path) -> None:
-        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
+        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n", encoding="utf-8")
         figures.of_comparison(arrays[True], arrays[False], name, folder)
 
     compare_folder.write(write)
@@ -298,7 +309,7 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
           f"RMS ‖e_o‖ {_fmt(a['rms_e_o_window'])} / {_fmt(b['rms_e_o_window'])} = "
           f"{_fmt(ratio['rms_e_o_window'])}, max ‖e_o‖ {_fmt(a['max_e_o_window'])} / "
           f"{_fmt(b['max_e_o_window'])} = {_fmt(ratio['max_e_o_window'])}; figures in {compare_folder.path}")
-    return _exit_status([a, b])
+    return _exit_status([a, b], stop)
 
 
 class RunsProgress:
@@ -392,8 +403,8 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
     summary["provenance"] = _provenance(scenario, args, "model", grid.source if grid is not None else None)
 
     def write(tmp: Path) -> None:
-        (tmp / "sweep.csv").write_text(sweep_table(result, plan))
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        (tmp / "sweep.csv").write_text(sweep_table(result, plan), encoding="utf-8")
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
         figures.of_sweep(result.metrics, summary, tmp)
 
     folder.write(write)
@@ -409,7 +420,7 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
             print(f"  {key:<24} {st['min']:9.4g} {st['median']:9.4g} {st['p95']:9.4g} {st['max']:9.4g}")
     print(f"  results in {folder.path}")
     if stop.is_set():
-        return EXIT_INTERRUPTED
+        return _exit_status([], stop)
     return 0 if summary["completed"] == summary["runs"] else EXIT_STOPPED
 
 
@@ -427,10 +438,12 @@ def _read_comparison(folder: Path, parse):
     refused naming the file."""
     from coopctl.model_format.errors import InputError
 
+    from coopctl.model_format.input_file import read_json
+
     path = folder / "comparison.json"
     try:
-        return parse(json.loads(path.read_text()))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        return parse(read_json(path, "comparison"))
+    except (ValueError, KeyError, TypeError, AttributeError) as error:
         raise InputError(path, None, f"unreadable comparison ({error})") from None
 
 
@@ -563,7 +576,7 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
             run_args = argparse.Namespace(**{**vars(args), "plant": plant, "force": forces[plant]})
             runs[plant], arrays[plant] = _run_one(scenario, folders[plant], started, run_args, stop, figures)
     if len(runs) < len(args.plants):
-        return _exit_status(list(runs.values()))
+        return _exit_status(list(runs.values()), stop)
     first = args.plants[0]
     keys = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_closure_residual")
     comparison = {
@@ -572,7 +585,7 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
         f"ratio_to_{first}": _ratios(runs, first, keys),
         "summaries": runs}
     def write(folder: Path) -> None:
-        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
+        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n", encoding="utf-8")
         figures.of_plants({_plants_label(runs[p]): arrays[p] for p in args.plants}, scenario.name, folder)
 
     compare_folder.write(write)
@@ -581,7 +594,7 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
           + f": max ‖e_o‖ over [{w0:g}, {w1:g}] s " + " / ".join(_fmt(runs[p]["max_e_o_window"]) for p in args.plants)
           + ", max ‖e_I‖ after 1 s " + " / ".join(_fmt(runs[p]["max_e_I_after_1s"]) for p in args.plants)
           + f"; figure in {compare_folder.path}")
-    return _exit_status(list(runs.values()))
+    return _exit_status(list(runs.values()), stop)
 
 
 def _plot_plants(folder: Path, figures) -> int:
@@ -780,6 +793,17 @@ def _verbosity_options(parser: argparse.ArgumentParser, defaults: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``coopctl ARGV``: its exit status. No terminal, locale or signal costs a result: output
+    that cannot be written or encoded is given up or replaced (:mod:`coopctl.model_format.terminal`),
+    SIGTERM and SIGHUP stop the command as Ctrl-C does (:mod:`coopctl.model_format.interrupt`)."""
+    from coopctl.model_format.interrupt import signals_interrupt
+    from coopctl.model_format.terminal import guarded_streams
+
+    with guarded_streams(), signals_interrupt():
+        return _command(argv)
+
+
+def _command(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = argparse.ArgumentParser(prog="coopctl", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -850,11 +874,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {line}", file=sys.stderr)
         return EXIT_INPUT
     except OSError as error:
-        print(f"error: {error.filename or ''}: {error.strerror}", file=sys.stderr)
+        print(f"error: {': '.join(str(part) for part in (error.filename, error.strerror or error) if part)}",
+              file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("error: interrupted; nothing was written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as error:                    # Ctrl-C, SIGTERM, SIGHUP (Interrupted)
+        from coopctl.model_format.interrupt import exit_status
+
+        print("error: interrupted; nothing more was written", file=sys.stderr)
+        return exit_status(error)
 
 
 if __name__ == "__main__":

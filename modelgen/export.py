@@ -27,7 +27,7 @@ import numpy as np
 from coopctl.model_format.build import COMPILER, KERNEL_FLAGS, generate_c
 from coopctl.model_format.files import write_atomically
 from coopctl.model_format.identifiability import BaseParameters, find_base_parameters
-from coopctl.model_format.manifest import MANIFEST, MANIFEST_VERSION, kernels_stem
+from coopctl.model_format.manifest import MANIFEST, MANIFEST_VERSION, kernels_stem, manifest_digest
 from modelgen.kinematics import COORDINATES, VELOCITIES
 from modelgen.nonholonomic import QUASI_VELOCITY_MEANING, ZETA_DOT
 from modelgen.object_model import (GRASP, LEVER_ARMS, OBJECT_COORDINATES, OBJECT_PARAMETERS, OBJECT_VELOCITIES,
@@ -276,6 +276,7 @@ def write_model(out: Path, description, robot: RobotExport, object_model: Symbol
         "functions": {f.name(): {"description": KERNELS[f.name()[prefix:]][2], **_signature(f)}
                       for f in functions},
     }
+    manifest["manifest_sha256"] = manifest_digest(manifest)
     text = json.dumps(manifest, indent=1, ensure_ascii=False) + "\n"
     write_atomically(out / MANIFEST, text.encode())
     return manifest

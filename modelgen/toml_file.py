@@ -1,11 +1,11 @@
 """Reading a robot file: its TOML tables, and the keys both of its forms share (MODEL §1, §9)."""
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 
 from coopctl.model_format.errors import InputError
+from coopctl.model_format.input_file import decode, parse_toml, read_bytes
 from coopctl.model_format.limits import NAME_PATTERN
 
 LENGTH_RANGE = (1e-3, 1e2)
@@ -16,16 +16,8 @@ range the generated code loses its digits (or overflows) long before a run start
 def read_toml(path: str | Path) -> tuple[Path, bytes, dict]:
     """The robot file's path, bytes and TOML tables."""
     source = Path(path)
-    try:
-        raw = source.read_bytes()
-    except OSError as error:
-        raise InputError(source, None, f"cannot read robot file: {error.strerror}") from None
-    try:
-        return source, raw, tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as error:
-        raise InputError(source, None, f"not UTF-8 text: {error}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(source, None, f"TOML syntax error: {error}") from None
+    raw = read_bytes(source, "robot file")
+    return source, raw, parse_toml(decode(raw, source), source)
 
 
 def name_and_description(data: Mapping, source: Path) -> tuple[str, str]:

@@ -19,7 +19,11 @@ from urdf_parser_py import urdf
 from urdf_parser_py.xml_reflection import core
 
 from coopctl.model_format.errors import InputError
+from coopctl.model_format.files import file_kind
+from coopctl.model_format.input_file import read_bytes
 
+MAX_URDF_BYTES = 64 * 2**20
+"""A URDF file without its meshes: the largest of example-robot-data's is about 1 MB."""
 PACKAGE_SCHEME = "package://"
 KNOWN_PACKAGES = {"example-robot-data": "pip install example-robot-data"}
 """How to get a package whose robots the shipped robot files name."""
@@ -45,8 +49,10 @@ def locate_urdf(name: str, robot_file: Path, key: str) -> Path:
     """The file a robot file's ``file = name`` means (see the module docstring)."""
     if not name.startswith(PACKAGE_SCHEME):
         path = robot_file.parent / name
-        if not path.is_file():
-            raise InputError(robot_file, key, f"no URDF file {path}")
+        kind = file_kind(path)
+        if kind != "a file":
+            raise InputError(robot_file, key, f"no URDF file {path}" if kind is None
+                             else f"{path} is {kind}, not a URDF file")
         return path
     package, _, inside = name[len(PACKAGE_SCHEME):].partition("/")
     if not package or not inside:
@@ -62,10 +68,7 @@ def locate_urdf(name: str, robot_file: Path, key: str) -> Path:
 
 def read_urdf(path: Path) -> UrdfFile:
     """Parse ``path``; a file that is not XML, or not a URDF, is refused naming the element."""
-    try:
-        raw = path.read_bytes()
-    except OSError as error:
-        raise InputError(path, None, f"cannot read URDF file: {error.strerror}") from None
+    raw = read_bytes(path, "URDF file", MAX_URDF_BYTES)
     parser = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False)
     try:
         root = etree.fromstring(raw, parser)

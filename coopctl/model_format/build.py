@@ -10,10 +10,13 @@ library beside it: a cached library is used only when its bytes still hash to th
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
+import signal
 import subprocess
+import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -21,7 +24,8 @@ from pathlib import Path
 import casadi as ca
 
 from coopctl.model_format.errors import CoopctlError, notice
-from coopctl.model_format.files import write_atomically
+from coopctl.model_format.files import file_kind, write_atomically
+from coopctl.model_format.interrupt import STOP_SIGNALS, Interrupted
 from coopctl.model_format.manifest import sha256
 
 COMPILER = os.environ.get("CC", "gcc")
@@ -71,9 +75,11 @@ def _digest_file(library: Path) -> Path:
 def _verified(library: Path) -> bool:
     """A cached library is used only when its bytes hash to what its build recorded."""
     record = _digest_file(library)
+    if file_kind(record) != "a file" or file_kind(library) != "a file":
+        return False
     try:
-        return library.exists() and record.read_text().strip() == sha256(library)
-    except OSError:
+        return library.exists() and record.read_text(encoding="ascii").strip() == sha256(library)
+    except (OSError, UnicodeDecodeError):
         return False
 
 
@@ -94,7 +100,10 @@ def compile_library(source: Path, flags: tuple[str, ...] = KERNEL_FLAGS,
     os.close(fd)
     try:
         result = subprocess.run([COMPILER, *flags, "-o", partial, str(source), "-lm"],
-                                capture_output=True, text=True)
+                                capture_output=True, text=True, errors="replace",
+                                preexec_fn=_dies_with_parent())
+        if result.returncode < 0 and -result.returncode in STOP_SIGNALS:
+            raise Interrupted(-result.returncode)         # Ctrl-C (or SIGTERM) to the process group
         if result.returncode != 0:
             raise BuildError(f"{COMPILER} failed on {source}:\n{result.stderr.strip()[:2000]}")
         os.chmod(partial, 0o755)
@@ -104,6 +113,20 @@ def compile_library(source: Path, flags: tuple[str, ...] = KERNEL_FLAGS,
         if os.path.exists(partial):
             os.unlink(partial)
     return target
+
+
+def _dies_with_parent():
+    """What a compiler child runs before it starts on Linux: it is killed when its parent
+    dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``), so that a killed command leaves no compiler
+    running; None elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except AttributeError:
+        return None
+    pr_set_pdeathsig = 1
+    return lambda: prctl(pr_set_pdeathsig, signal.SIGKILL)
 
 
 def load_functions(source: Path, names: Sequence[str], flags: tuple[str, ...] = KERNEL_FLAGS,

@@ -8,6 +8,7 @@ command that wrote it before.
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -27,6 +28,23 @@ def write_atomically(path: Path, data: bytes, mode: int = 0o644) -> None:
             os.unlink(tmp)
 
 
+KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISREG, "a file"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
+         (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def mode_kind(mode: int) -> str:
+    """What a file of ``st_mode`` ``mode`` is, in words (``a named pipe (FIFO)``, …)."""
+    return next((kind for test, kind in KINDS if test(mode)), "not a regular file")
+
+
+def file_kind(path: Path) -> str | None:
+    """What ``path`` is (links followed), in words, or None when nothing is there."""
+    try:
+        return mode_kind(os.stat(path).st_mode)
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+
+
 def existing_ancestor(path: Path) -> Path:
     """The nearest of ``path`` and its parents that exists."""
     while not path.exists():
@@ -40,8 +58,15 @@ def check_output_file(out: Path, header: str, command: str, option: str = "--out
     where = f"option {option}"
     if not out.parent.is_dir():
         raise InputError(where, None, f"the folder {out.parent} does not exist")
-    if out.is_dir():
-        raise InputError(where, None, f"{out} is a folder; give a file name")
-    if out.exists() and header.encode() not in out.read_bytes()[:len(header.encode()) + 64]:
+    kind = file_kind(out)
+    if kind not in (None, "a file"):
+        raise InputError(where, None, f"{out} is {kind}; give the name of a new file or of one "
+                                      f"`{command}` wrote")
+    if kind is not None and header.encode() not in _head(out, len(header.encode()) + 64):
         raise InputError(where, None, f"{out} exists and was not written by `{command}` (it does "
                                       "not start with its header); it is not replaced")
+
+
+def _head(path: Path, size: int) -> bytes:
+    with open(path, "rb") as handle:
+        return handle.read(size)

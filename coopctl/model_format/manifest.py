@@ -9,6 +9,10 @@ sources, and of every generated file. Two checks use it:
   Nothing else — the runtime needs neither the generator nor its sources.
 - the generator's own check (``python -m modelgen generate``) adds its sources' hash: a
   changed generator makes every model stale, and regenerating is its job.
+
+The manifest records its own hash too (:func:`manifest_digest`), so that modelgen knows a
+folder it may regenerate (:func:`written_by_modelgen`) from one that merely holds a file of
+that name.
 """
 from __future__ import annotations
 
@@ -16,7 +20,9 @@ import hashlib
 import json
 from pathlib import Path
 
-from coopctl.model_format.errors import StaleModelError
+from coopctl.model_format.errors import InputError, StaleModelError
+from coopctl.model_format.files import file_kind
+from coopctl.model_format.input_file import read_json
 
 MANIFEST = "manifest.json"
 MANIFEST_VERSION = 2
@@ -33,17 +39,43 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def manifest_digest(manifest: dict) -> str:
+    """The SHA-256 of a manifest's content, its own ``manifest_sha256`` left out (keys sorted,
+    so that the layout of the file does not matter)."""
+    content = {key: value for key, value in manifest.items() if key != "manifest_sha256"}
+    return hashlib.sha256(json.dumps(content, sort_keys=True, ensure_ascii=False).encode()).hexdigest()
+
+
+def written_by_modelgen(directory: Path, manifest: object) -> bool:
+    """Whether ``manifest`` (read from ``directory``) proves that modelgen wrote the folder: it
+    hashes to its own ``manifest_sha256`` — or, written before manifests recorded that, every
+    file it records is there as it recorded it."""
+    if not isinstance(manifest, dict) or manifest.get("manifest_version") != MANIFEST_VERSION:
+        return False
+    if "manifest_sha256" in manifest:
+        return manifest["manifest_sha256"] == manifest_digest(manifest)
+    sources = manifest.get("sources")
+    return (isinstance(sources, dict) and bool(sources)
+            and all(isinstance(name, str) and "/" not in name and (Path(directory) / name).is_file()
+                    and sha256(Path(directory) / name) == digest for name, digest in sources.items()))
+
+
 def read_manifest(directory: Path) -> dict:
     """The manifest of ``directory``, or :class:`StaleModelError` saying why there is none."""
     path = Path(directory) / MANIFEST
     try:
-        manifest = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise StaleModelError(f"no {MANIFEST} in {directory}; {REGENERATE}") from None
-    except (OSError, ValueError) as error:
-        raise StaleModelError(f"unreadable {path} ({error}); {REGENERATE}") from None
+        manifest = read_json(path, "model manifest")
+    except InputError as error:
+        if file_kind(path) is None:
+            raise StaleModelError(f"no {MANIFEST} in {directory}; {REGENERATE}") from None
+        raise StaleModelError(f"unreadable {path} ({error.reason}); {REGENERATE}") from None
     if not isinstance(manifest, dict) or manifest.get("manifest_version") != MANIFEST_VERSION:
         raise StaleModelError(f"{path} is not a version-{MANIFEST_VERSION} model manifest; {REGENERATE}")
+    sources = manifest.get("sources")
+    if not (isinstance(sources, dict) and all(isinstance(name, str) and isinstance(digest, str)
+                                              and name == Path(name).name and name not in ("", ".", "..")
+                                              for name, digest in sources.items())):
+        raise StaleModelError(f"{path}: its sources are not the file names and hashes of a model; {REGENERATE}")
     return manifest
 
 

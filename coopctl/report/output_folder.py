@@ -6,35 +6,41 @@ an ``example/`` folder). A folder may be (re)written only when it does not exist
 or carries the marker and holds nothing but the files it records and the folders holding
 them (a folder or a link under a recorded file's name is the user's, and nothing recorded
 is followed out of the folder): a user's folder, a user's file inside a results folder, a
-file, the current folder or a path below a file is refused before the run starts, so a
-refusal never costs a simulation. The new content
-is written into a hidden temporary folder beside the target and renamed into place, so a
-reader never sees half a result, an interrupted write leaves the previous result as it was,
-and nothing is left behind; the previous folder is then deleted file by file, coopctl's
-own files only.
+file, the current folder, a path below a file and a name too long for its staging folder
+are refused before the run starts, so a refusal never costs a simulation. The new content
+is written into a staging folder beside the target and exchanged with it atomically
+(:mod:`coopctl.model_format.staging`), so a reader never sees half a result and a kill at any
+instant leaves the previous results or the new ones at the path; the previous folder is then
+deleted file by file, coopctl's own files only. Every command that writes a results folder
+first recovers what an earlier, killed write of it left behind.
 """
 from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 
 from coopctl.model_format.errors import InputError, notice
-from coopctl.model_format.files import existing_ancestor, write_atomically
+from coopctl.model_format.files import existing_ancestor, file_kind, write_atomically
+from coopctl.model_format.input_file import read_json
+from coopctl.model_format.staging import name_room, recover, replace_folder, stage_inside
 
 MARKER = ".coopctl-results"
 
 
 def _marker(path: Path) -> dict | None:
     """The marker of a folder coopctl wrote, or None."""
-    try:
-        marker = json.loads((Path(path) / MARKER).read_text())
-    except (OSError, ValueError):
+    if file_kind(Path(path) / MARKER) != "a file":
         return None
-    return marker if isinstance(marker, dict) and marker.get("written_by") == "coopctl" else None
+    try:
+        marker = read_json(Path(path) / MARKER, "results marker")
+    except InputError:
+        return None
+    if not (isinstance(marker, dict) and marker.get("written_by") == "coopctl"
+            and isinstance(marker.get("files", []), list) and all(isinstance(f, str) for f in marker.get("files", []))):
+        return None
+    return marker
 
 
 def _write_marker(folder: Path, kind: str, files: list[str]) -> None:
@@ -116,9 +122,9 @@ def _remove_own(folder: Path) -> None:
     ours = is_results_folder(folder)
     own = _own_files(folder)
     for name in own:
-        (folder / name).unlink()
+        (folder / name).unlink(missing_ok=True)
     if ours:
-        (folder / MARKER).unlink()
+        (folder / MARKER).unlink(missing_ok=True)
     for name in sorted(_own_folders(own), key=lambda n: -n.count("/")):
         try:
             (folder / name).rmdir()
@@ -138,6 +144,8 @@ class OutputFolder:
         self.path = Path(os.path.abspath(Path(path).expanduser()))
         self.kind = kind
         self.option = option
+        if self.path.parent.is_dir():
+            recover(self.path, _remove_own)
         self.check()
 
     def _refuse(self, reason: str) -> InputError:
@@ -152,9 +160,14 @@ class OutputFolder:
         cwd = Path.cwd().resolve()
         if path.resolve() == cwd or path.resolve() in cwd.parents:
             raise self._refuse("is the current folder or contains it; choose a new folder")
-        if path.is_symlink() or (path.exists() and not path.is_dir()):
-            raise self._refuse("is a file, not a folder; coopctl never replaces a file with "
+        kind = "a link" if path.is_symlink() else file_kind(path)
+        if kind not in (None, "a folder"):
+            raise self._refuse(f"is {kind}, not a folder; coopctl never replaces a file with "
                                "its results: choose another path")
+        if len(os.fsencode(path.name)) > name_room(existing_ancestor(path.parent)):
+            raise self._refuse(f"its name is {len(os.fsencode(path.name))} bytes long; a results folder's "
+                               f"name may be at most {name_room(existing_ancestor(path.parent))} bytes "
+                               "(its staging folder's name adds to it)")
         if path.is_dir() and any(path.iterdir()):
             if not is_results_folder(path):
                 raise self._refuse(f"exists and was not written by coopctl (it has no {MARKER} "
@@ -172,46 +185,23 @@ class OutputFolder:
             raise self._refuse(f"cannot be created: {ancestor} is not writable")
 
     def write(self, writer: Callable[[Path], None]) -> Path:
-        """Run ``writer(folder)`` on a new hidden folder beside the target, then put it in
-        place of the target (whose earlier content, if any, was coopctl's)."""
-        path = self.path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.coopctl-new-", dir=path.parent))
-        old = None
-        try:
-            writer(tmp)
-            _write_marker(tmp, self.kind, _files_below(tmp))
-            os.chmod(tmp, 0o755)
+        """Run ``writer(folder)`` on a new staging folder beside the target, then put it in
+        place of the target atomically (whose earlier content, if any, was coopctl's)."""
+        def write(new: Path) -> None:
+            writer(new)
+            _write_marker(new, self.kind, _files_below(new))
             self.check()                          # it may have changed while we wrote
-            if path.exists():
-                old = Path(tempfile.mkdtemp(prefix=f".{path.name}.coopctl-old-", dir=path.parent))
-                os.rename(path, old / "previous")
-                try:
-                    os.rename(tmp, path)
-                except BaseException:
-                    os.rename(old / "previous", path)
-                    raise
-            else:
-                os.rename(tmp, path)
-        finally:
-            if tmp.exists():
-                shutil.rmtree(tmp)                # made by this call: all of it is ours
-            if old is not None:
-                if (old / "previous").exists():
-                    _remove_own(old / "previous")     # checked just before the rename
-                if not any(old.iterdir()):
-                    old.rmdir()
-        return path
+
+        return replace_folder(self.path, write, _remove_own)
 
     def update(self, writer: Callable[[Path], None]) -> list[Path]:
         """Add or replace files of an existing results folder: ``writer(folder)`` writes
-        them into a hidden folder inside it, then each is renamed into place (a file there
+        them into a staging folder inside it, then each is renamed into place (a file there
         that coopctl did not write is never replaced)."""
         marker = _marker(self.path)
         if marker is None:
             raise self._refuse(f"is not a results folder written by coopctl (no {MARKER} marker)")
-        staging = Path(tempfile.mkdtemp(prefix=".coopctl-new-", dir=self.path))
-        try:
+        with stage_inside(self.path) as staging:
             writer(staging)
             items = sorted(item for item in staging.iterdir() if item.is_file())
             foreign = set(foreign_entries(self.path))
@@ -226,5 +216,3 @@ class OutputFolder:
                 os.replace(item, self.path / item.name)
                 placed.append(self.path / item.name)
             return placed
-        finally:
-            shutil.rmtree(staging)                    # made by this call: all of it is ours

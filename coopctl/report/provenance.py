@@ -30,7 +30,7 @@ def git_commit(root: Path = CHECKOUT) -> str | None:
     dot = root / ".git"
     try:
         if dot.is_file():
-            pointer = dot.read_text().strip()
+            pointer = dot.read_text(encoding="utf-8").strip()
             if not pointer.startswith("gitdir:"):
                 return None
             gitdir = (root / pointer.removeprefix("gitdir:").strip()).resolve()
@@ -40,17 +40,17 @@ def git_commit(root: Path = CHECKOUT) -> str | None:
             return None
         common = gitdir
         if (gitdir / "commondir").is_file():            # a worktree: its refs live in the main git folder
-            common = (gitdir / (gitdir / "commondir").read_text().strip()).resolve()
-        head = (gitdir / "HEAD").read_text().strip()
+            common = (gitdir / (gitdir / "commondir").read_text(encoding="utf-8").strip()).resolve()
+        head = (gitdir / "HEAD").read_text(encoding="utf-8").strip()
         if not head.startswith("ref:"):
             return head if _COMMIT.fullmatch(head) else None
         ref = head.removeprefix("ref:").strip()
         for folder in (gitdir, common):
             if (folder / ref).is_file():
-                commit = (folder / ref).read_text().strip()
+                commit = (folder / ref).read_text(encoding="utf-8").strip()
                 return commit if _COMMIT.fullmatch(commit) else None
         if (common / "packed-refs").is_file():
-            for line in (common / "packed-refs").read_text().splitlines():
+            for line in (common / "packed-refs").read_text(encoding="utf-8").splitlines():
                 fields = line.split()
                 if len(fields) == 2 and fields[1] == ref and _COMMIT.fullmatch(fields[0]):
                     return fields[0]

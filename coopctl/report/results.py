@@ -8,7 +8,9 @@ stopped part-way, or was interrupted, is written the same way, with what it comp
 from __future__ import annotations
 
 import csv
+import io
 import json
+import math
 import time
 import zipfile
 from collections.abc import Callable, Sequence
@@ -17,18 +19,15 @@ from pathlib import Path
 import numpy as np
 
 from coopctl.model_format.errors import InputError
+from coopctl.model_format.files import file_kind
+from coopctl.model_format.input_file import open_regular, read_json
+from coopctl.report.checked import check_trajectory, heatmap_fields, npz_headers, summary_fields
 from coopctl.report.output_folder import OutputFolder
 from coopctl.sim.simulate import RunResult
-from coopctl.studies.sweep import METRICS
+from coopctl.studies.sweep import AXES, METRICS
 
 TRAJECTORY = "trajectory.npz"
 SUMMARY = "summary.json"
-
-
-TRAJECTORY_ARRAYS = ("t", "x_o", "xdot_o", "x_od", "xdot_od", "xddot_od", "xddot_o", "q",
-                     "zeta_dot", "lambda_I", "lambda_Id", "tau", "theta_hat", "e_o", "r",
-                     "closure_residual", "cond_J_e", "kappa", "rMr", "dissipation",
-                     "object_true", "theta_names", "zeta_dot_names")
 
 
 def trajectory_arrays(result: RunResult) -> dict[str, np.ndarray]:
@@ -110,15 +109,14 @@ def write_results(result: RunResult, folder: OutputFolder, started: float | None
                   provenance: dict | None = None) -> tuple[dict, dict[str, np.ndarray]]:
     """trajectory.npz, the figures (``figures(arrays, summary, folder)``, when given) and
     summary.json (with ``provenance``, :mod:`coopctl.report.provenance`, when given) into
-    ``folder``; ``report(summary)`` runs first (the printed summary comes before the figures);
-    ``total_time_s`` counts from ``started`` (``time.perf_counter()``) to the summary, figures
-    included. Returns the summary and the arrays written."""
+    ``folder``; then ``report(summary)`` (printing comes after the results are written, so
+    that no terminal costs them); ``total_time_s`` counts from ``started``
+    (``time.perf_counter()``) to the summary, figures included. Returns the summary and the
+    arrays written."""
     arrays = trajectory_arrays(result)
     data = summary(result)
     if provenance is not None:
         data["provenance"] = provenance
-    if report is not None:
-        report(data)
 
     def write(tmp: Path) -> None:
         np.savez(tmp / TRAJECTORY, **arrays)
@@ -126,66 +124,91 @@ def write_results(result: RunResult, folder: OutputFolder, started: float | None
             figures(arrays, data, tmp)
         if started is not None:
             data["total_time_s"] = time.perf_counter() - started
-        (tmp / SUMMARY).write_text(json.dumps(data, indent=1) + "\n")
+        (tmp / SUMMARY).write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
 
     folder.write(write)
+    if report is not None:
+        report(data)
     return data, arrays
 
 
+RUN_SUMMARY = {"scenario": str, "adaptive": bool, "plant?": str, "force?": str}
+"""What the figures of a run read from its summary (:func:`~coopctl.report.checked.summary_fields`)."""
+SWEEP_SUMMARY = {"scenario": str, "runs": "count", "completed": "count", "seed": "count", "spread?": "number",
+                 "axes?": dict, "points?": list, "heatmap?": dict}
+"""What the figures of a sweep read from its summary."""
+MAX_RUNS = 10**8
+"""Rows of a sweep table read back (a table of 10⁸ runs is about 10 GB)."""
+
+
 def read_results(folder: Path) -> tuple[dict[str, np.ndarray], dict]:
-    """The arrays and the summary of a run's folder; a missing, truncated or foreign file is
-    refused naming it."""
+    """The arrays and the summary of a run's folder; a missing, truncated or foreign file, or
+    arrays of the wrong dtype, shape or size (checked before they are loaded), are refused
+    naming the file (:mod:`coopctl.report.checked`)."""
     folder = Path(folder)
     path = folder / TRAJECTORY
+    if file_kind(path) is None:
+        raise InputError(folder, None, f"not a results folder: no {TRAJECTORY}")
+    headers = npz_headers(path, "trajectory")
+    check_trajectory(headers, path)
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
-    except FileNotFoundError:
-        raise InputError(folder, None, f"not a results folder: no {TRAJECTORY}") from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
         raise InputError(path, None, f"unreadable or truncated ({error})") from None
-    missing = sorted(set(TRAJECTORY_ARRAYS) - set(arrays))
-    if missing:
-        raise InputError(path, missing[0], "missing array: not a trajectory written by coopctl")
-    return arrays, read_summary(folder, ("scenario", "adaptive"), "a run summary")
+    if arrays["t"].size == 0:
+        raise InputError(path, "t", "holds no records: nothing to draw")
+    return arrays, summary_fields(read_summary(folder), folder / SUMMARY, RUN_SUMMARY)
 
 
-def read_summary(folder: Path, keys: Sequence[str], what: str) -> dict:
-    """``summary.json`` of a results folder, refused naming it when it is missing, is not
-    JSON, or lacks one of ``keys`` (then it is not ``what`` written by coopctl)."""
+def read_summary(folder: Path) -> object:
+    """``summary.json`` of a results folder, refused naming it when it is missing or not JSON."""
     path = Path(folder) / SUMMARY
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(folder, None, f"not a results folder: no {SUMMARY}") from None
-    except (OSError, ValueError) as error:
-        raise InputError(path, None, f"unreadable or not JSON ({error})") from None
-    if not isinstance(data, dict) or not all(k in data for k in keys):
-        raise InputError(path, None, f"not {what} written by coopctl")
-    return data
+    if file_kind(path) is None:
+        raise InputError(folder, None, f"not a results folder: no {SUMMARY}")
+    return read_json(path, "results summary")
 
 
 def read_sweep(folder: Path) -> tuple[dict[str, np.ndarray], dict]:
     """The metrics of every run (from ``sweep.csv``, to its 6 digits; NaN where a run left
     one undefined) and ``summary.json`` of a sweep's folder; a missing, truncated or foreign
-    file is refused naming it and what is wrong."""
+    file, or a value the figures cannot use, is refused naming it and what is wrong."""
     folder = Path(folder)
-    summary = read_summary(folder, ("scenario", "runs", "completed", "seed"), "a sweep summary")
+    summary_path = folder / SUMMARY
+    summary = summary_fields(read_summary(folder), summary_path, SWEEP_SUMMARY)
+    if summary["runs"] > MAX_RUNS:
+        raise InputError(summary_path, "runs", f"{summary['runs']} runs: at most {MAX_RUNS} are read back")
+    if "heatmap" in summary:
+        summary_fields(summary, summary_path, {"sweep": str, "runs_per_point": "count"})
+        heatmap_fields(summary, summary_path, AXES)
     path = folder / "sweep.csv"
+    if file_kind(path) is None:
+        raise InputError(folder, None, "not a sweep's folder: no sweep.csv")
+    metrics = {key: np.empty(summary["runs"]) for key in METRICS}
+    rows = 0
     try:
-        with path.open(newline="") as table:
-            rows = list(csv.DictReader(table))
-    except FileNotFoundError:
-        raise InputError(folder, None, "not a sweep's folder: no sweep.csv") from None
+        with open_regular(path, "sweep table") as raw, io.TextIOWrapper(raw, encoding="utf-8", newline="") as table:
+            for row in csv.DictReader(table):
+                if rows == summary["runs"]:
+                    raise InputError(path, None, f"more rows than the {summary['runs']} runs summary.json counts")
+                for key in METRICS:
+                    metrics[key][rows] = _metric(row, key, path, rows)
+                rows += 1
     except (OSError, UnicodeDecodeError, csv.Error) as error:
         raise InputError(path, None, f"unreadable ({error})") from None
-    metrics = {}
-    for key in METRICS:
-        try:
-            metrics[key] = np.array([float(row[key]) if row[key] else np.nan for row in rows])
-        except (KeyError, TypeError, ValueError):
-            raise InputError(path, key, "missing or not a number in some row: not a table written by "
-                                        "`coopctl sweep`") from None
-    if len(rows) != summary["runs"]:
-        raise InputError(path, None, f"{len(rows)} rows, but summary.json counts {summary['runs']} runs")
+    if rows != summary["runs"]:
+        raise InputError(path, None, f"{rows} rows, but summary.json counts {summary['runs']} runs")
     return metrics, summary
+
+
+def _metric(row: dict, key: str, path: Path, index: int) -> float:
+    """A metric of a sweep table's row: a number ≥ 0 and finite, or empty (NaN: undefined)."""
+    text = row.get(key)
+    try:
+        value = float(text) if text else math.nan
+    except (TypeError, ValueError):
+        value = None
+    if value is None or not (math.isnan(value) or 0.0 <= value < math.inf):
+        raise InputError(path, key, f"row {index + 1}: expected a finite number ≥ 0 or nothing, got "
+                                    f"{str(text)[:40]!r}: not a table written by `coopctl sweep`")
+    return value

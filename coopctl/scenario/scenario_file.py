@@ -10,7 +10,6 @@ plain data (:class:`Scenario`); :func:`coopctl.sim.setup.setup` compiles it.
 from __future__ import annotations
 
 import logging
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,8 @@ from coopctl.control.desired_motion import DesiredMotion
 from coopctl.dynamics.task import PLANAR4, TASK_SPACES, TaskSpace
 from coopctl.model.robot import find_model, standard_from_inertials
 from coopctl.model_format.errors import InputError, StaleModelError, notice
+from coopctl.model_format.files import file_kind
+from coopctl.model_format.input_file import read_toml as read_toml_file
 from coopctl.model_format.limits import NAME_PATTERN
 from coopctl.model_format.manifest import load_manifest
 from coopctl.scenario.keys import NUMBERS
@@ -42,13 +43,14 @@ def find_scenario(name_or_path: str | Path) -> Path:
     folder of the same name in the working folder — ``results`` of an earlier run, say — does
     not hide it)."""
     path = Path(name_or_path)
-    if path.is_file():
+    kind = file_kind(path)
+    if kind == "a file":
         return path
     bare = path.suffix == "" and len(path.parts) == 1
     if bare and (SCENARIO_DIR / f"{path.name}.toml").is_file():
         return SCENARIO_DIR / f"{path.name}.toml"
-    if path.is_dir():
-        raise InputError(path, None, "is a folder, not a scenario file")
+    if kind is not None:
+        raise InputError(path, None, f"is {kind}, not a scenario file")
     if not bare:
         raise InputError(path, None, "scenario file does not exist")
     known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
@@ -79,14 +81,15 @@ def _model(section: Section, folders: list[Path] | None, cache: dict) -> _Model:
     robot_file = (section.source.parent / recorded).resolve()
     if robot_file in cache:
         return cache[robot_file]
-    if not robot_file.exists():
+    kind = file_kind(robot_file)
+    if kind is None:
         raise section.error(key, f"robot file {robot_file} does not exist")
-    if not robot_file.is_file():
-        raise section.error(key, f"{robot_file} is a folder, not a robot file")
+    if kind != "a file":
+        raise section.error(key, f"{robot_file} is {kind}, not a robot file")
     try:
-        name = tomllib.loads(robot_file.read_text()).get("name", robot_file.stem)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as error:
-        raise section.error(key, f"robot file {robot_file} is not readable TOML: {error}") from None
+        name = read_toml_file(robot_file, "robot file").get("name", robot_file.stem)
+    except InputError as error:
+        raise section.error(key, f"robot file {error}") from None
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
         raise section.error(key, f"robot file {robot_file} has no valid name (got {str(name)[:80]!r}); "
                                  f"check it with `python -m modelgen generate {robot_file}`")
@@ -291,15 +294,9 @@ def _robots(top: Section, entries: list | None, monitor: MonitorLimits | None, t
 
 def read_toml(source: Path, what: str) -> dict:
     """The TOML file ``source`` (a ``what`` file) as a table; any failure to read or parse
-    it is an :class:`InputError` naming the file."""
-    try:
-        return tomllib.loads(source.read_text())
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(source, None, f"TOML syntax error: {error}") from None
-    except UnicodeDecodeError as error:
-        raise InputError(source, None, f"not UTF-8 text: {error}") from None
-    except OSError as error:
-        raise InputError(source, None, f"cannot read the {what} file: {error.strerror}") from None
+    it — not a regular file, too large or too deep, not UTF-8 or not TOML — is an
+    :class:`InputError` naming the file (:mod:`coopctl.model_format.input_file`)."""
+    return read_toml_file(source, f"{what} file")
 
 
 def results_name(top: Section) -> str:

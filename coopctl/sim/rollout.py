@@ -21,6 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
+from coopctl.model_format.interrupt import STOP_SIGNALS, Interrupted
 from coopctl.sim.metrics import RunMetrics
 from coopctl.sim.monitor import Monitor
 
@@ -135,24 +136,27 @@ def drive(source: ChunkSource, steps: int, dt: float, monitor: Monitor, metrics:
 
 @contextmanager
 def sigint_stops() -> Iterator[threading.Event]:
-    """An event set by the first Ctrl-C (SIGINT) while the block runs, so that a rollout
-    stops after its current chunk and keeps what it computed; a second Ctrl-C interrupts
-    at once. Outside the main thread (where signals cannot be caught) the event is never
-    set by a signal."""
+    """An event set by the first Ctrl-C (SIGINT), SIGTERM or SIGHUP while the block runs, so
+    that a rollout stops after its current chunk and keeps what it computed; the event's
+    ``signal`` is the signal's number. A second signal interrupts at once. Outside the main
+    thread (where signals cannot be caught) the event is never set by a signal."""
     event = threading.Event()
     event.requested_at = None                # when the stop was asked for (perf_counter)
+    event.signal = None
     if threading.current_thread() is not threading.main_thread():
         yield event
         return
 
     def handler(signum, frame):
         if event.is_set():
-            raise KeyboardInterrupt
+            raise Interrupted(signum)
         event.requested_at = time.perf_counter()
+        event.signal = signum
         event.set()
 
-    previous = signal.signal(signal.SIGINT, handler)
+    previous = {signum: signal.signal(signum, handler) for signum in STOP_SIGNALS}
     try:
         yield event
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for signum, old in previous.items():
+            signal.signal(signum, old)

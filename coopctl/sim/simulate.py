@@ -111,7 +111,7 @@ class RunResult:
 def available_memory() -> int:
     """Bytes of memory available to a new allocation (Linux: MemAvailable)."""
     try:
-        for line in open("/proc/meminfo"):
+        for line in open("/proc/meminfo", encoding="ascii"):
             if line.startswith("MemAvailable:"):
                 return int(line.split()[1]) * 1024
     except (OSError, ValueError):

@@ -27,13 +27,13 @@ are refused together, each naming the file and the key.
 from __future__ import annotations
 
 import itertools
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from coopctl.model_format.errors import InputError
+from coopctl.model_format.files import file_kind
 from coopctl.scenario.scenario_file import Scenario, read_toml, results_name
 from coopctl.scenario.section import Section, collected, depends_on
 from coopctl.studies.sweep import AXES, METRICS, BatchResult, SweepPlan, metric_statistics
@@ -89,11 +89,11 @@ class SweepGrid:
 def is_sweep_file(name_or_path: str | Path) -> bool:
     """Whether the argument names a readable TOML file with a sweep file's keys."""
     path = Path(name_or_path)
-    if not path.is_file():
+    if file_kind(path) != "a file":
         return False
     try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError):
+        data = read_toml(path, "sweep")
+    except InputError:
         return False                     # the scenario loader says what is wrong with it
     return any(key in data for key in SWEEP_FILE_KEYS)
 
@@ -110,8 +110,9 @@ def _axis(section: Section, name: str) -> tuple[float, ...]:
 def _scenario(top: Section) -> str | Path:
     reference = top.text("scenario")
     scenario = (top.source.parent / reference) if reference.endswith(".toml") else reference
-    if isinstance(scenario, Path) and not scenario.is_file():
-        raise top.error("scenario", f"scenario file {scenario} does not exist")
+    kind = file_kind(scenario) if isinstance(scenario, Path) else "a file"
+    if kind != "a file":
+        raise top.error("scenario", f"scenario file {scenario} " + ("does not exist" if kind is None else f"is {kind}"))
     return scenario
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from collections.abc import Callable, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -22,9 +23,12 @@ from pathlib import Path
 import casadi as ca
 
 from coopctl.model_format.build import cache_dir, generate_c, load_functions
-from coopctl.model_format.files import write_atomically
-from coopctl.model_format.errors import notice
+from coopctl.model_format.errors import InputError, notice
+from coopctl.model_format.files import file_kind, write_atomically
+from coopctl.model_format.input_file import read_bytes, read_json
 
+MAX_SOURCE_BYTES = 2**30
+"""The largest generated C a cache entry may point to (the largest closed loop is tens of MB)."""
 # Large generated functions: -O1 compiles 25–40 % faster than -O2 and runs within 5 %.
 LOOP_FLAGS = ("-O1", "-fPIC", "-shared", "-fno-semantic-interposition")
 
@@ -91,18 +95,37 @@ def compile_for_key(stem: str, key: object, names: Sequence[str],
     generated before and is intact, loaded without calling ``build``."""
     text = json.dumps([stem, runtime_sha256(), key, list(names), list(flags)], sort_keys=True)
     entry = cache_dir() / "closed_loops" / "index" / f"{hashlib.sha256(text.encode()).hexdigest()[:32]}.json"
-    try:
-        folder = entry.parent.parent / json.loads(entry.read_text())["folder"]
+    folder = _indexed_folder(entry, stem)
+    if folder is not None:
         source = folder / f"{stem}.c"
-        if _digest(source.read_bytes()) == folder.name.rsplit("-", 1)[1]:
-            compiled, library = load_functions(source, names, flags, folder)
-            return CompiledFunctions(compiled, library, source)
-    except (OSError, ValueError, KeyError, IndexError):
-        pass                                  # no entry, or not intact: build it
+        try:
+            if _digest(read_bytes(source, "generated closed loop", MAX_SOURCE_BYTES)) == folder.name.rsplit("-", 1)[1]:
+                compiled, library = load_functions(source, names, flags, folder)
+                return CompiledFunctions(compiled, library, source)
+        except InputError:
+            pass                              # not intact: build it
     compiled = compile_functions(stem, build(), flags)
     entry.parent.mkdir(parents=True, exist_ok=True)
     write_atomically(entry, json.dumps({"folder": compiled.library.parent.name}).encode())
     return compiled
+
+
+def _indexed_folder(entry: Path, stem: str) -> Path | None:
+    """The folder of closed loops an index entry names — a JSON object whose ``folder`` is the
+    name ``<stem>-<16 hex digits>`` of a folder beside the index — or None (no entry, or one
+    that is not such an object: it is rewritten)."""
+    if file_kind(entry) is None:
+        return None
+    try:
+        record = read_json(entry, "cache index entry", 4096)
+    except InputError as error:
+        notice(f"{error}; rebuilding it")
+        return None
+    name = record.get("folder") if isinstance(record, dict) else None
+    if not (isinstance(name, str) and re.fullmatch(re.escape(stem) + r"-[0-9a-f]{16}", name)):
+        notice(f"{entry}: not a cache index entry (expected {{\"folder\": \"{stem}-<hash>\"}}); rebuilding it")
+        return None
+    return entry.parent.parent / name
 
 
 def executed_instructions(f: ca.Function) -> int:
