@@ -21,11 +21,14 @@ from pathlib import Path
 
 from coopctl import __version__
 from coopctl.model_format.errors import CoopctlError, log_to_stderr
+from coopctl.model_format.limits import MAX_RUNS, MAX_SEED
 
 LOG = logging.getLogger(__name__)
 RESULTS_DIR = Path("results")
 """Results go to ./results/ of the working folder unless --out says otherwise."""
 EXIT_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 2, 3, 130
+MAX_RECORD_EVERY, MAX_WORKERS = 10**9, 1024
+"""Bounds of integer options, refused as "at most N" (a sweep's: coopctl.model_format.limits)."""
 
 
 def _delay() -> float:
@@ -46,6 +49,23 @@ def _bar(**options):
     return tqdm(delay=_delay(), file=sys.stderr, **options)
 
 
+def _unless_the_bar_fails(method):
+    """A progress bar's method that, should tqdm raise (it reads ``TQDM_*`` settings from the
+    environment, and a bad one fails in its updates), turns the bar off with a notice instead
+    of stopping the run."""
+    def guarded(self, *args):
+        if getattr(self, "failed", False):
+            return None
+        try:
+            return method(self, *args)
+        except Exception as error:
+            from coopctl.model_format.errors import notice
+
+            self.failed = True
+            notice(f"progress bar off: tqdm failed ({type(error).__name__}: {error}); check the TQDM_* settings")
+    return guarded
+
+
 class Progress:
     """A progress bar on stderr with the simulated time and an ETA, shown only for runs that
     last longer than :func:`_delay`; tqdm is imported only then (a run of a fraction of a
@@ -56,6 +76,7 @@ class Progress:
         self.bar = None
         self.started = time.monotonic()
 
+    @_unless_the_bar_fails
     def __call__(self, done: float, total: float) -> None:
         if self.bar is None:
             waited = time.monotonic() - self.started
@@ -68,6 +89,7 @@ class Progress:
                 self.bar.start_t -= waited             # its elapsed time and delay: the run's
         self.bar.update(done - self.bar.n)
 
+    @_unless_the_bar_fails
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
@@ -317,13 +339,20 @@ class RunsProgress:
     longer than a second; told from any thread."""
 
     def __init__(self, label: str, total: int):
-        self.bar = _bar(total=total, desc=label, unit="run")
+        self.bar = None
         self.lock = threading.Lock()
+        self._start(label, total)
 
+    @_unless_the_bar_fails
+    def _start(self, label: str, total: int) -> None:
+        self.bar = _bar(total=total, desc=label, unit="run")
+
+    @_unless_the_bar_fails
     def __call__(self, runs: int) -> None:
         with self.lock:
             self.bar.update(runs)
 
+    @_unless_the_bar_fails
     def close(self) -> None:
         self.bar.close()
 
@@ -741,8 +770,10 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _number(kind: type, minimum: float | None = None, strict: bool = False, below: float | None = None):
-    """An argparse type: a finite number of ``kind`` above ``minimum`` (and below ``below``)."""
+def _number(kind: type, minimum: float | None = None, strict: bool = False, below: float | None = None,
+            most: int | None = None):
+    """An argparse type: a finite number of ``kind`` above ``minimum`` (and below ``below``, or
+    at most ``most``)."""
     def parse(text: str):
         try:
             value = kind(text)
@@ -755,6 +786,8 @@ def _number(kind: type, minimum: float | None = None, strict: bool = False, belo
             raise argparse.ArgumentTypeError(f"must be {'>' if strict else '≥'} {minimum:g}, got {text}")
         if below is not None and value >= below:
             raise argparse.ArgumentTypeError(f"must be < {below:g}, got {text}")
+        if most is not None and value > most:
+            raise argparse.ArgumentTypeError(f"must be at most {most}, got {text[:40]}")
         return value
     return parse
 
@@ -774,7 +807,7 @@ def _scenario_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _record_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--record-every", type=_number(int, 1), default=1, metavar="N",
+    parser.add_argument("--record-every", type=_number(int, 1, most=MAX_RECORD_EVERY), default=1, metavar="N",
                         help="keep every N-th step in trajectory.npz (default 1; metrics count every step)")
     _figures_option(parser, "write no figures (`coopctl plot` draws them later)")
 
@@ -827,15 +860,15 @@ def _command(argv: list[str] | None) -> int:
     sweep = commands.add_parser("sweep", help="many runs with randomly perturbed true parameters, "
                                               "or a grid of them (a sweep file)")
     _scenario_options(sweep)
-    sweep.add_argument("--n", type=_number(int, 1), help="number of runs (default 256)")
+    sweep.add_argument("--n", type=_number(int, 1, most=MAX_RUNS), help=f"number of runs (default 256, at most {MAX_RUNS})")
     sweep.add_argument("--spread", type=_number(float, 0.0, below=1.0),
                        help="relative perturbation, 0 ≤ S < 1 (default 0.3)")
-    sweep.add_argument("--seed", type=_number(int, 0), help="random seed ≥ 0 (default 0)")
-    sweep.add_argument("--threads", type=_number(int, 1), help="threads (default 2)")
+    sweep.add_argument("--seed", type=_number(int, 0, most=MAX_SEED), help="random seed ≥ 0 (default 0)")
+    sweep.add_argument("--threads", type=_number(int, 1, most=MAX_WORKERS), help="threads (default 2)")
     sweep.add_argument("--dask", type=_dask_option, metavar="ADDRESS",
                        help="run on Dask: `local` (a cluster of worker processes on this machine) "
                             "or a scheduler's tcp://HOST:PORT")
-    sweep.add_argument("--workers", type=_number(int, 1),
+    sweep.add_argument("--workers", type=_number(int, 1, most=MAX_WORKERS),
                        help="worker processes of --dask local (default: one per core)")
     sweep.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
     _figures_option(sweep, "write no histograms or heat map")

@@ -11,6 +11,7 @@ library beside it: a cached library is used only when its bytes still hash to th
 from __future__ import annotations
 
 import ctypes
+import glob
 import hashlib
 import os
 import shutil
@@ -25,7 +26,8 @@ import casadi as ca
 
 from coopctl.model_format.errors import CoopctlError, notice
 from coopctl.model_format.files import file_kind, write_atomically
-from coopctl.model_format.interrupt import STOP_SIGNALS, Interrupted
+from coopctl.model_format.interrupt import STOP_SIGNALS, Interrupted, signals_interrupt
+from coopctl.model_format.staging import process_token, token_gone
 from coopctl.model_format.manifest import sha256
 
 COMPILER = os.environ.get("CC", "gcc")
@@ -96,14 +98,11 @@ def compile_library(source: Path, flags: tuple[str, ...] = KERNEL_FLAGS,
         raise BuildError(f"C compiler {COMPILER!r} not found: install gcc (or set CC) "
                          f"to build {source}")
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, partial = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    _remove_stranded_builds(target)
+    fd, partial = tempfile.mkstemp(prefix=f".{target.name}.{process_token()}.", dir=target.parent)
     os.close(fd)
     try:
-        result = subprocess.run([COMPILER, *flags, "-o", partial, str(source), "-lm"],
-                                capture_output=True, text=True, errors="replace",
-                                preexec_fn=_dies_with_parent())
-        if result.returncode < 0 and -result.returncode in STOP_SIGNALS:
-            raise Interrupted(-result.returncode)         # Ctrl-C (or SIGTERM) to the process group
+        result = _compile([COMPILER, *_wrapper(), *flags, "-o", partial, str(source), "-lm"])
         if result.returncode != 0:
             raise BuildError(f"{COMPILER} failed on {source}:\n{result.stderr.strip()[:2000]}")
         os.chmod(partial, 0o755)
@@ -115,10 +114,49 @@ def compile_library(source: Path, flags: tuple[str, ...] = KERNEL_FLAGS,
     return target
 
 
+def _remove_stranded_builds(target: Path) -> None:
+    """Delete the partial libraries of ``target`` that builds killed mid-way left (their names
+    carry their process, :func:`~coopctl.model_format.staging.process_token`, now gone)."""
+    prefix = f".{target.name}."
+    for path in target.parent.glob(f"{glob.escape(prefix)}*"):
+        token = path.name[len(prefix):].rpartition(".")[0]
+        if token_gone(token) and path.is_file():
+            path.unlink(missing_ok=True)
+            notice(f"removed {path}, the partial library of a build whose process is gone")
+
+
+def _compile(command: list[str]) -> subprocess.CompletedProcess:
+    """Run the compiler in a process group of its own, so that a stop signal (Ctrl-C, SIGTERM,
+    SIGHUP: :class:`~coopctl.model_format.interrupt.Interrupted`, whatever a rollout made of
+    them) ends it and its own children (``cc1``, ``as``) at once, its partial output then
+    deleted by the caller; a compiler killed by a signal is an interruption too."""
+    with signals_interrupt(STOP_SIGNALS):
+        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                   errors="replace", process_group=0, preexec_fn=_dies_with_parent())
+        try:
+            out, err = process.communicate()
+        except BaseException:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+            raise
+    if process.returncode < 0 and -process.returncode in STOP_SIGNALS:
+        raise Interrupted(-process.returncode)
+    return subprocess.CompletedProcess(command, process.returncode, out, err)
+
+
+def _wrapper() -> list[str]:
+    """gcc's ``-wrapper`` that starts each of its own programs (``cc1``, ``as``, ``collect2``)
+    with the parent-death signal too (util-linux ``setpriv``), where there is one: a killed
+    command then leaves no compiler process at all."""
+    if os.path.basename(COMPILER) != "gcc" or shutil.which("setpriv") is None:
+        return []
+    return ["-wrapper", "setpriv,--pdeathsig,KILL"]
+
+
 def _dies_with_parent():
     """What a compiler child runs before it starts on Linux: it is killed when its parent
     dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``), so that a killed command leaves no compiler
-    running; None elsewhere."""
+    running (the signal is not inherited: :func:`_wrapper` passes it on); None elsewhere."""
     if not sys.platform.startswith("linux"):
         return None
     try:

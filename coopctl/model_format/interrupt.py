@@ -36,13 +36,15 @@ def _raise(signum, frame) -> None:
 
 
 @contextmanager
-def signals_interrupt() -> Iterator[None]:
-    """SIGTERM and SIGHUP raise :class:`Interrupted` while the block runs (SIGINT raises
-    Python's KeyboardInterrupt already); outside the main thread nothing changes."""
+def signals_interrupt(signals: tuple[int, ...] = tuple(s for s in STOP_SIGNALS if s != signal.SIGINT)
+                      ) -> Iterator[None]:
+    """``signals`` (by default SIGTERM and SIGHUP: SIGINT raises Python's KeyboardInterrupt
+    already) raise :class:`Interrupted` while the block runs, whatever handled them before;
+    outside the main thread nothing changes."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {signum: signal.signal(signum, _raise) for signum in STOP_SIGNALS if signum != signal.SIGINT}
+    previous = {signum: signal.signal(signum, _raise) for signum in signals}
     try:
         yield
     finally:

@@ -111,6 +111,21 @@ def _gone(owner: dict) -> bool:
     return start is None or (start != 0 and owner["process_start"] != 0 and start != owner["process_start"])
 
 
+def process_token() -> str:
+    """This process as ``<pid>-<start>``, for the names of what it writes temporarily."""
+    owner = _me()
+    return f"{owner['pid']}-{owner['process_start']}"
+
+
+def token_gone(token: str) -> bool:
+    """Whether the process a :func:`process_token` names (on this host) has ended; False for
+    anything else."""
+    pid, _, start = token.partition("-")
+    if not (pid.isdigit() and start.isdigit()):
+        return False
+    return _gone({"host": socket.gethostname(), "pid": int(pid), "process_start": int(start)})
+
+
 def name_room(parent: Path) -> int:
     """The longest name (bytes) a folder in ``parent`` may have so that its staging folder's
     name still fits the file system's limit."""
@@ -142,7 +157,7 @@ def _exchange(a: Path, b: Path) -> bool:
 
 def _make(parent: Path, prefix: str, target: str) -> Path:
     owner = {**_me(), "target": target, "complete": False}
-    staging = Path(tempfile.mkdtemp(prefix=f"{prefix}{owner['pid']}-{owner['process_start']}-", dir=parent))
+    staging = Path(tempfile.mkdtemp(prefix=f"{prefix}{process_token()}-", dir=parent))
     write_atomically(staging / OWNER, (json.dumps(owner) + "\n").encode())
     return staging
 
@@ -217,10 +232,9 @@ def _unowned_and_empty(path: Path, prefix: str) -> bool:
     """A staging folder killed before its owner record was written: empty but for that
     record's temporary file, of a process (named by the folder's name) that is gone."""
     pid, _, rest = path.name[len(prefix):].partition("-")
-    start = rest.partition("-")[0]
-    if not (pid.isdigit() and start.isdigit()) or any(not n.startswith(f".{OWNER}.") for n in os.listdir(path)):
+    if any(not n.startswith(f".{OWNER}.") for n in os.listdir(path)):
         return False
-    return _gone({"host": socket.gethostname(), "pid": int(pid), "process_start": int(start)})
+    return token_gone(f"{pid}-{rest.partition('-')[0]}")
 
 
 def _stranded(folder: Path, prefix: str, target: str) -> list[Path]:

@@ -21,6 +21,7 @@ import numpy as np
 from coopctl.model_format.errors import InputError
 from coopctl.model_format.files import file_kind
 from coopctl.model_format.input_file import open_regular, read_json
+from coopctl.model_format.limits import MAX_RUNS
 from coopctl.report.checked import check_trajectory, heatmap_fields, npz_headers, summary_fields
 from coopctl.report.output_folder import OutputFolder
 from coopctl.sim.simulate import RunResult
@@ -137,8 +138,6 @@ RUN_SUMMARY = {"scenario": str, "adaptive": bool, "plant?": str, "force?": str}
 SWEEP_SUMMARY = {"scenario": str, "runs": "count", "completed": "count", "seed": "count", "spread?": "number",
                  "axes?": dict, "points?": list, "heatmap?": dict}
 """What the figures of a sweep read from its summary."""
-MAX_RUNS = 10**8
-"""Rows of a sweep table read back (a table of 10⁸ runs is about 10 GB)."""
 
 
 def read_results(folder: Path) -> tuple[dict[str, np.ndarray], dict]:

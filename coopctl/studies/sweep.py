@@ -43,6 +43,7 @@ from coopctl.sim.simulate import check_model_plant_law, run_metrics, run_monitor
 
 METRICS = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_abs_tau_after_1s")
 AXES = ("K_p", "K_f", "Gamma", "object_mass", "spread")
+
 """What a sweep grid may vary: values of the closed loop's parameter vector, of the object
 schedule or of the draw, so that one compiled structure serves every point."""
 

@@ -36,6 +36,7 @@ from coopctl.model_format.errors import InputError
 from coopctl.model_format.files import file_kind
 from coopctl.scenario.scenario_file import Scenario, read_toml, results_name
 from coopctl.scenario.section import Section, collected, depends_on
+from coopctl.model_format.limits import MAX_RUNS
 from coopctl.studies.sweep import AXES, METRICS, BatchResult, SweepPlan, metric_statistics
 from coopctl.studies.sweep_schema import SWEEP
 
@@ -164,6 +165,10 @@ def load_sweep_file(path: str | Path) -> SweepGrid:
         spread = top.attempt(_spread, top, axes)
         heatmap = top.attempt(_heatmap, top, axes)
         depends_on(name, scenario, runs_per_point, seed, axes, spread)
+        points = int(np.prod([len(values) for _, values in axes]))
+        if points * runs_per_point > MAX_RUNS:
+            raise top.error("runs_per_point", f"{points} points × {runs_per_point} runs = {points * runs_per_point} "
+                                              f"runs: a sweep has at most {MAX_RUNS}")
     return SweepGrid(name=name, source=source, scenario=scenario, runs_per_point=runs_per_point,
                      spread=spread, seed=seed, axes=axes, heatmap=heatmap)
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 from coopctl.scenario.keys import (CHOICE, INTEGER, NON_NEGATIVE, NUMBER, NUMBERS, POSITIVE, STRING, TABLE,
                                    Derived, Key, Range, Table, markdown)
 from coopctl.scenario.schema import MAX_FORCE_GAIN, NAME
+from coopctl.model_format.limits import MAX_RUNS, MAX_SEED
 from coopctl.studies.sweep import METRICS
 
 STATISTICS = ("median", "p95")
@@ -32,10 +33,11 @@ HEATMAP = Table((
 SWEEP = Table((
     NAME,
     Key("scenario", STRING, "a shipped scenario's name, or a .toml path relative to this file"),
-    Key("runs_per_point", INTEGER, "perturbed plants run at each point", range=Range(low=1)),
+    Key("runs_per_point", INTEGER, "perturbed plants run at each point (all points: at most 10⁶ runs)",
+        range=Range(low=1, high=MAX_RUNS)),
     Key("spread", NUMBER, "the perturbation of the true parameters, unless it is an axis", 0.3, range=SPREAD),
     Key("seed", INTEGER, "the seed of the perturbations (plant j is the same draw at every point)", 0,
-        range=Range(low=0)),
+        range=Range(low=0, high=MAX_SEED)),
     Key("axes", TABLE, "the grid, the product of these lists (the last varying fastest); at least one",
         table=AXIS_KEYS),
     Key("heatmap", TABLE, "the heat map over two axes (with two or more)", {}, table=HEATMAP),
