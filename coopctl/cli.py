@@ -481,9 +481,13 @@ def _plot(args: argparse.Namespace) -> int:
     from coopctl.report.output_folder import OutputFolder, results_kind
     from coopctl.report.results import read_results
 
+    from coopctl.model_format.files import file_kind
+
     folder = Path(args.results)
-    if not folder.is_dir():
-        raise InputError(folder, None, "not a results folder: no such folder")
+    kind = file_kind(folder)
+    if kind != "a folder":
+        raise InputError(folder, None, "not a results folder: no such folder" if kind is None
+                         else f"is {kind}, not a results folder")
     kind = results_kind(folder)
     if kind not in ("run", "compare", "plants", "sweep"):
         raise InputError(folder, None, "not a results folder written by `coopctl run`, `compare` or `sweep`")

@@ -224,3 +224,26 @@ def test_the_exchange_is_atomic_and_falls_back_where_the_system_cannot(tmp_path,
     for k in range(2):
         OutputFolder(target, "run", None).write(lambda f, k=k: (f / "which.txt").write_text(str(k)))
     assert (target / "which.txt").read_text() == "1" and leftovers(tmp_path) == []
+
+
+def test_a_generation_killed_at_random_instants_leaves_the_previous_model_or_the_new(tmp_path):
+    """``modelgen generate --out`` killed anywhere: the folder is a whole model (every file as
+    its manifest records), and the next generation runs into it."""
+    from coopctl.model_format.manifest import load_manifest
+
+    model = tmp_path / "model"
+    command = [sys.executable, "-m", "modelgen", "generate", str(PROJECT / "modelgen" / "robots" / "paper.toml"),
+               "--out", str(model), "--force"]
+    started = time.monotonic()
+    assert subprocess.run(command, cwd=PROJECT, capture_output=True).returncode == 0
+    whole = time.monotonic() - started
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        process = subprocess.Popen(command, cwd=PROJECT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(0.3 * whole, 1.1 * whole))
+        process.kill()
+        process.wait()
+        load_manifest(model)                                       # whole, or StaleModelError
+    assert subprocess.run(command, cwd=PROJECT, capture_output=True).returncode == 0
+    assert leftovers(tmp_path) == [] and sorted(p.name for p in model.iterdir()) == \
+        ["manifest.json", "paper_kernels.c", "paper_kernels.casadi"]

@@ -2,9 +2,9 @@
 what coopctl wrote, or it is refused with one line naming the file, the key and the cause.
 
 An ``.npz`` archive is checked from its arrays' headers before any array is loaded: names,
-dtypes, shapes that agree with one another (:data:`TRAJECTORY_SHAPES`) and a total size
-within the memory available — an 8 GiB array compressed into a small file is refused
-without being unpacked. A summary's values are checked for the types and ranges the figures
+dtypes, shapes that agree with one another (:data:`TRAJECTORY_SHAPES`), sizes that are what
+the archive holds, and a total within half the memory available — an 8 GiB array compressed
+into a small file is refused without being unpacked. A summary's values are checked for the types and ranges the figures
 use (:func:`summary_fields`).
 """
 from __future__ import annotations
@@ -56,7 +56,13 @@ def npz_headers(path: Path, what: str) -> dict[str, tuple[tuple[int, ...], np.dt
                 if not info.filename.endswith(".npy") or info.filename[:-4] in headers:
                     raise InputError(path, info.filename, "not an array of an archive numpy writes")
                 with archive.open(info) as member:
-                    headers[info.filename[:-4]] = _npy_header(member)
+                    shape, dtype = _npy_header(member)
+                    declared = member.tell() + math.prod(shape) * dtype.itemsize
+                if declared != info.file_size:
+                    raise InputError(path, info.filename[:-4], f"its header declares {shape} of {dtype} "
+                                                               f"({declared:,} bytes) but the archive holds "
+                                                               f"{info.file_size:,}: truncated or not written by numpy")
+                headers[info.filename[:-4]] = (shape, dtype)
     except InputError:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, RuntimeError, NotImplementedError) as error:
