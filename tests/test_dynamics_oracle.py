@@ -4,10 +4,11 @@ Independent of the code under test: Pinocchio (CRBA, RNEA and its derivatives, p
 kinetic energy, frame Jacobians — C++ spatial algebra, no sympy, no modelgen derivation)
 loads the URDF that ``modelgen.robot_file.robot_urdf`` writes, with a planar root joint for the
 base (x, y, θ) and the wheels as the URDF's continuous joints. Shared with the code under test
-are only the URDF export (the tree's placements and axes) and the inertials: one random set
-of URDF-style ``{mass, com, inertia}`` per sample, written into the URDF for Pinocchio and
-turned into standard parameters by ``rob.standard_from_inertials`` for the compiled kernels —
-with non-zero products of inertia, wheel mass and wheel spin inertia.
+is only the URDF export's tree (placements and axes): the inertials — one random set of
+URDF-style ``{mass, com, inertia}`` numbers per sample — are written into Pinocchio's model
+directly (``pin.Inertia``) and turned into standard parameters by ``rob.standard_from_inertials``
+(the project's parser) for the compiled kernels — with non-zero products of inertia of both
+signs, wheel mass and wheel spin inertia.
 
 Pinocchio's velocity is ``v = [v_x, v_y, ω]`` (the planar joint's, in the platform's own axes),
 the two wheel rates and θ̇1, θ̇2. The project's q = [x, y, θ, θ1, θ2] has no wheel angles: they
@@ -25,7 +26,6 @@ but after the reduction q̇ = H̄ ζ̇ both are the real constrained dynamics an
 """
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pinocchio as pin
@@ -33,7 +33,6 @@ import pytest
 
 from conftest import ROBOTS, free_robot_rollout, random_inertials, random_q, relative_error
 from pinocchio_oracle import GRAVITY, RollingRobot, christoffel
-from coopctl.model_format.inertial import parse_inertial
 from modelgen.robot_file import load_robot_file, robot_urdf
 
 N_STATES = 100
@@ -72,12 +71,24 @@ def quasi_velocity_basis(choice: str, theta: float) -> tuple[np.ndarray, np.ndar
     return H, dH
 
 
+BODY_JOINTS = {"platform": ("root_joint",), "link1": ("theta_1",), "link2": ("theta_2",), "wheel": WHEELS}
+"""The joint each body of the two-link robot moves with in Pinocchio (both wheels are the robot
+file's one wheel body); each body's frame is its joint's frame (the URDF export's links carry
+no offset of their own, and no massive link hangs on a fixed joint)."""
+
+
 def pinocchio_robot(description, inertials: dict[str, dict]) -> RollingRobot:
-    """Pinocchio's model of one robot with given inertials, read from its URDF export."""
-    urdf = robot_urdf(dataclasses.replace(
-        description, inertials={body: parse_inertial(table, None, body) for body, table in inertials.items()}))
-    return RollingRobot(pin.buildModelFromXML(urdf, pin.JointModelPlanar()), ["theta_1", "theta_2"],
-                        WHEELS, description.geometry["r"])
+    """Pinocchio's model of one robot: the tree (placements, axes) from its URDF export, each
+    body's inertia built here from the test's own numbers ``{mass, com, inertia}`` — through
+    Pinocchio's ``Inertia``, not through the project's parser or URDF writer, so that an error
+    in how the project reads an inertial cannot be shared by the oracle."""
+    model = pin.buildModelFromXML(robot_urdf(description), pin.JointModelPlanar())
+    for body, joints in BODY_JOINTS.items():
+        table = inertials[body]
+        for joint in joints:
+            model.inertias[model.getJointId(joint)] = pin.Inertia(
+                float(table["mass"]), np.array(table["com"], dtype=float), np.array(table["inertia"], dtype=float))
+    return RollingRobot(model, ["theta_1", "theta_2"], WHEELS, description.geometry["r"])
 
 
 @pytest.fixture(scope="module")
