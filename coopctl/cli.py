@@ -410,7 +410,7 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
     from coopctl.sim.rollout import sigint_stops
     from coopctl.sim.setup import setup
     from coopctl.sim.simulate import check_model_plant_law
-    from coopctl.studies.sweep import METRICS, sweep_summary, sweep_table
+    from coopctl.studies.sweep import METRICS, sweep_rows, sweep_summary
     from coopctl.studies.sweep_file import grid_summary
 
     grid, scenario, plan = _sweep_plan(args)
@@ -432,7 +432,8 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
     summary["provenance"] = _provenance(scenario, args, "model", grid.source if grid is not None else None)
 
     def write(tmp: Path) -> None:
-        (tmp / "sweep.csv").write_text(sweep_table(result, plan), encoding="utf-8")
+        with open(tmp / "sweep.csv", "w", encoding="utf-8", newline="") as table:
+            table.writelines(sweep_rows(result, plan))
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
         figures.of_sweep(result.metrics, summary, tmp)
 

@@ -42,6 +42,39 @@ def _lambda_labels(n: int) -> list[str]:
     return [f"λ_I{k + 1}" for k in range(n)]
 
 
+LINE_BUCKETS = 2000
+"""A line over time is drawn through at most two points (its least and its greatest) of each
+of this many equal slices of its records — more than a figure's width has pixels, so the
+drawing looks as it would with every record (peaks kept), and its memory does not grow with
+the run's length."""
+
+
+def _envelope(y: np.ndarray) -> np.ndarray:
+    """The records a line over time is drawn through (see :data:`LINE_BUCKETS`), in order,
+    the first and the last included."""
+    n = len(y)
+    if n <= 2 * LINE_BUCKETS:
+        return np.arange(n)
+    size = -(-n // LINE_BUCKETS)
+    finite = np.where(np.isfinite(y), y, 0.0)
+    slices = np.pad(finite, (0, size * LINE_BUCKETS - n), mode="edge").reshape(LINE_BUCKETS, size)
+    starts = np.arange(LINE_BUCKETS) * size
+    keep = np.concatenate([starts + slices.argmin(axis=1), starts + slices.argmax(axis=1), [0, n - 1]])
+    return np.unique(np.minimum(keep, n - 1))
+
+
+def _line(ax, t: np.ndarray, y: np.ndarray, *style, **options):
+    """``ax.plot(t, y, …)`` through :func:`_envelope`'s records of ``y``."""
+    keep = _envelope(np.asarray(y))
+    return ax.plot(np.asarray(t)[keep], np.asarray(y)[keep], *style, **options)
+
+
+def _path_points(n: int) -> np.ndarray:
+    """The records a path in the plane is drawn through: every one, or evenly spaced ones
+    (2 · LINE_BUCKETS: a smooth path at a figure's resolution)."""
+    return np.arange(n) if n <= 2 * LINE_BUCKETS else np.linspace(0, n - 1, 2 * LINE_BUCKETS).astype(int)
+
+
 def _figure(width: float, height: float, **margins: float) -> Figure:
     """A figure of ``width`` × ``height`` inches, its subplots within ``margins`` (fractions
     of the figure, as :meth:`~matplotlib.figure.Figure.subplots_adjust` takes them)."""
@@ -58,9 +91,9 @@ def _panels(t: np.ndarray, columns: np.ndarray, labels: Sequence[str], title: st
     fig = _figure(7, height, top=1 - 0.45 / height, bottom=0.5 / height, hspace=0.12)
     axes = fig.subplots(len(labels), 1, sharex=True, squeeze=False)[:, 0]
     for k, (ax, label) in enumerate(zip(axes, labels)):
-        ax.plot(t, columns[:, k], lw=1)
+        _line(ax, t, columns[:, k], lw=1)
         if desired is not None:
-            ax.plot(t, desired[:, k], "k--", lw=0.8, label="desired")
+            _line(ax, t, desired[:, k], "k--", lw=0.8, label="desired")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     if desired is not None:
@@ -100,8 +133,8 @@ def tracking_error(t: np.ndarray, e_o: np.ndarray, title: str) -> Figure:
     fig = _figure(7, 3.5, bottom=0.14, top=0.9)
     ax = fig.subplots()
     for k in range(e_o.shape[1]):
-        ax.plot(t, e_o[:, k], lw=1, label=f"e_o,{E_LABELS[k]}")
-    ax.plot(t, np.linalg.norm(e_o, axis=1), "k", lw=1.2, label="‖e_o‖")
+        _line(ax, t, e_o[:, k], lw=1, label=f"e_o,{E_LABELS[k]}")
+    _line(ax, t, np.linalg.norm(e_o, axis=1), "k", lw=1.2, label="‖e_o‖")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("tracking error [m, rad]")
     ax.grid(alpha=0.3)
@@ -119,7 +152,7 @@ def parameter_estimates(t: np.ndarray, estimates: np.ndarray, names: Sequence[st
                   bottom=0.12, top=0.9)
     ax = fig.subplots()
     for k, name in enumerate(names):
-        ax.plot(t, estimates[:, k], lw=1, label=str(name))
+        _line(ax, t, estimates[:, k], lw=1, label=str(name))
     ax.set_xlabel("t [s]")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1), fontsize=6, ncol=max(1, columns))
@@ -132,12 +165,13 @@ def top_view(x_o: np.ndarray, x_od: np.ndarray, q: np.ndarray, title: str) -> Fi
     m × 5), arrows the headings."""
     fig = _figure(7, 6, left=0.1, bottom=0.09)
     ax = fig.subplots()
-    ax.plot(x_od[:, 0], x_od[:, 1], "k--", lw=1, label="object, desired")
-    ax.plot(x_o[:, 0], x_o[:, 1], "k", lw=1.5, label="object")
+    path = _path_points(len(x_o))
+    ax.plot(x_od[path, 0], x_od[path, 1], "k--", lw=1, label="object, desired")
+    ax.plot(x_o[path, 0], x_o[path, 1], "k", lw=1.5, label="object")
     every = max(1, len(x_o) // 12)
     for i in range(q.shape[1]):
         x, y, heading = q[:, i, 0], q[:, i, 1], q[:, i, 2]
-        line, = ax.plot(x, y, lw=1, label=f"robot {i + 1} axle midpoint")
+        line, = ax.plot(x[path], y[path], lw=1, label=f"robot {i + 1} axle midpoint")
         ax.quiver(x[::every], y[::every], np.cos(heading[::every]), np.sin(heading[::every]),
                   color=line.get_color(), angles="xy", scale_units="xy", scale=2, width=0.005)
     ax.set_aspect("equal", adjustable="datalim")
@@ -156,7 +190,7 @@ def lateral_slip(t: np.ndarray, slip: np.ndarray, title: str) -> Figure:
     ax = fig.subplots()
     speed = np.abs(slip) * 1e3
     for i in range(speed.shape[1]):
-        ax.plot(t, speed[:, i], lw=0.8, label=f"robot {i + 1}")
+        _line(ax, t, speed[:, i], lw=0.8, label=f"robot {i + 1}")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("lateral slip [mm/s]")
     ax.grid(alpha=0.3)
@@ -172,7 +206,7 @@ def grasp_wrenches(t: np.ndarray, F_e: np.ndarray, title: str) -> Figure:
     axes = fig.subplots(4, 1, sharex=True)
     for k, (ax, label) in enumerate(zip(axes, F_E_LABELS)):
         for i in range(F_e.shape[1]):
-            ax.plot(t, F_e[:, i, k], lw=0.8, label=f"robot {i + 1}")
+            _line(ax, t, F_e[:, i, k], lw=0.8, label=f"robot {i + 1}")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
@@ -186,7 +220,7 @@ def tracking_errors_compared(runs: Sequence[tuple[np.ndarray, np.ndarray, str]],
     fig = _figure(7, 3.5, bottom=0.14, top=0.9)
     ax = fig.subplots()
     for t, e_o, label in runs:
-        ax.plot(t, np.linalg.norm(e_o, axis=1), lw=1, label=label)
+        _line(ax, t, np.linalg.norm(e_o, axis=1), lw=1, label=label)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("‖e_o‖")
     ax.grid(alpha=0.3)
@@ -204,12 +238,12 @@ def plants_compared(runs: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, str
     fig = _figure(7, height, top=1 - 0.45 / height, bottom=0.5 / height, hspace=0.12)
     axes = fig.subplots(1 + len(labels), 1, sharex=True)
     for t, e_o, lambda_I, label in runs:
-        axes[0].plot(t, np.linalg.norm(e_o, axis=1), lw=0.9, label=label)
+        _line(axes[0], t, np.linalg.norm(e_o, axis=1), lw=0.9, label=label)
         for k in range(len(labels)):
-            axes[1 + k].plot(t, lambda_I[:, k], lw=0.9, label=label)
+            _line(axes[1 + k], t, lambda_I[:, k], lw=0.9, label=label)
     axes[0].set_ylabel("‖e_o‖")
     for k, label in enumerate(labels):
-        axes[1 + k].plot(desired[0], desired[1][:, k], "k--", lw=0.7, label="λ_Id")
+        _line(axes[1 + k], desired[0], desired[1][:, k], "k--", lw=0.7, label="λ_Id")
         axes[1 + k].set_ylabel(label)
     for ax in axes:
         ax.grid(alpha=0.3)

@@ -61,6 +61,26 @@ def kept_records(steps: int, record_every: int) -> int:
     return steps // record_every + 1 + (steps % record_every != 0)
 
 
+class _Kept:
+    """The kept records of run 0 in arrays allocated once for all of them (``capacity`` rows:
+    a run's kept records and its last good one), so that keeping them costs their size and no
+    copy at the end — what the memory check before a run counts on."""
+
+    def __init__(self, capacity: int, widths: tuple[int, int]):
+        self.index = np.empty(capacity, dtype=int)
+        self.states = np.empty((capacity, widths[0]))
+        self.outputs = np.empty((capacity, widths[1]))
+        self.count = 0
+
+    def add(self, index: np.ndarray, states: np.ndarray, outputs: np.ndarray) -> None:
+        end = self.count + len(index)
+        self.index[self.count:end], self.states[self.count:end], self.outputs[self.count:end] = index, states, outputs
+        self.count = end
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.index[:self.count], self.states[:self.count], self.outputs[:self.count]
+
+
 def drive(source: ChunkSource, steps: int, dt: float, monitor: Monitor, metrics: RunMetrics,
           record_every: int | None = 1,
           progress: Callable[[float, float], None] | None = None,
@@ -69,9 +89,7 @@ def drive(source: ChunkSource, steps: int, dt: float, monitor: Monitor, metrics:
     records (batches), N keeps every N-th record of run 0 and its last good one."""
     runs, chunk = source.runs, source.chunk
     n_records = steps + 1
-    kept_index: list[np.ndarray] = []
-    kept_states: list[np.ndarray] = []
-    kept_outputs: list[np.ndarray] = []
+    kept = _Kept(kept_records(steps, record_every) + 1 if record_every is not None else 0, source.widths)
     stop_at = np.full(runs, n_records)              # the records before it count
     messages = ["completed"] * runs
     last_good: list[tuple[np.ndarray, np.ndarray] | None] = [None] * runs
@@ -101,9 +119,7 @@ def drive(source: ChunkSource, steps: int, dt: float, monitor: Monitor, metrics:
             last_good[run] = (states[run, counted[run] - 1].copy(), outputs[run, counted[run] - 1].copy())
         if record_every is not None:
             keep = valid[0] & ((index % record_every == 0) | (index == n_records - 1))
-            kept_index.append(index[keep])
-            kept_states.append(states[0, keep].copy())
-            kept_outputs.append(outputs[0, keep].copy())
+            kept.add(index[keep], states[0, keep], outputs[0, keep])
         done = begin + count
         if progress is not None:
             progress(min(done - 1, steps) * dt, total)
@@ -119,16 +135,11 @@ def drive(source: ChunkSource, steps: int, dt: float, monitor: Monitor, metrics:
     wall = time.perf_counter() - start
     requested = getattr(stop, "requested_at", None)
     latency = time.perf_counter() - requested if interrupted and requested is not None else None
-    width_s, width_y = source.widths
-    index = np.concatenate([np.zeros(0, dtype=int), *kept_index])
-    states = np.vstack([np.zeros((0, width_s)), *kept_states])
-    outputs = np.vstack([np.zeros((0, width_y)), *kept_outputs])
     if record_every is not None:
         last = stop_at[0] - 1
-        if last >= 0 and (index.size == 0 or index[-1] != last) and last_good[0] is not None:
-            index = np.append(index, last)
-            states = np.vstack([states, last_good[0][0]])
-            outputs = np.vstack([outputs, last_good[0][1]])
+        if last >= 0 and (kept.count == 0 or kept.index[kept.count - 1] != last) and last_good[0] is not None:
+            kept.add(np.array([last]), last_good[0][0][None], last_good[0][1][None])
+    index, states, outputs = kept.arrays()
     return Rollout(index=index, states=states, outputs=outputs, metrics=metrics,
                    completed=stop_at == n_records, messages=messages, interrupted=interrupted,
                    wall_time_s=wall, stop_latency_s=latency)

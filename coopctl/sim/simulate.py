@@ -13,7 +13,7 @@ import numpy as np
 from coopctl.sim.closed_loop import ClosedLoopStructure, CompiledClosedLoop
 from coopctl.symbolic.layout import Layout
 from coopctl.sim.metrics import RunMetrics, Windows
-from coopctl.model_format.errors import InputError, notice
+from coopctl.model_format.errors import LOGGER, InputError, notice
 from coopctl.sim.monitor import Monitor
 from coopctl.sim.rollout import Rollout, drive, kept_records
 from coopctl.sim.description import Scenario
@@ -122,20 +122,49 @@ def available_memory() -> int:
         return 8 << 30
 
 
+WRITE_ALLOWANCE = 100 * 2**20
+"""Bytes that writing a run's results and drawing its figures take beyond its records (the
+figures draw a bounded number of points per line, coopctl.report.figures; measured: 65 MB
+for the paper scenario's, tests/test_memory.py)."""
+USABLE = 0.9
+"""The share of the memory available that a run may add to what the process holds."""
+
+
+def resident_memory() -> int:
+    """Bytes this process holds in memory now (Linux: /proc/self/statm), 0 where unknown."""
+    try:
+        with open("/proc/self/statm", encoding="ascii") as statm:
+            return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def run_memory(structure: ClosedLoopStructure, records: int) -> int:
+    """Bytes a run of ``records`` kept records adds to the process at its peak: the records
+    (states, outputs, their index, time and object), the blocks the results unpack into new
+    arrays, and :data:`WRITE_ALLOWANCE`."""
+    states, outputs = structure.state_layout, structure.output_layout
+    numbers = states.size + outputs.size + 3 + states.unpacked_copies() + outputs.unpacked_copies()
+    return records * 8 * numbers + WRITE_ALLOWANCE
+
+
 def check_record_memory(scenario: Scenario, structure: ClosedLoopStructure, record_every: int) -> None:
-    """Refuse a run whose kept records would not fit in half the available memory, and
-    say when they take more than a gigabyte."""
+    """Refuse a run whose peak memory (:func:`run_memory` beyond what the process holds now)
+    would not fit in :data:`USABLE` of the memory available, and say when its records take
+    more than a gigabyte."""
     records = kept_records(scenario.steps, record_every)
-    size = records * 8 * (structure.state_layout.size + structure.output_layout.size + 3)
-    budget = available_memory() // 2
+    size = run_memory(structure, records)
+    budget = int(USABLE * available_memory())
+    LOGGER.debug("memory: the run adds up to %.4g MiB to the %.4g MiB the process holds (peak %.4g MiB)",
+                 size / 2**20, resident_memory() / 2**20, (size + resident_memory()) / 2**20)
     suggestion = max(2, int(np.ceil(size / max(budget // 4, 1))) * record_every)
     if size > budget:
         raise InputError(scenario.source, "duration",
                          f"the records of this run ({records:,} records of "
-                         f"{structure.state_layout.size + structure.output_layout.size} numbers) would take "
-                         f"{size / 2**30:.3g} GiB, more than half the memory available "
-                         f"({2 * budget / 2**30:.3g} GiB); keep fewer with --record-every N "
-                         f"(e.g. --record-every {suggestion}) or shorten the run")
+                         f"{structure.state_layout.size + structure.output_layout.size} numbers), with their "
+                         f"copies and the results written, would take {size / 2**30:.3g} GiB, more than "
+                         f"{USABLE:.0%} of the memory available ({budget / USABLE / 2**30:.3g} GiB); keep fewer "
+                         f"with --record-every N (e.g. --record-every {suggestion}) or shorten the run")
     if size > 1 << 30:
         notice(f"the records of this run take {size / 2**30:.3g} GiB of memory; "
                f"--record-every {max(2, 10 * record_every)} keeps a tenth of them")

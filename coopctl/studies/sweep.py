@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import NamedTuple
@@ -259,11 +259,13 @@ def _number(value: float) -> str:
     return f"{value:.12g}"
 
 
-def sweep_table(result: BatchResult, plan: SweepPlan | None = None) -> str:
-    """CSV: one row per run; for a grid, with its point, its draw and the point's values."""
+def sweep_rows(result: BatchResult, plan: SweepPlan | None = None) -> Iterator[str]:
+    """The lines of the sweep's CSV table, one at a time (written as they come, so that a
+    table of many runs is never held whole): a header, then one row per run; for a grid, with
+    its point, its draw and the point's values."""
     axes = plan.axes if plan is not None else ()
     grid = "point,plant," + "".join(f"{a}," for a in axes) if axes else ""
-    lines = [f"run,{grid}completed," + ",".join(METRICS) + ",message"]
+    yield f"run,{grid}completed," + ",".join(METRICS) + ",message\n"
     for i, ok in enumerate(result.completed):
         values = ",".join("" if np.isnan(result.metrics[k][i]) else f"{result.metrics[k][i]:.6g}"
                           for k in METRICS)
@@ -271,8 +273,12 @@ def sweep_table(result: BatchResult, plan: SweepPlan | None = None) -> str:
         if axes:
             spec = plan.spec(i)
             where = f"{plan.point_of(i)},{spec.draw}," + "".join(f"{_number(v)}," for _, v in spec.point)
-        lines.append(f"{i},{where}{int(ok)},{values},\"{result.messages[i]}\"")
-    return "\n".join(lines) + "\n"
+        yield f"{i},{where}{int(ok)},{values},\"{result.messages[i]}\"\n"
+
+
+def sweep_table(result: BatchResult, plan: SweepPlan | None = None) -> str:
+    """The sweep's CSV table (:func:`sweep_rows`) as one text."""
+    return "".join(sweep_rows(result, plan))
 
 
 def metric_statistics(values: np.ndarray) -> dict[str, float] | None:

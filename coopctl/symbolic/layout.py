@@ -158,6 +158,14 @@ class Layout:
             out[block] = data if cols == 1 else data.reshape(len(records), cols, rows).transpose(0, 2, 1)
         return out
 
+    def unpacked_copies(self) -> int:
+        """Numbers per record that :meth:`unpack` allocates anew (the rest are views of the
+        records): each per-robot block padded to robots × its longest rows, each sparse block
+        dense — twice (its transposed copy)."""
+        return sum(rows * cols * (2 if block in self.sparsity else 1)
+                   for block, (_, (rows, cols)) in self.blocks.items()
+                   if block in self.robot_sizes or block in self.sparsity)
+
     def _pattern(self, block: str) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns of a sparse block's nonzeros, in their stored order."""
         rows, cols = self.sparsity[block].get_triplet()

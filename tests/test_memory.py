@@ -1,0 +1,71 @@
+"""The memory check before a run holds: the peak it estimates covers what the whole process
+tree holds at its peak within 1.25× (sampled from /proc every 5 ms), for 10⁶ records (slow)
+and 10⁵, with figures and without; and the figures' memory does not grow with the run."""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import PROJECT
+
+PAGE = os.sysconf("SC_PAGE_SIZE")
+
+
+def tree_memory(pid: int) -> int:
+    """Bytes resident in process ``pid`` and all its descendants now."""
+    parents = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat", encoding="utf-8", errors="replace") as stat:
+                    parents[int(entry)] = int(stat.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                pass
+    tree, frontier = [pid], [pid]
+    while frontier:
+        parent = frontier.pop()
+        children = [child for child, ppid in parents.items() if ppid == parent]
+        tree += children
+        frontier += children
+    total = 0
+    for member in tree:
+        try:
+            with open(f"/proc/{member}/statm", encoding="ascii") as statm:
+                total += int(statm.read().split()[1]) * PAGE
+        except (OSError, ValueError, IndexError):
+            pass
+    return total
+
+
+def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, float]:
+    args = [sys.executable, "-m", "coopctl", "-v", "run", "paper", "--duration", str(duration), "--window", "0",
+            str(duration), "--out", str(tmp_path / "run"), *([] if figures else ["--no-figures"])]
+    process = subprocess.Popen(args, cwd=PROJECT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    peak = 0
+    while process.poll() is None:
+        peak = max(peak, tree_memory(process.pid))
+        time.sleep(0.005)
+    err = process.stderr.read().decode()
+    assert process.returncode == 0, err
+    estimate = float(re.search(r"memory: .* \(peak ([0-9.e+]+) MiB\)", err).group(1)) * 2**20
+    return peak, estimate
+
+
+@pytest.mark.parametrize("figures", [False, True], ids=["no figures", "figures"])
+def test_the_estimate_covers_the_peak_of_100_000_records(tmp_path, figures):
+    peak, estimate = peak_and_estimate(tmp_path, 100.0, figures)
+    assert 0.7 < peak / estimate <= 1.25, (peak / 2**20, estimate / 2**20)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("figures", [False, True], ids=["no figures", "figures"])
+def test_the_estimate_covers_the_peak_of_a_million_records(tmp_path, figures):
+    peak, estimate = peak_and_estimate(tmp_path, 1000.0, figures)
+    print(f"10^6 records, figures {figures}: peak {peak / 2**20:.0f} MiB, estimate {estimate / 2**20:.0f} MiB, "
+          f"ratio {peak / estimate:.3f}")
+    assert 0.8 < peak / estimate <= 1.25, (peak / 2**20, estimate / 2**20)
