@@ -255,15 +255,35 @@ def test_a_sweep_summary_with_missing_or_mistyped_keys(capsys, finished_sweep, t
 # ---- the cache -------------------------------------------------------------------------------
 
 def test_malformed_cache_index_entries_are_rebuilt(tmp_path):
+    """An index entry that is not ``{"folder": "<stem>-<hash>"}`` (or names a folder outside the
+    cache, or nests too deep) is rebuilt with a notice, and the run runs (the project's cache
+    copied, so that nothing needs compiling)."""
+    from conftest import PROJECT
+
+    shutil.copytree(PROJECT / ".cache", tmp_path / "cache", symlinks=True)
     env = {"COOPCTL_CACHE": str(tmp_path / "cache")}
     first = run_module("coopctl", "run", "paper", *QUICK, "--no-figures", "--out", str(tmp_path / "a"), env=env)
     assert first.returncode == 0, first.stderr
-    entry = next((tmp_path / "cache" / "closed_loops" / "index").glob("*.json"))
-    for k, text in enumerate(("null", "[]", '{"folder": 5}', '{"folder": "../../../etc"}', "[" * 5000)):
-        entry.write_text(text, encoding="utf-8")
+    entries = list((tmp_path / "cache" / "closed_loops" / "index").glob("*.json"))
+    for k, text in enumerate(('{"folder": 5}', '{"folder": "../../../etc"}', "[" * 5000)):
+        for entry in entries:
+            entry.write_text(text, encoding="utf-8")
         result = run_module("coopctl", "run", "paper", *QUICK, "--no-figures", "--out", str(tmp_path / f"b{k}"), env=env)
         assert result.returncode == 0 and "rebuilding it" in result.stderr and "Traceback" not in result.stderr, result.stderr
-        assert json.loads(entry.read_text(encoding="utf-8"))["folder"].startswith("closed_loop_paper_m2-")
+        assert any(e.read_text(encoding="utf-8").startswith('{"folder": "closed_loop_paper_m2-') for e in entries)
+
+
+def test_cache_index_entries_of_other_types_are_refused_as_entries(tmp_path):
+    """null, a list, a number: not an entry (the same check, without a run)."""
+    from coopctl.symbolic.compiled import _indexed_folder
+
+    entry = tmp_path / "index" / "e.json"
+    entry.parent.mkdir()
+    for text in ("null", "[]", "5", '{"folder": null}', '{"folder": "closed_loop_x-0123456789abcdef"}'):
+        entry.write_text(text, encoding="utf-8")
+        assert _indexed_folder(entry, "closed_loop_paper_m2") is None
+    entry.write_text('{"folder": "closed_loop_paper_m2-0123456789abcdef"}', encoding="utf-8")
+    assert _indexed_folder(entry, "closed_loop_paper_m2") == tmp_path / "closed_loop_paper_m2-0123456789abcdef"
 
 
 # ---- numbers and names -----------------------------------------------------------------------

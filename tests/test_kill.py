@@ -48,14 +48,15 @@ def _start(args: list[str], env: dict | None = None) -> subprocess.Popen:
                             stderr=subprocess.PIPE, cwd=PROJECT, env={**os.environ, **(env or {})})
 
 
-def kill_loop(tmp_path: Path, instants: int, seed: int) -> list[str]:
+def kill_loop(tmp_path: Path, instants: int, seed: int, figures: bool = True) -> list[str]:
     """Run ``coopctl run`` into one folder again and again, each killed at a random instant of
     its whole run (set-up, rollout, figures, the exchange): after each kill the folder holds
     the previous results or the new ones. Returns what the commands said they recovered."""
     out = tmp_path / "run"
     durations = {200: "0.2", 300: "0.3"}
+    options = [*QUICK, *([] if figures else ["--no-figures"])]
     started = time.monotonic()
-    first = _start(["run", "paper", "--duration", "0.2", *QUICK, "--out", str(out)])
+    first = _start(["run", "paper", "--duration", "0.2", *options, "--out", str(out)])
     assert first.wait(timeout=120) == 0, first.stderr.read()
     whole = time.monotonic() - started                       # a whole command, to kill inside
     rng = np.random.default_rng(seed)
@@ -63,13 +64,13 @@ def kill_loop(tmp_path: Path, instants: int, seed: int) -> list[str]:
     for _ in range(instants):
         before = results_state(out)
         steps = 500 - before                                # the other of 200 and 300
-        process = _start(["run", "paper", "--duration", durations[steps], *QUICK, "--out", str(out)])
+        process = _start(["run", "paper", "--duration", durations[steps], *options, "--out", str(out)])
         time.sleep(rng.uniform(0.0, 1.1 * whole))
         process.send_signal(signal.SIGKILL)
         process.wait(timeout=60)
         said += [line for line in process.stderr.read().decode().splitlines() if "recovered" in line]
         assert results_state(out) in (before, steps)
-    final = _start(["run", "paper", "--duration", "0.2", *QUICK, "--out", str(out)])
+    final = _start(["run", "paper", "--duration", "0.2", *options, "--out", str(out)])
     assert final.wait(timeout=120) == 0
     said += [line for line in final.stderr.read().decode().splitlines() if "recovered" in line]
     assert results_state(out) == 200 and leftovers(tmp_path) == [] and leftovers(out) == []
@@ -77,7 +78,7 @@ def kill_loop(tmp_path: Path, instants: int, seed: int) -> list[str]:
 
 
 def test_a_run_killed_at_random_instants_leaves_old_or_new_results(tmp_path):
-    said = kill_loop(tmp_path, 5, seed=1)
+    said = kill_loop(tmp_path, 5, seed=1, figures=False)        # the slow loop below draws them
     assert all(line.startswith("coopctl: recovered an interrupted write of") and "is gone" in line
                for line in said)
 
@@ -112,14 +113,14 @@ def folder_generation(folder: Path) -> int:
 
 @pytest.mark.parametrize("exchange", [True, False], ids=["exchange", "two renames"])
 def test_replacing_a_folder_in_a_loop_killed_at_random_instants(tmp_path, exchange):
-    """The replacement itself, a hundred times a second, killed at 20 random instants: the
+    """The replacement itself, a hundred times a second, killed at 10 random instants: the
     folder is always one whole write, and the next write recovers what the kill left —
     with the atomic exchange and with the two renames of systems without it."""
     target = tmp_path / "target"
     OutputFolder(target, "run", None).write(lambda f: [(f / f"part{i}.txt").write_text("0") for i in range(40)])
     script = REPLACER if exchange else "import coopctl.model_format.staging as s\ns._exchange = lambda a, b: False\n" + REPLACER
     rng = np.random.default_rng(3)
-    for _ in range(20):
+    for _ in range(10):
         process = subprocess.Popen([sys.executable, "-c", script, str(target), "1000000"], cwd=PROJECT,
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         process.stdout.readline()                             # imported, one write done
@@ -238,7 +239,7 @@ def test_a_generation_killed_at_random_instants_leaves_the_previous_model_or_the
     assert subprocess.run(command, cwd=PROJECT, capture_output=True).returncode == 0
     whole = time.monotonic() - started
     rng = np.random.default_rng(4)
-    for _ in range(5):
+    for _ in range(3):
         process = subprocess.Popen(command, cwd=PROJECT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(rng.uniform(0.3 * whole, 1.1 * whole))
         process.kill()

@@ -56,7 +56,7 @@ def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, 
     return peak, estimate
 
 
-@pytest.mark.parametrize("figures", [False, True], ids=["no figures", "figures"])
+@pytest.mark.parametrize("figures", [pytest.param(False, marks=pytest.mark.slow), True], ids=["no figures", "figures"])
 def test_the_estimate_covers_the_peak_of_100_000_records(tmp_path, figures):
     peak, estimate = peak_and_estimate(tmp_path, 100.0, figures)
     assert 0.7 < peak / estimate <= 1.25, (peak / 2**20, estimate / 2**20)

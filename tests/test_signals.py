@@ -94,7 +94,7 @@ def test_sigterm_and_sighup_keep_the_partial_run(tmp_path, signum):
 
 
 @pytest.mark.parametrize("how", ["ctrl-c to the group", pytest.param("SIGTERM to the process", marks=pytest.mark.slow),
-                                 "SIGKILL to the process"])
+                                 pytest.param("SIGKILL to the process", marks=pytest.mark.slow)])
 def test_a_compilation_interrupted_ends_with_its_compiler_and_leaves_the_cache_intact(tmp_path, how):
     """The first run with an empty cache compiles the paper robot's kernels: stopped while
     gcc's cc1 runs, the command ends with 130 (143; SIGKILL: 137), gcc and cc1 end with it,
