@@ -227,6 +227,7 @@ def test_the_exchange_is_atomic_and_falls_back_where_the_system_cannot(tmp_path,
     assert (target / "which.txt").read_text() == "1" and leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_a_generation_killed_at_random_instants_leaves_the_previous_model_or_the_new(tmp_path):
     """``modelgen generate --out`` killed anywhere: the folder is a whole model (every file as
     its manifest records), and the next generation runs into it."""

@@ -1,6 +1,7 @@
 """The memory check before a run holds: the peak it estimates covers what the whole process
-tree holds at its peak within 1.25× (sampled from /proc every 5 ms), for 10⁶ records (slow)
-and 10⁵, with figures and without; and the figures' memory does not grow with the run."""
+tree holds at its peak within 1.25× (sampled from /proc every 5 ms), for 10⁶ records and 10⁵,
+with figures and without (whose memory no longer grows with the run). Each is a whole long
+run: all run in `make test-slow`."""
 from __future__ import annotations
 
 import os
@@ -56,7 +57,8 @@ def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, 
     return peak, estimate
 
 
-@pytest.mark.parametrize("figures", [pytest.param(False, marks=pytest.mark.slow), True], ids=["no figures", "figures"])
+@pytest.mark.slow
+@pytest.mark.parametrize("figures", [False, True], ids=["no figures", "figures"])
 def test_the_estimate_covers_the_peak_of_100_000_records(tmp_path, figures):
     peak, estimate = peak_and_estimate(tmp_path, 100.0, figures)
     assert 0.7 < peak / estimate <= 1.25, (peak / 2**20, estimate / 2**20)
