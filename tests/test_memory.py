@@ -44,6 +44,12 @@ def tree_memory(pid: int) -> int:
 
 
 def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, float]:
+    """The process tree's peak and the check's estimate of a run of ``duration`` seconds, its
+    closed loop compiled beforehand (a compilation ends before the records are allocated; its
+    compiler's own peak, 250–330 MB for this closed loop, is not the run's)."""
+    warm = subprocess.run([sys.executable, "-m", "coopctl", "run", "paper", "--duration", "0.01", "--window", "0",
+                           "0.01", "--no-figures", "--out", str(tmp_path / "warm")], cwd=PROJECT, capture_output=True)
+    assert warm.returncode == 0, warm.stderr
     args = [sys.executable, "-m", "coopctl", "-v", "run", "paper", "--duration", str(duration), "--window", "0",
             str(duration), "--out", str(tmp_path / "run"), *([] if figures else ["--no-figures"])]
     process = subprocess.Popen(args, cwd=PROJECT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -61,6 +67,8 @@ def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, 
 @pytest.mark.parametrize("figures", [False, True], ids=["no figures", "figures"])
 def test_the_estimate_covers_the_peak_of_100_000_records(tmp_path, figures):
     peak, estimate = peak_and_estimate(tmp_path, 100.0, figures)
+    print(f"10^5 records, figures {figures}: peak {peak / 2**20:.0f} MiB, estimate {estimate / 2**20:.0f} MiB, "
+          f"ratio {peak / estimate:.3f}")
     assert 0.7 < peak / estimate <= 1.25, (peak / 2**20, estimate / 2**20)
 
 
