@@ -45,8 +45,9 @@ def tree_memory(pid: int) -> int:
 
 def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, float]:
     """The process tree's peak and the check's estimate of a run of ``duration`` seconds, its
-    closed loop compiled beforehand (a compilation ends before the records are allocated; its
-    compiler's own peak, 250–330 MB for this closed loop, is not the run's)."""
+    closed loop compiled beforehand (a compilation ends before the records are allocated: with a
+    cold cache the tree peaked at 324 MiB while gcc compiled this closed loop, above the 251 MiB
+    a run of 10⁵ records is estimated at — the estimate is of the run, made after compiling)."""
     warm = subprocess.run([sys.executable, "-m", "coopctl", "run", "paper", "--duration", "0.01", "--window", "0",
                            "0.01", "--no-figures", "--out", str(tmp_path / "warm")], cwd=PROJECT, capture_output=True)
     assert warm.returncode == 0, warm.stderr
