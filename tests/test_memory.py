@@ -66,17 +66,11 @@ def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("figures", [False, True], ids=["no figures", "figures"])
-def test_the_estimate_covers_the_peak_of_100_000_records(tmp_path, figures):
-    peak, estimate = peak_and_estimate(tmp_path, 100.0, figures)
-    print(f"10^5 records, figures {figures}: peak {peak / 2**20:.0f} MiB, estimate {estimate / 2**20:.0f} MiB, "
-          f"ratio {peak / estimate:.3f}")
-    assert 0.7 < peak / estimate <= 1.25, (peak / 2**20, estimate / 2**20)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("figures", [False, True], ids=["no figures", "figures"])
-def test_the_estimate_covers_the_peak_of_a_million_records(tmp_path, figures):
-    peak, estimate = peak_and_estimate(tmp_path, 1000.0, figures)
-    print(f"10^6 records, figures {figures}: peak {peak / 2**20:.0f} MiB, estimate {estimate / 2**20:.0f} MiB, "
-          f"ratio {peak / estimate:.3f}")
-    assert 0.8 < peak / estimate <= 1.25, (peak / 2**20, estimate / 2**20)
+@pytest.mark.parametrize("duration, low", [(100.0, 0.7), (1000.0, 0.8)], ids=["10^5 records", "10^6 records"])
+def test_the_estimate_covers_the_peak(tmp_path, duration, low, figures):
+    """Within 1.25× above, and not far below (where what the process holds before the run
+    weighs more, for fewer records, the bound below is lower)."""
+    peak, estimate = peak_and_estimate(tmp_path, duration, figures)
+    print(f"{duration * 1000:.0f} records, figures {figures}: peak {peak / 2**20:.0f} MiB, "
+          f"estimate {estimate / 2**20:.0f} MiB, ratio {peak / estimate:.3f}")
+    assert low < peak / estimate <= 1.25, (peak / 2**20, estimate / 2**20)
