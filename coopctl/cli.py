@@ -21,18 +21,25 @@ from pathlib import Path
 
 from coopctl import __version__
 from coopctl.model_format.errors import CoopctlError, log_to_stderr
+from coopctl.model_format.limits import MAX_RUNS, MAX_SEED
 
 LOG = logging.getLogger(__name__)
 RESULTS_DIR = Path("results")
 """Results go to ./results/ of the working folder unless --out says otherwise."""
 EXIT_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 2, 3, 130
+MAX_RECORD_EVERY, MAX_WORKERS = 10**9, 1024
+"""Bounds of integer options, refused as "at most N" (a sweep's: coopctl.model_format.limits)."""
 
 
 def _delay() -> float:
-    """Seconds a bar waits before it shows: 1, or ``TQDM_DELAY`` when set (tqdm's own
-    environment overrides give way to explicit arguments, so this one is honoured here — a
-    log or a test can ask for the bar at once)."""
-    return float(os.environ.get("TQDM_DELAY", 1.0))
+    """Seconds a bar waits before it shows: 1, or ``TQDM_DELAY`` when set to a number ≥ 0
+    (tqdm's own environment overrides give way to explicit arguments, so this one is honoured
+    here — a log or a test can ask for the bar at once); any other value is ignored."""
+    try:
+        delay = float(os.environ.get("TQDM_DELAY", 1.0))
+    except ValueError:
+        return 1.0
+    return delay if 0.0 <= delay < math.inf else 1.0
 
 
 def _bar(**options):
@@ -40,6 +47,23 @@ def _bar(**options):
     from tqdm import tqdm
 
     return tqdm(delay=_delay(), file=sys.stderr, **options)
+
+
+def _unless_the_bar_fails(method):
+    """A progress bar's method that, should tqdm raise (it reads ``TQDM_*`` settings from the
+    environment, and a bad one fails in its updates), turns the bar off with a notice instead
+    of stopping the run."""
+    def guarded(self, *args):
+        if getattr(self, "failed", False):
+            return None
+        try:
+            return method(self, *args)
+        except Exception as error:
+            from coopctl.model_format.errors import notice
+
+            self.failed = True
+            notice(f"progress bar off: tqdm failed ({type(error).__name__}: {error}); check the TQDM_* settings")
+    return guarded
 
 
 class Progress:
@@ -52,6 +76,7 @@ class Progress:
         self.bar = None
         self.started = time.monotonic()
 
+    @_unless_the_bar_fails
     def __call__(self, done: float, total: float) -> None:
         if self.bar is None:
             waited = time.monotonic() - self.started
@@ -60,9 +85,11 @@ class Progress:
             self.bar = _bar(total=total, initial=done, desc=self.label, unit="s",
                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} s "
                                        "simulated [{elapsed}<{remaining}]")
-            self.bar.start_t -= waited                 # its elapsed time and delay: the run's
+            if not self.bar.disable:                   # TQDM_DISABLE: a bar without a clock
+                self.bar.start_t -= waited             # its elapsed time and delay: the run's
         self.bar.update(done - self.bar.n)
 
+    @_unless_the_bar_fails
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
@@ -234,7 +261,13 @@ def _print_summary(data: dict, out: Path) -> None:
     print(f"  results in {out}", flush=True)
 
 
-def _exit_status(summaries: list[dict]) -> int:
+def _exit_status(summaries: list[dict], stop=None) -> int:
+    """0, 3 (a run stopped) or 128 + the signal that interrupted the command (``stop``, the
+    rollouts' stop event: 130 for Ctrl-C), even when it came after the last rollout."""
+    from coopctl.model_format.interrupt import exit_status
+
+    if stop is not None and stop.is_set():
+        return exit_status(stop.signal)
     if any(d["interrupted"] for d in summaries):
         return EXIT_INTERRUPTED
     return EXIT_STOPPED if any(not d["completed"] for d in summaries) else 0
@@ -251,7 +284,7 @@ def _run(args: argparse.Namespace) -> int:
         data, _ = _run_one(scenario, folder, started, args, stop, Figures(not args.no_figures))
     if not data["completed"]:
         print(f"error: {data['message']}; partial results in {folder.path}", file=sys.stderr)
-    return _exit_status([data])
+    return _exit_status([data], stop)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -278,7 +311,7 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
             runs[adaptive], arrays[adaptive] = _run_one(scenarios[adaptive], folders[adaptive], started,
                                                         args, stop, figures)
     if len(runs) < 2:
-        return _exit_status(list(runs.values()))
+        return _exit_status(list(runs.values()), stop)
     a, b = runs[True], runs[False]
     ratio = _ratios(runs, False, ("max_e_o_last_half", "rms_e_o_last_half", "max_e_o_window",
                                   "rms_e_o_window", "max_e_I_after_1s"))[True]
@@ -289,7 +322,7 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
                   "adaptive_summary": a, "non_adaptive_summary": b}
 
     def write(folder: Path) -> None:
-        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
+        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n", encoding="utf-8")
         figures.of_comparison(arrays[True], arrays[False], name, folder)
 
     compare_folder.write(write)
@@ -298,7 +331,7 @@ def _compare_with(args: argparse.Namespace, started: float, figures: Figures) ->
           f"RMS ‖e_o‖ {_fmt(a['rms_e_o_window'])} / {_fmt(b['rms_e_o_window'])} = "
           f"{_fmt(ratio['rms_e_o_window'])}, max ‖e_o‖ {_fmt(a['max_e_o_window'])} / "
           f"{_fmt(b['max_e_o_window'])} = {_fmt(ratio['max_e_o_window'])}; figures in {compare_folder.path}")
-    return _exit_status([a, b])
+    return _exit_status([a, b], stop)
 
 
 class RunsProgress:
@@ -306,13 +339,20 @@ class RunsProgress:
     longer than a second; told from any thread."""
 
     def __init__(self, label: str, total: int):
-        self.bar = _bar(total=total, desc=label, unit="run")
+        self.bar = None
         self.lock = threading.Lock()
+        self._start(label, total)
 
+    @_unless_the_bar_fails
+    def _start(self, label: str, total: int) -> None:
+        self.bar = _bar(total=total, desc=label, unit="run")
+
+    @_unless_the_bar_fails
     def __call__(self, runs: int) -> None:
         with self.lock:
             self.bar.update(runs)
 
+    @_unless_the_bar_fails
     def close(self) -> None:
         self.bar.close()
 
@@ -370,7 +410,7 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
     from coopctl.sim.rollout import sigint_stops
     from coopctl.sim.setup import setup
     from coopctl.sim.simulate import check_model_plant_law
-    from coopctl.studies.sweep import METRICS, sweep_summary, sweep_table
+    from coopctl.studies.sweep import METRICS, sweep_rows, sweep_summary
     from coopctl.studies.sweep_file import grid_summary
 
     grid, scenario, plan = _sweep_plan(args)
@@ -392,8 +432,9 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
     summary["provenance"] = _provenance(scenario, args, "model", grid.source if grid is not None else None)
 
     def write(tmp: Path) -> None:
-        (tmp / "sweep.csv").write_text(sweep_table(result, plan))
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        with open(tmp / "sweep.csv", "w", encoding="utf-8", newline="") as table:
+            table.writelines(sweep_rows(result, plan))
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
         figures.of_sweep(result.metrics, summary, tmp)
 
     folder.write(write)
@@ -409,7 +450,7 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
             print(f"  {key:<24} {st['min']:9.4g} {st['median']:9.4g} {st['p95']:9.4g} {st['max']:9.4g}")
     print(f"  results in {folder.path}")
     if stop.is_set():
-        return EXIT_INTERRUPTED
+        return _exit_status([], stop)
     return 0 if summary["completed"] == summary["runs"] else EXIT_STOPPED
 
 
@@ -427,10 +468,12 @@ def _read_comparison(folder: Path, parse):
     refused naming the file."""
     from coopctl.model_format.errors import InputError
 
+    from coopctl.model_format.input_file import read_json
+
     path = folder / "comparison.json"
     try:
-        return parse(json.loads(path.read_text()))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        return parse(read_json(path, "comparison"))
+    except (ValueError, KeyError, TypeError, AttributeError) as error:
         raise InputError(path, None, f"unreadable comparison ({error})") from None
 
 
@@ -439,9 +482,13 @@ def _plot(args: argparse.Namespace) -> int:
     from coopctl.report.output_folder import OutputFolder, results_kind
     from coopctl.report.results import read_results
 
+    from coopctl.model_format.files import file_kind
+
     folder = Path(args.results)
-    if not folder.is_dir():
-        raise InputError(folder, None, "not a results folder: no such folder")
+    kind = file_kind(folder)
+    if kind != "a folder":
+        raise InputError(folder, None, "not a results folder: no such folder" if kind is None
+                         else f"is {kind}, not a results folder")
     kind = results_kind(folder)
     if kind not in ("run", "compare", "plants", "sweep"):
         raise InputError(folder, None, "not a results folder written by `coopctl run`, `compare` or `sweep`")
@@ -563,7 +610,7 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
             run_args = argparse.Namespace(**{**vars(args), "plant": plant, "force": forces[plant]})
             runs[plant], arrays[plant] = _run_one(scenario, folders[plant], started, run_args, stop, figures)
     if len(runs) < len(args.plants):
-        return _exit_status(list(runs.values()))
+        return _exit_status(list(runs.values()), stop)
     first = args.plants[0]
     keys = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_closure_residual")
     comparison = {
@@ -572,7 +619,7 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
         f"ratio_to_{first}": _ratios(runs, first, keys),
         "summaries": runs}
     def write(folder: Path) -> None:
-        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
+        (folder / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n", encoding="utf-8")
         figures.of_plants({_plants_label(runs[p]): arrays[p] for p in args.plants}, scenario.name, folder)
 
     compare_folder.write(write)
@@ -581,7 +628,7 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
           + f": max ‖e_o‖ over [{w0:g}, {w1:g}] s " + " / ".join(_fmt(runs[p]["max_e_o_window"]) for p in args.plants)
           + ", max ‖e_I‖ after 1 s " + " / ".join(_fmt(runs[p]["max_e_I_after_1s"]) for p in args.plants)
           + f"; figure in {compare_folder.path}")
-    return _exit_status(list(runs.values()))
+    return _exit_status(list(runs.values()), stop)
 
 
 def _plot_plants(folder: Path, figures) -> int:
@@ -746,8 +793,10 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _number(kind: type, minimum: float | None = None, strict: bool = False, below: float | None = None):
-    """An argparse type: a finite number of ``kind`` above ``minimum`` (and below ``below``)."""
+def _number(kind: type, minimum: float | None = None, strict: bool = False, below: float | None = None,
+            most: int | None = None):
+    """An argparse type: a finite number of ``kind`` above ``minimum`` (and below ``below``, or
+    at most ``most``)."""
     def parse(text: str):
         try:
             value = kind(text)
@@ -760,6 +809,8 @@ def _number(kind: type, minimum: float | None = None, strict: bool = False, belo
             raise argparse.ArgumentTypeError(f"must be {'>' if strict else '≥'} {minimum:g}, got {text}")
         if below is not None and value >= below:
             raise argparse.ArgumentTypeError(f"must be < {below:g}, got {text}")
+        if most is not None and value > most:
+            raise argparse.ArgumentTypeError(f"must be at most {most}, got {text[:40]}")
         return value
     return parse
 
@@ -779,7 +830,7 @@ def _scenario_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _record_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--record-every", type=_number(int, 1), default=1, metavar="N",
+    parser.add_argument("--record-every", type=_number(int, 1, most=MAX_RECORD_EVERY), default=1, metavar="N",
                         help="keep every N-th step in trajectory.npz (default 1; metrics count every step)")
     _figures_option(parser, "write no figures (`coopctl plot` draws them later)")
 
@@ -798,6 +849,17 @@ def _verbosity_options(parser: argparse.ArgumentParser, defaults: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``coopctl ARGV``: its exit status. No terminal, locale or signal costs a result: output
+    that cannot be written or encoded is given up or replaced (:mod:`coopctl.model_format.terminal`),
+    SIGTERM and SIGHUP stop the command as Ctrl-C does (:mod:`coopctl.model_format.interrupt`)."""
+    from coopctl.model_format.interrupt import signals_interrupt
+    from coopctl.model_format.terminal import guarded_streams
+
+    with guarded_streams(), signals_interrupt():
+        return _command(argv)
+
+
+def _command(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = argparse.ArgumentParser(prog="coopctl", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -821,15 +883,15 @@ def main(argv: list[str] | None = None) -> int:
     sweep = commands.add_parser("sweep", help="many runs with randomly perturbed true parameters, "
                                               "or a grid of them (a sweep file)")
     _scenario_options(sweep)
-    sweep.add_argument("--n", type=_number(int, 1), help="number of runs (default 256)")
+    sweep.add_argument("--n", type=_number(int, 1, most=MAX_RUNS), help=f"number of runs (default 256, at most {MAX_RUNS})")
     sweep.add_argument("--spread", type=_number(float, 0.0, below=1.0),
                        help="relative perturbation, 0 ≤ S < 1 (default 0.3)")
-    sweep.add_argument("--seed", type=_number(int, 0), help="random seed ≥ 0 (default 0)")
-    sweep.add_argument("--threads", type=_number(int, 1), help="threads (default 2)")
+    sweep.add_argument("--seed", type=_number(int, 0, most=MAX_SEED), help="random seed ≥ 0 (default 0)")
+    sweep.add_argument("--threads", type=_number(int, 1, most=MAX_WORKERS), help="threads (default 2)")
     sweep.add_argument("--dask", type=_dask_option, metavar="ADDRESS",
                        help="run on Dask: `local` (a cluster of worker processes on this machine) "
                             "or a scheduler's tcp://HOST:PORT")
-    sweep.add_argument("--workers", type=_number(int, 1),
+    sweep.add_argument("--workers", type=_number(int, 1, most=MAX_WORKERS),
                        help="worker processes of --dask local (default: one per core)")
     sweep.add_argument("--no-adapt", action="store_true", help="non-adaptive baseline (Γ = 0)")
     _figures_option(sweep, "write no histograms or heat map")
@@ -903,11 +965,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {line}", file=sys.stderr)
         return EXIT_INPUT
     except OSError as error:
-        print(f"error: {error.filename or ''}: {error.strerror}", file=sys.stderr)
+        print(f"error: {': '.join(str(part) for part in (error.filename, error.strerror or error) if part)}",
+              file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("error: interrupted; nothing was written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as error:                    # Ctrl-C, SIGTERM, SIGHUP (Interrupted)
+        from coopctl.model_format.interrupt import exit_status
+
+        print("error: interrupted; nothing more was written", file=sys.stderr)
+        return exit_status(error)
 
 
 if __name__ == "__main__":
