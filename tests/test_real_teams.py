@@ -82,3 +82,12 @@ def test_tiago_pair_runs_records_and_plots(tmp_path):
     plotted = run_module("coopctl", "plot", str(out))
     assert plotted.returncode == 0, plotted.stderr
     assert (out / "fig4_joint_torques_robot1.png").stat().st_size > 10_000
+
+
+def test_c_export_of_a_team_of_mixed_sizes_is_refused(tmp_path):
+    """The C API's per-robot arrays are rows of one width: tiago_ur5 (11 and 9 coordinates) is
+    refused naming both robots' sizes, before anything is written."""
+    out = tmp_path / "c"
+    done = run_module("coopctl", "export-controller", "tiago_ur5", "--out", str(out))
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "tiago (11, 10), ur5_base (9, 8)" in done.stderr and not out.exists()

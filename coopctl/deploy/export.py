@@ -8,9 +8,11 @@ import importlib.metadata
 from pathlib import Path
 
 from coopctl.control.controller import Controller
+from coopctl.control.structure import load_team
 from coopctl.deploy.c_sources import header, params_default, source, template
 from coopctl.deploy.example_run import RECORDED_SECONDS, csv_text, example_run
 from coopctl.deploy.interface import c_interface
+from coopctl.model_format.errors import InputError
 from coopctl.report.output_folder import OutputFolder
 from coopctl.sim.description import Scenario
 
@@ -31,6 +33,13 @@ def _version() -> str:
 def export_controller(scenario: Scenario, out: str | Path, option: str | None = None) -> Path:
     """Write the C package of ``scenario``'s controller into the folder ``out`` and return its
     path; ``option`` names where ``out`` came from in a refusal (``InputError``), e.g. ``--out``."""
+    sizes = {(rob.name, rob.dims.coordinates, rob.dims.quasi_velocities)
+             for rob in load_team(scenario.controller).robots}
+    if len({size[1:] for size in sizes}) > 1:
+        # the C API's per-robot arrays are rows of one width
+        raise InputError(scenario.source, "robot", "the C export takes robots of one size (coordinates, "
+                         "quasi-velocities); this team mixes " + ", ".join(f"{name} ({n_q}, {n_zeta})"
+                                                                         for name, n_q, n_zeta in sorted(sizes)))
     folder = OutputFolder(out, KIND, option)
     controller = Controller(scenario)
     c = c_interface(controller, scenario.name, scenario.description or scenario.name)
