@@ -147,7 +147,7 @@ def _damaged(finished_run: Path, tmp_path: Path, change) -> Path:
     (lambda a: a.update(t=a["t"].astype(str)), "t", "expected float64 numbers"),
     (lambda a: a.update(q=a["q"][:-1]), "q", "does not agree with the other arrays' N"),
     (lambda a: a.update(theta_names=np.arange(21.0)), "theta_names", "expected text"),
-    (lambda a: a.update(e_o=np.zeros((len(a["t"]), 9))), "e_o", "at most 4 columns"),
+    (lambda a: a.update(e_o=np.zeros((len(a["t"]), 9))), "e_o", "at most 6 columns"),
     (lambda a: a.pop("tau"), "tau", "missing array"),
     (lambda a: a.update(extra=np.zeros(3)), "extra", "does not agree"),
 ], ids=["1-d x_o", "0-d t", "text t", "short q", "numeric names", "wide e_o", "no tau", "foreign array"])

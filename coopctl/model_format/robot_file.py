@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
+
+from coopctl.model_format.errors import InputError
+from coopctl.model_format.input_file import read_toml
 
 ROBOT_FILE_KEYS = frozenset({"quasi_velocities", "geometry", "platform", "wheel", "link1", "link2", "urdf", "arm"})
 """The top-level keys only a robot file has (both forms, MODEL §1, §9; ``name`` and
@@ -18,9 +20,9 @@ ROBOT_FILE_KEYS = frozenset({"quasi_velocities", "geometry", "platform", "wheel"
 def robot_file_tables(path: str | Path) -> Mapping | None:
     """The TOML tables of ``path`` when it is a readable TOML file with a robot file's keys,
     else None (a missing or broken file is left to the reader that says what is wrong)."""
-    try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+    try:                                 # bounded: a pipe or a device is not read
+        data = read_toml(Path(path), "robot file")
+    except InputError:
         return None
     return data if ROBOT_FILE_KEYS & set(data) else None
 

@@ -97,6 +97,6 @@ def write_identification(folder: OutputFolder, summary: dict, files: dict[str, b
             (tmp / name).write_bytes(content)
         if figure is not None:
             figure().savefig(tmp / TORQUE_FIGURE)
-        (tmp / IDENTIFY_JSON).write_text(json.dumps(summary, indent=1) + "\n")
+        (tmp / IDENTIFY_JSON).write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
 
     return folder.write(write)
