@@ -144,3 +144,14 @@ def test_paper_force_law_with_a_gain_the_sampled_loop_cannot_follow_is_refused(t
     assert "controller.K_f" in str(error.value) and "eigenvalue" in str(error.value)
     done = run_module("coopctl", "check", str(path))
     assert done.returncode == 2 and "controller.K_f" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_held_loop_sweep_is_byte_identical_for_any_number_of_threads(tmp_path):
+    """Groups of held-loop runs (torque limits that saturate) shared out to 1 and 2 threads, and
+    to 2 threads again, give the same sweep table byte for byte."""
+    from coopctl.studies.sweep import perturbed_scenarios, run_batch, sweep_table
+    base = setup(load_scenario(paper_with_efforts(tmp_path, 3.0, 30.0, duration=0.3)))
+    plants = perturbed_scenarios(base, 5, 0.3, seed=7)
+    tables = [sweep_table(run_batch(base, plants, threads, group=2)) for threads in (1, 2, 2)]
+    assert tables[0] == tables[1] == tables[2]
+    assert len(tables[0].splitlines()) == 6 and tables[0].count(",1,") == 5     # all five completed

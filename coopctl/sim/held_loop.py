@@ -186,9 +186,10 @@ class HeldPlant:
             {"chunk": list(CHUNK_LEVELS)})
 
     @cached_property
-    def outputs_chunk(self) -> Kernel:
-        """The model plant's outputs of a chunk's records (t 1×CHUNK, s and u stacked, P shared)."""
-        return Kernel(self.compiled["outputs"].map("outputs_chunk", "serial", CHUNK, [3], []))
+    def outputs_chunk(self) -> ca.Function:
+        """The model plant's outputs of a chunk's records (t 1×CHUNK, s and u stacked, P shared);
+        each chunk source binds its own buffers to it (:class:`Kernel`)."""
+        return self.compiled["outputs"].map("outputs_chunk", "serial", CHUNK, [3], [])
 
     def parameters(self, setup) -> np.ndarray:
         """P_held of a set-up: the closed loop's P and the actuators' efforts (an unlimited one
@@ -241,7 +242,7 @@ class HeldLoop(PipelinedSource):
         self.effort = np.concatenate(efforts(sc, setup.team.robots))
         self._P, self._P_held = setup.parameters, held.parameters(setup)
         self._rollout = Kernel(held.compiled["held_rollout"])
-        self._outputs = held.outputs_chunk
+        self._outputs = Kernel(held.outputs_chunk)
         self._K_p = sc.controller.gains.K_p
         h, s, c = held.loop_layout, st.state_layout, controller_state_layout(st.controller)
         law = [b for b in SHARED_STATE if b in s.blocks]
