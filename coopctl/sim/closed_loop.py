@@ -81,6 +81,11 @@ def plant_state_layout(name: str, task: TaskSpace, robots: Sequence[RobotModel],
     return layout
 
 
+def robot_columns(block: Sequence[ca.SX], robots: Sequence[int]) -> ca.SX:
+    """The per-robot vectors of ``robots`` side by side: the columns of one per-robot call."""
+    return ca.horzcat(*(block[i] for i in robots))
+
+
 def rk4(rate: Callable[[ca.MX, ca.MX], ca.MX], t: ca.MX, s: ca.MX, dt: ca.MX, task: TaskSpace) -> ca.MX:
     """One classical Runge–Kutta step of ṡ = rate(t, s) whose state leads with the task's pose;
     a ``spatial6`` pose's quaternion put back onto the unit sphere (RK4 keeps its norm only to
@@ -246,10 +251,10 @@ class ClosedLoopStructure:
             functions = self.robot_functions[group]
 
             def columns(block: list[ca.SX]) -> ca.SX:
-                return ca.horzcat(*(block[i] for i in robots))
+                return robot_columns(block, robots)
             values = {"p": columns(P["robot_true"]), "disturbance": columns(P["disturbance"]),
                       "t": t, "xdot_or": trk.xdot_or, "xddot_or": trk.xddot_or, "r": trk.r,
-                      "theta": theta_models[group], "theta_d": ca.horzcat(*(theta_d[i] for i in robots))}
+                      "theta": theta_models[group], "theta_d": robot_columns(theta_d, robots)}
             if functions.nominal and (kind == "outputs" or functions.internal_force or functions.redundant):
                 values["p_nominal"] = columns(P["robot_nominal"])
             if functions.estimate:
@@ -284,7 +289,7 @@ class ClosedLoopStructure:
         shares: list[dict[str, ca.SX]] = [{} for _ in range(self.m)]
         calls = Counter((group, len(robots)) for group, robots in self.robot_calls)
         for group, robots in self.robot_calls:
-            arguments = {"q": ca.horzcat(*(s["q"][i] for i in robots)), "x_o": s["x_o"], "xdot_o": s["xdot_o"],
+            arguments = {"q": robot_columns(s["q"], robots), "x_o": s["x_o"], "xdot_o": s["xdot_o"],
                          "grasp": ca.SX(ca.DM(np.column_stack([self.grasps[i] for i in robots]))),
                          **arguments_of(group, robots)}
             # a function called once is inlined: nothing to share, and a call costs copies
@@ -348,8 +353,7 @@ class ClosedLoopStructure:
             def arguments(group: int, robots: tuple[int, ...]) -> dict[str, ca.SX]:
                 if not self.robot_functions[group].redundant:
                     return {"xddot_o": mo.xddot_o}
-                return {"nu": ca.horzcat(*(s["zeta_dot"][i] for i in robots)),
-                        "zeta_ddot": ca.horzcat(*(mo.zeta_ddot[i] for i in robots))}
+                return {"nu": robot_columns(s["zeta_dot"], robots), "zeta_ddot": robot_columns(mo.zeta_ddot, robots)}
             shares = self._per_robot(s, lambda functions: functions.force_regressor, arguments)
             Phi = integral.regressor(mo.plant.grasps, [y["force_regressor"] for y in shares])
             rates.update(integral.estimator_rates(s, Phi, lambda_0, P))

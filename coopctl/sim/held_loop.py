@@ -38,7 +38,7 @@ from coopctl.dynamics.coupled import ObjectSpaceModel, RobotTerms
 from coopctl.dynamics.grasps import ObjectGrasps
 from coopctl.model_format.errors import InputError
 from coopctl.sim.closed_loop import (CHUNK, CHUNK_LEVELS, ClosedLoopStructure, PipelinedSource, plant_state_layout,
-                                     repeated, rk4)
+                                     repeated, rk4, robot_columns)
 from coopctl.sim.description import Scenario
 from coopctl.symbolic.compiled import CompiledFunctions
 from coopctl.symbolic.kernel import Kernel
@@ -108,12 +108,10 @@ class HeldPlant:
         Pb, ub = st.parameter_layout.split(P), st.schedule_layout.split(u)
 
         def arguments(group: int, robots: tuple[int, ...]) -> dict[str, ca.SX]:
-            def columns(block: list[ca.SX]) -> ca.SX:
-                return ca.horzcat(*(block[i] for i in robots))
-            values = {"p": columns(Pb["robot_true"]), "disturbance": columns(Pb["disturbance"]), "t": t,
-                      "tau": columns(torques)}
+            values = {"p": robot_columns(Pb["robot_true"], robots), "t": t,
+                      "disturbance": robot_columns(Pb["disturbance"], robots), "tau": robot_columns(torques, robots)}
             if st.robot_functions[group].redundant:
-                values["nu"] = columns(s["zeta_dot"])
+                values["nu"] = robot_columns(s["zeta_dot"], robots)
             return values
 
         shares = st._per_robot(s, lambda functions: functions.plant, arguments)

@@ -162,6 +162,12 @@ class GroupResult(NamedTuple):
     messages: list[str]
 
     @staticmethod
+    def joined(parts: Sequence[GroupResult]) -> GroupResult:
+        """The runs of consecutive groups, in run order."""
+        return GroupResult({k: np.concatenate([p.metrics[k] for p in parts]) for k in METRICS},
+                           np.concatenate([p.completed for p in parts]), [m for p in parts for m in p.messages])
+
+    @staticmethod
     def not_run(runs: int, message: str) -> GroupResult:
         return GroupResult({k: np.full(runs, np.nan) for k in METRICS}, np.zeros(runs, dtype=bool),
                            [message] * runs)
@@ -184,10 +190,9 @@ class BatchResult:
     def of_groups(parts: Sequence[GroupResult], wall_time_s: float, workers: int,
                   runner: str) -> BatchResult:
         """The batch of groups of consecutive runs, in run order."""
-        return BatchResult(metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in METRICS},
-                           completed=np.concatenate([p.completed for p in parts]),
-                           messages=[m for p in parts for m in p.messages], wall_time_s=wall_time_s,
-                           workers=workers, runner=runner)
+        runs = GroupResult.joined(parts)
+        return BatchResult(metrics=runs.metrics, completed=runs.completed, messages=runs.messages,
+                           wall_time_s=wall_time_s, workers=workers, runner=runner)
 
 
 def _run_group(setups: list[Setup], stop: threading.Event | None = None) -> GroupResult:
@@ -226,8 +231,7 @@ def _run_held_group(setups: list[Setup], stop: threading.Event | None = None) ->
             rollout = drive(source, su.scenario.steps, su.scenario.dt, run_monitor(su), run_metrics(su, 1, layout),
                             None, stop=stop)
         parts.append(_group_result(rollout))
-    return GroupResult({k: np.concatenate([p.metrics[k] for p in parts]) for k in METRICS},
-                       np.concatenate([p.completed for p in parts]), [m for p in parts for m in p.messages])
+    return GroupResult.joined(parts)
 
 
 def run_specs(setup: Setup, specs: Sequence[PlantSpec], stop: threading.Event | None = None) -> GroupResult:
