@@ -23,7 +23,6 @@ libraries are built on first use into the user cache (:func:`~coopctl.model_form
 from __future__ import annotations
 
 import os
-import json
 import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -36,6 +35,7 @@ import numpy as np
 from coopctl.model_format.build import load_functions
 from coopctl.model_format.errors import InputError, StaleModelError
 from coopctl.model_format.inertial import Inertial, body_parameters, inertial_from_standard, parse_inertial
+from coopctl.model_format.input_file import read_json
 from coopctl.model_format.manifest import MANIFEST, REGENERATE, kernels_stem, load_manifest, sha256
 from coopctl.symbolic.kernel import Kernel
 
@@ -477,10 +477,11 @@ def find_model(robot: str | Path, folders: Sequence[Path] = (), robot_file: Path
         digest = sha256(robot_file)
         for candidate in found:
             try:
-                if json.loads((candidate / MANIFEST).read_text(encoding="utf-8")).get("robot_file_sha256") == digest:
-                    return candidate
-            except (OSError, ValueError, AttributeError):
-                continue
+                manifest = read_json(candidate / MANIFEST, "model manifest")
+            except InputError:
+                continue                                  # unreadable: the caller's load says why
+            if isinstance(manifest, dict) and manifest.get("robot_file_sha256") == digest:
+                return candidate
     if found:
         return found[0]
     known = sorted({p.parent.name for f in model_folders(folders) for p in f.glob(f"*/{MANIFEST}")})
