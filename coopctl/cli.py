@@ -256,9 +256,32 @@ def _print_summary(data: dict, out: Path) -> None:
     when = "after 1 s" if settled else "(whole run)"
     for i, row in enumerate(tau):
         print(f"  {f'max |τ| robot {i + 1} {when} [N m]':<34} " + "  ".join(f"{v:8.3g}" for v in row))
+    if data.get("required_wheel_friction") is not None:
+        print(f"  {'required wheel μ per robot':<34} {_friction(data['required_wheel_friction'])}")
     if data["record_every"] > 1:
         print(f"  kept every {data['record_every']}th of {data['steps']} steps ({data['records']} records)")
+    traction = _traction_line(data)
+    if traction:
+        print(f"  {traction}")
     print(f"  results in {out}", flush=True)
+
+
+def _friction(values: Sequence[float | None] | None) -> str:
+    """Required μ per robot (MODEL §10): a wheel that would lift as "lifts"."""
+    return "—" if values is None else "  ".join("lifts" if v is None else f"{v:.3g}" for v in values)
+
+
+def _traction_line(data: dict) -> str | None:
+    """One line when the model plant's wheels need more friction than the scenario's tyres give."""
+    need, mu = data.get("required_wheel_friction"), data.get("wheel_friction")
+    if data.get("plant", "model") != "model" or need is None or mu is None:
+        return None
+    short = [(i, v) for i, v in enumerate(need) if v is None or v > mu]
+    if not short:
+        return None
+    told = ", ".join(f"robot {i + 1} {'a wheel would lift' if v is None else f'μ {v:.3g}'}" for i, v in short)
+    return (f"the motion needs more traction than the scenario's wheel_friction μ = {mu:g} gives ({told}): "
+            f"real tyres would slip (the model plant's wheels roll at any traction)")
 
 
 def _exit_status(summaries: list[dict], stop=None) -> int:
@@ -627,6 +650,8 @@ def _compare_plants(args: argparse.Namespace, started: float, figures: Figures) 
     print(f"{scenario.name} on " + ", ".join(_plants_label(runs[p]) for p in args.plants)
           + f": max ‖e_o‖ over [{w0:g}, {w1:g}] s " + " / ".join(_fmt(runs[p]["max_e_o_window"]) for p in args.plants)
           + ", max ‖e_I‖ after 1 s " + " / ".join(_fmt(runs[p]["max_e_I_after_1s"]) for p in args.plants)
+          + ", wheels' μ per robot (required on the model, |f_t|/f_n used on MuJoCo) "
+          + " / ".join(_friction(runs[p].get("required_wheel_friction")) for p in args.plants)
           + f"; figure in {compare_folder.path}")
     return _exit_status(list(runs.values()), stop)
 

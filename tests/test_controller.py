@@ -3,6 +3,7 @@ model-plant simulation and against the step as it was before it was compiled who
 desired motion by Gauss–Legendre quadrature in Python, the law through casadi's call);
 every desired-motion family against its own derivatives, its closed form and an independent
 quadrature; the compiled x_od at irregular call times; buffers, copies and threads."""
+import math
 import threading
 
 import numpy as np
@@ -123,7 +124,7 @@ class PythonQuadratureStep:
         return np.concatenate([position, v, acc])
 
     def step(self, t, x_o, xdot_o, q, theta_hat, lambda_I):
-        out = self.law(x_o, xdot_o, q.ravel(), theta_hat, lambda_I, self.advance(t), self.P)
+        out = self.law(x_o, xdot_o, q.ravel(), theta_hat, lambda_I, t, self.advance(t), self.P)
         return [np.array(value).ravel() for value in out]
 
 
@@ -178,7 +179,19 @@ MOTIONS = {
                  "phase": [0.2, -0.4, 1.1, 1.0]},
     "sinusoid fast": {"type": "sinusoid", "amplitude": [0.3, 0.2, 0.05, 0.5], "frequency": 40.0,
                       "phase": [0.2, -0.4, 1.1, 1.0]},
+    "paper started": {"type": "paper", "start": 0.8},
+    "line started": {"type": "line", "velocity": [0.12, -0.05, 0.01, 0.3], "start": 0.3},
 }
+
+
+def clock(tau, t):
+    """σ(t), σ̇, σ̈ of a start from rest (numpy, written out from its definition)."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    if tau == 0:
+        return t, np.ones_like(t), np.zeros_like(t)
+    u = t / tau
+    erf = np.vectorize(math.erf)(u)
+    return t - tau * math.sqrt(math.pi) / 2 * erf, 1 - np.exp(-u * u), 2 * t / tau ** 2 * np.exp(-u * u)
 
 
 def motion_scenario(name):
@@ -186,7 +199,19 @@ def motion_scenario(name):
 
 
 def closed_form(motion):
-    """(x_od(t) or None, ẋ_od(t), ẍ_od(t)) in numpy, vectorised over t (components × times)."""
+    """(x_od(t) or None, ẋ_od(t), ẍ_od(t)) in numpy, vectorised over t (components × times):
+    the family's on the clock σ(t) of its start, x_od(σ), σ̇ ẋ_od(σ), σ̈ ẋ_od(σ) + σ̇² ẍ_od(σ)."""
+    position, velocity, acceleration = _family_closed_form(motion)
+
+    def warped(t):
+        return clock(motion.start, t)
+    return (None if position is None else lambda t: position(warped(t)[0]),
+            lambda t: warped(t)[1][None, :] * velocity(warped(t)[0]),
+            lambda t: (warped(t)[2][None, :] * velocity(warped(t)[0])
+                       + warped(t)[1][None, :] ** 2 * acceleration(warped(t)[0])))
+
+
+def _family_closed_form(motion):
     p, x0 = motion.parameters, np.array(motion.x0)[:, None]
 
     def column(value, t):
@@ -233,7 +258,8 @@ def reference_position(motion):
     if position is not None:
         return lambda t: position(t)[:, 0]
     p = motion.parameters
-    step = min(2e-3, 0.02 / (abs(p["frequency"]) * (1 + abs(p["heading_amplitude"]))))
+    step = min(2e-3, 0.02 / (abs(p["frequency"]) * (1 + abs(p["heading_amplitude"]))),
+               motion.start / 50 if motion.start else np.inf)
     return lambda t: np.array(motion.x0) + romberg(velocity, t, step)
 
 
@@ -256,8 +282,15 @@ def test_desired_motion_against_its_closed_form_and_its_derivatives(name):
     if motion.family == "paper":
         p, x = motion.parameters, reference_position(motion)
         for t in (0.3, 4.1, 17.0):
-            yaw = motion.x0[3] + p["yaw_amplitude"] / p["frequency"] * np.sin(p["frequency"] * t)
+            sigma = clock(motion.start, t)[0][0]
+            yaw = motion.x0[3] + p["yaw_amplitude"] / p["frequency"] * np.sin(p["frequency"] * sigma)
             assert abs(x(t)[3] - yaw) < 1e-13 and x(t)[2] == motion.x0[2]
+    if motion.start:
+        v, a, _ = motion.derivatives(0.0)
+        assert np.all(v == 0) and np.all(a == 0)          # from rest, with zero acceleration
+        late = motion.start * 4
+        family = _family_closed_form(motion)[1](late - motion.start * math.sqrt(math.pi) / 2)[:, 0]
+        assert np.allclose(motion.derivatives(late)[0], family, rtol=0, atol=1e-6 * scale(family))
 
 
 @pytest.fixture(scope="module", params=list(MOTIONS))
@@ -277,7 +310,8 @@ def test_compiled_desired_motion_at_regular_and_irregular_times(motion_controlle
     name, sc, controller, q0 = motion_controller
     motion = sc.controller.desired
     x_ref, (_, v_ref, _) = reference_position(motion), closed_form(motion)
-    assert (controller.panel_length < PANEL) == ("fast" in name)    # fast motions: shorter panels
+    # fast motions and starts from rest (the panel at most τ/4): shorter panels
+    assert (controller.panel_length < PANEL) == ("fast" in name or motion.start > 0)
     K_o = np.asarray(sc.controller.gains.K_o)
     q, theta_hat, lambda_I = np.array(q0), controller.theta_hat0, sc.controller.gains.lambda_Id
     rng = np.random.default_rng(11)

@@ -27,7 +27,9 @@ SHORT = {"duration": 0.2, "metrics": {"window": [0.1, 0.2]}}
 
 @pytest.fixture(scope="module")
 def mixed():
-    return setup(load_scenario("tiago_ur5", SHORT))
+    """tiago_ur5 started at the path's speed (no start from rest): its first steps saturate
+    TIAGo's wheels and press MuJoCo's at their friction limit, the hard case."""
+    return setup(load_scenario("tiago_ur5", {**SHORT, "desired": {"start": 0.0}}))
 
 
 def static_hold(prepared, lam: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:

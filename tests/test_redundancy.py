@@ -392,7 +392,7 @@ def test_null_space_torque_does_no_work_on_the_object(chain):
 
 def _exact_tiago_pair(tmp_path, duration: float):
     """``tiago_pair`` on the continuous model plant, exactly parametrised: the nominal robots
-    the true ones (no [nominal_inertials]), no disturbances; only the object's nominal mass
+    the true ones (no [nominal_inertials]), no disturbances, no start from rest; only the object's nominal mass
     and inertia (2.6 kg against 2 kg) are off, for the adaptation to estimate. A scenario
     file cannot ask for the continuous plant of a URDF robot (its efforts are finite and the
     ``effort`` key takes finite numbers only), so the efforts are lifted through the API."""
@@ -401,6 +401,8 @@ def _exact_tiago_pair(tmp_path, duration: float):
     head, _, rest = text.partition("[nominal_inertials]")
     text = head + "[[robot]]" + rest.partition("[[robot]]")[2]
     text = re.sub(r"(?m)^disturbance = .*$", "", text).replace("duration = 10.0", f"duration = {duration!r}")
+    # at the path's speed from t = 0: the null spaces move at once (the start from rest would ease them in)
+    text = text.replace("start = 1.0", "start = 0.0")
     sc = load_scenario(write_scenario(tmp_path, text, "tiago_exact"))
     unlimited = tuple(replace(r, effort=np.full(11, np.inf)) for r in sc.plant.robots)
     return sc.with_changes(plant=sc.plant.with_changes(robots=unlimited))

@@ -312,7 +312,11 @@ def test_compiled_team_calls_equal_the_evaluator(tmp_path):
         t, s_value, u_value = _random_state(structure, sc, rng)
         for name, function in (("rhs_state", structure.rhs_state), ("outputs", structure.outputs_function)):
             expected = np.array(function(t, s_value, u_value, prepared.parameters)).ravel()
-            assert relative_error(compiled[name](t, s_value, u_value, prepared.parameters), expected) < 1e-14
+            got = compiled[name](t, s_value, u_value, prepared.parameters)
+            # at a random state the statics may unload a wheel: μ = ∞ in both (MODEL §10)
+            infinite = np.isinf(expected)
+            assert np.array_equal(got[infinite], expected[infinite])
+            assert relative_error(got[~infinite], expected[~infinite]) < 1e-14
     result = simulate(prepared)
     assert result.completed, result.message
     assert result.metrics["max_closure_residual"] < 1e-9

@@ -54,15 +54,23 @@ def desired_now(structure: ControllerStructure, t: ca.SX, x_od: ca.SX, P: dict[s
     return ca.vertcat(x_od, *structure.desired.symbolic(t, P["desired"]))
 
 
-def secondary_motions(structure: ControllerStructure, kin, P: dict[str, ca.SX]) -> list:
+def posture_gains(structure: ControllerStructure, t: ca.SX, P: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX]:
+    """(k_0 σ̇(t), k_0 σ̈(t)): the secondary motion's gain on the desired motion's clock, so that
+    a start from rest starts the null space from rest too (MODEL §11); k_0 without a start."""
+    _, rate, acceleration = structure.desired.clock(t, P["desired"])
+    return P["posture_gain"] * rate, P["posture_gain"] * acceleration
+
+
+def secondary_motions(structure: ControllerStructure, kin, t: ca.SX, P: dict[str, ca.SX]) -> list:
     """(ζ̇_0, ζ̇_0') of each redundant robot (None for a square one), MODEL §11."""
-    return [secondary_motion(robot.rob, robot.q, robot.zeta_dot, P["posture"][i], P["posture_gain"],
-                             P["limit_weight"]) if robot.redundant else None
+    gain, gain_rate = posture_gains(structure, t, P)
+    return [secondary_motion(robot.rob, robot.q, robot.zeta_dot, P["posture"][i], gain, P["limit_weight"],
+                             gain_rate) if robot.redundant else None
             for i, robot in enumerate(kin.robots)]
 
 
 def _tracked_motion(structure: ControllerStructure, x_o: ca.SX, xdot_o: ca.SX, q: ca.SX, zeta_dot: ca.SX | None,
-                    theta_hat: ca.SX, desired: ca.SX, P: dict[str, ca.SX]) -> tuple:
+                    theta_hat: ca.SX, t: ca.SX, desired: ca.SX, P: dict[str, ca.SX]) -> tuple:
     """What every force law's step starts from: the kinematics at the measured state (the
     robots' stacked q and, for redundant robots, ζ̇), the tracking of [x_od; ẋ_od; ẍ_od]
     (paper (13)), the motion's law (16) and ẍ_od."""
@@ -76,7 +84,7 @@ def _tracked_motion(structure: ControllerStructure, x_o: ca.SX, xdot_o: ca.SX, q
     kin = structure.kinematics(x_o, xdot_o, per_robot(q, [r.dims.coordinates for r in team.robots]), nus)
     trk = tracking(task, x_o, xdot_o, x_od, xdot_od, xddot_od, P["K_o"])
     null = {} if nus is None else {
-        "secondary": secondary_motions(structure, kin, P), "K_n": P["null_gain"],
+        "secondary": secondary_motions(structure, kin, t, P), "K_n": P["null_gain"],
         "null_inertias": [robot.rob.symbolic["M1"](robot.q, p) if robot.redundant else None
                           for robot, p in zip(kin.robots, P["robot_nominal"])]}
     return kin, trk, structure.law.motion(kin, trk, theta_hat, P["K_p"], P["gamma"], **null), xddot_od
@@ -101,20 +109,20 @@ def step_input_sizes(structure: ControllerStructure) -> dict[str, int]:
 
 
 def controller_function(structure: ControllerStructure) -> ca.Function:
-    """(x_o, ẋ_o, q, [ζ̇,] ϑ̂, λ_I measured, [x_od; ẋ_od; ẍ_od], P) → τ, ϑ̂̇, U_a, U_b, e_o, r,
+    """(x_o, ẋ_o, q, [ζ̇,] ϑ̂, λ_I measured, t, [x_od; ẋ_od; ẍ_od], P) → τ, ϑ̂̇, U_a, U_b, e_o, r,
     κ: paper (13), (16)–(18) with the measured λ_I in U_b = λ_Id − K_f e_I + F (the integral
     law, which has a state, is :func:`integral_law_step`)."""
     law, task = structure.law, structure.task
     measured = {name: ca.SX.sym(name, size) for name, size in step_input_sizes(structure).items()}
-    desired = ca.SX.sym("desired", task.pose_size + 2 * task.size)
+    t, desired = ca.SX.sym("t"), ca.SX.sym("desired", task.pose_size + 2 * task.size)
     P_vec, P = structure.parameter_layout.symbols()
     kin, trk, motion, xddot_od = _tracked_motion(structure, measured["x_o"], measured["xdot_o"], measured["q"],
-                                                 measured.get("zeta_dot"), measured["theta_hat"], desired, P)
+                                                 measured.get("zeta_dot"), measured["theta_hat"], t, desired, P)
     F, kappa = law.feedforward(kin, P["robot_nominal"], P["object_nominal"], motion, xddot_od)
     U_b = law.internal_force_input(P["lambda_Id"], P["K_f"], measured["lambda_I"] - P["lambda_Id"], F)
-    return ca.Function("controller_law", [*measured.values(), desired, P_vec],
+    return ca.Function("controller_law", [*measured.values(), t, desired, P_vec],
                        _law_outputs(structure, kin, trk, motion, U_b, kappa),
-                       [*measured, "desired", "P"], list(STEP_OUTPUTS[:-1]), {"cse": True})
+                       [*measured, "t", "desired", "P"], list(STEP_OUTPUTS[:-1]), {"cse": True})
 
 
 def controller_state_layout(structure: ControllerStructure) -> Layout:
@@ -141,7 +149,7 @@ def integral_law_step(structure: ControllerStructure, state: dict[str, ca.SX], t
     interval the law did not see. A call at or before the last sample's time (a repeat, a
     step back) changes nothing: its U_b is the law with the state as it is."""
     law, integral = structure.law, structure.integral
-    kin, trk, motion, xddot_od = _tracked_motion(structure, x_o, xdot_o, q, zeta_dot, theta_hat, desired, P)
+    kin, trk, motion, xddot_od = _tracked_motion(structure, x_o, xdot_o, q, zeta_dot, theta_hat, t, desired, P)
     e_I = lambda_I - P["lambda_Id"]
     h = t - state["law_time"]
     sampled = state["law_sampled"] > 0
@@ -202,7 +210,7 @@ def controller_step_functions(structure: ControllerStructure) -> tuple[ca.Functi
     measured = {name: ca.SX.sym(name, size) for name, size in step_input_sizes(structure).items()}
     desired = desired_now(structure, t, x_od, P)
     if structure.integral is None:
-        outputs, law_state = controller_function(structure)(*measured.values(), desired, P_vec), {}
+        outputs, law_state = controller_function(structure)(*measured.values(), t, desired, P_vec), {}
     else:
         outputs, law_state = integral_law_step(structure, state, t, measured["x_o"], measured["xdot_o"],
                                                measured["q"], measured["theta_hat"], measured["lambda_I"],

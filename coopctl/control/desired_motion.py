@@ -18,6 +18,13 @@ Families (``[desired] type``) and their parameters:
 - ``sinusoid``: x_od = x0 + A ∘ (sin(ωt + ϕ) − sin ϕ), ``amplitude`` A, ``frequency`` ω,
   ``phase`` ϕ (per coordinate).
 
+A start from rest (``[desired] start`` τ > 0) runs the family's motion on a warped clock,
+x_od(t) = x_od^family(σ(t)) with σ̇ = 1 − exp(−(t/τ)²), σ(t) = t − τ (√π/2) erf(t/τ): the
+motion (tilt included) starts at rest with zero acceleration, reaches 99 % of the family's
+speed by t ≈ 2.1 τ and then runs τ√π/2 behind it; analytic, so the quadrature below stays
+round-off accurate (its panel at most τ/4). A robot starts at rest: the family's velocity at
+t = 0 would be a step, which asks for an unbounded force (MODEL §10: the traction it needs).
+
 A ``spatial6`` object's desired orientation adds a tilt to the family's yaw φ_d:
 R_d = R_z(φ_d) R_x(ϑ_t(t)), ϑ_t = offset + amplitude · sin(frequency · t + phase) about the
 object's long axis (``[desired] tilt``; held when its amplitude is 0), in closed form with
@@ -96,27 +103,44 @@ class DesiredMotion:
     parameters: Mapping[str, object]
     x0: tuple[float, ...]
     tilt: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    start: float = 0.0
+    """τ [s] of the start from rest (module docstring); 0: the family's motion from t = 0."""
 
     def vector(self) -> np.ndarray:
         """The parameters as the flat vector the compiled closed loop takes: the family's,
-        then the tilt's (:data:`TILT`)."""
+        then the tilt's (:data:`TILT`), then the start's τ."""
         defaults = _FAMILIES[self.family][0]
         return np.concatenate([np.atleast_1d(np.asarray(self.parameters[k], dtype=float))
-                               for k in defaults] + [np.asarray(self.tilt, dtype=float)])
+                               for k in defaults] + [np.asarray(self.tilt, dtype=float), [float(self.start)]])
 
     def _family_size(self) -> int:
         defaults = _FAMILIES[self.family][0]
         return sum(parameter_size(v) for v in defaults.values())
 
     def vector_size(self) -> int:
-        return self._family_size() + len(TILT)
+        return self._family_size() + len(TILT) + 1
+
+    def _start(self, vector: ca.SX) -> ca.SX:
+        return vector[self._family_size() + len(TILT)]
+
+    def clock(self, t: ca.SX, vector: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """σ(t), σ̇, σ̈ of the start from rest (module docstring); (t, 1, 0) when τ = 0."""
+        tau = self._start(vector)
+        ramp = tau > 0
+        safe = ca.if_else(ramp, tau, 1)
+        u = t / safe
+        gauss = ca.exp(-u * u)
+        return (ca.if_else(ramp, t - safe * np.sqrt(np.pi) / 2 * ca.erf(u), t), ca.if_else(ramp, 1 - gauss, 1),
+                ca.if_else(ramp, 2 * u / safe * gauss, 0))
 
     def tilt_angle(self, t: ca.SX, vector: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """ϑ_t(t) and its first two derivatives, in closed form."""
+        """ϑ_t(σ(t)) and its first two time derivatives, in closed form."""
         offset, amplitude, frequency, phase = (vector[self._family_size() + i] for i in range(len(TILT)))
-        angle = frequency * t + phase
-        return (offset + amplitude * ca.sin(angle), amplitude * frequency * ca.cos(angle),
-                -amplitude * frequency ** 2 * ca.sin(angle))
+        sigma, sigma_rate, sigma_acceleration = self.clock(t, vector)
+        angle = frequency * sigma + phase
+        rate, acceleration = amplitude * frequency * ca.cos(angle), -amplitude * frequency ** 2 * ca.sin(angle)
+        return (offset + amplitude * ca.sin(angle), rate * sigma_rate,
+                acceleration * sigma_rate ** 2 + rate * sigma_acceleration)
 
     def initial_pose(self, spatial: bool) -> np.ndarray:
         """The desired pose at t = 0: x0, or for spatial6 [p; quaternion of R_z(φ) R_x(ϑ_t(0))]."""
@@ -151,8 +175,10 @@ class DesiredMotion:
         return p
 
     def velocity(self, t: ca.SX, vector: ca.SX) -> ca.SX:
-        """ẋ_od at time t for the parameter vector (as :meth:`vector` packs it)."""
-        return _FAMILIES[self.family][1](t, self._unpacked(vector))
+        """ẋ_od at time t for the parameter vector (as :meth:`vector` packs it): σ̇ times the
+        family's velocity at σ(t)."""
+        sigma, sigma_rate, _ = self.clock(t, vector)
+        return sigma_rate * _FAMILIES[self.family][1](sigma, self._unpacked(vector))
 
     def symbolic(self, t: ca.SX, vector: ca.SX) -> tuple[ca.SX, ca.SX]:
         """(ẋ_od, ẍ_od) at time t for the parameter vector (as :meth:`vector` packs it)."""
@@ -175,7 +201,9 @@ class DesiredMotion:
         motions (ω h ≤ 2 for the family's largest angular frequency ω) — an expression of
         the parameters, so that a controller whose parameters change at run time (the
         exported C) finds its panel as the Python controller does, from the same code."""
-        rate = _FAMILIES[self.family][2](self._unpacked(vector))
+        tau = self._start(vector)
+        ramp = ca.if_else(tau > 0, 8 / ca.if_else(tau > 0, tau, 1), 0)      # the panel at most τ/4
+        rate = _FAMILIES[self.family][2](self._unpacked(vector)) + ramp
         return 2 / ca.fmax(rate, 2 / PANEL)
 
     @cached_property

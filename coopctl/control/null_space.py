@@ -36,9 +36,10 @@ def posture_cost(rob: RobotModel, q: ca.SX, posture: ca.SX, limit_weight: ca.SX)
 
 
 def secondary_motion(rob: RobotModel, q: ca.SX, zeta_dot: ca.SX, posture: ca.SX, gain: ca.SX,
-                     limit_weight: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """(ζ̇_0, ζ̇_0'): the descent ζ̇_0 = −k_0 V H̄ᵀ ∇_q H and its rate along q̇ = H̄ ζ̇."""
+                     limit_weight: ca.SX, gain_rate: ca.SX | float = 0.0) -> tuple[ca.SX, ca.SX]:
+    """(ζ̇_0, ζ̇_0'): the descent ζ̇_0 = −k_0 V H̄ᵀ ∇_q H and its rate along q̇ = H̄ ζ̇, with k̇_0
+    ``gain_rate`` (the desired motion's start from rest runs k_0 on its clock, MODEL §11)."""
     H_bar = rob.symbolic["H_bar"](q)
-    zeta_0 = -gain * ca.DM(rate_weights(rob)) * ca.mtimes(H_bar.T, ca.gradient(posture_cost(rob, q, posture,
-                                                                                           limit_weight), q))
-    return zeta_0, ca.jtimes(zeta_0, q, ca.mtimes(H_bar, zeta_dot))
+    descent = -ca.DM(rate_weights(rob)) * ca.mtimes(H_bar.T, ca.gradient(posture_cost(rob, q, posture,
+                                                                                     limit_weight), q))
+    return gain * descent, gain * ca.jtimes(descent, q, ca.mtimes(H_bar, zeta_dot)) + gain_rate * descent

@@ -28,10 +28,12 @@ All of it is CasADi SX in per-robot quantities: :func:`wheel_traction` is a
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
+from coopctl.dynamics.task import TaskSpace
 from coopctl.model.body_tree import BodyTree, body_tree
 from coopctl.model.robot import RobotModel
 from coopctl.model_format.inertial import implied_parameters
@@ -178,3 +180,21 @@ def wheel_traction(rob: RobotModel, tree: BodyTree | None = None,
                        ["q", "zeta_dot", "zeta_ddot", "tau", WRENCH, "d", "p"],
                        ["normal_loads", "wheel_forces", "required_friction", "max_required_friction", "residual"],
                        {"cse": True})
+
+
+@lru_cache(maxsize=None)
+def _traction_of(rob: RobotModel) -> ca.Function:
+    return wheel_traction(rob)
+
+
+def grasped_traction(rob: RobotModel, task: TaskSpace, q: ca.SX, zeta_dot: ca.SX, zeta_ddot: ca.SX, tau: ca.SX,
+                     grasp_wrench: ca.SX, d: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """The larger required μ of a grasping robot's two wheels and the :func:`wheel_traction`
+    residual, with ``grasp_wrench`` the object's wrench on the gripper in the task's
+    coordinates (MODEL §2, §11: the task rows of [f; m]), equally stiff contacts."""
+    wrench = ca.SX.zeros(6)
+    for row, k in zip(task.rows, range(task.size)):
+        wrench[row] = grasp_wrench[k]
+    out = _traction_of(rob).call({"q": q, "zeta_dot": zeta_dot, "zeta_ddot": zeta_ddot, "tau": tau,
+                                  WRENCH: wrench, "d": d, "p": p})
+    return out["max_required_friction"], out["residual"]

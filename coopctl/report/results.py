@@ -106,6 +106,7 @@ def summary(result: RunResult) -> dict:
         "adaptive": sc.controller.adaptive,
         "Gamma": sc.controller.gains.Gamma if np.isscalar(sc.controller.gains.Gamma) else list(map(float, sc.controller.gains.Gamma)),
         "kappa": sc.controller.kappa, "force_law": sc.controller.force_law.law, "window_s": list(sc.window),
+        "wheel_friction": sc.plant.wheel_friction,
         **result.metrics,
         "theta_hat_final": _last(result.states["theta_hat"]),
         "theta_names": result.structure.theta_names,

@@ -356,13 +356,14 @@ def _desired(top: Section, task: TaskSpace | None) -> DesiredMotion:
     family = section.attempt(section.select)
     x0 = section.attempt(section.vector, "x0", 4)
     tilt = section.attempt(_tilt, section, task)
+    start = section.attempt(section.number, "start")
     depends_on(family)
     params = {key.name: section.attempt(section.vector, key.name, int(key.shape)) if key.kind == NUMBERS
               else section.attempt(section.number, key.name)
               for key in section.table.variant_keys(family)}
-    depends_on(x0, tilt, *params.values())
+    depends_on(x0, tilt, start, *params.values())
     return DesiredMotion(family, {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in params.items()},
-                         tuple(x0), tilt)
+                         tuple(x0), tilt, start)
 
 
 def _initial(top: Section, desired: DesiredMotion | None, task: TaskSpace | None) -> tuple[np.ndarray, np.ndarray]:

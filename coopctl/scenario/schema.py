@@ -58,6 +58,9 @@ DESIRED = Table((
         options=tuple(families())),
     Key("x0", NUMBERS, "x_od(0) = [x, y, z, φ] of the object", unit="m, m, m, rad", shape="4"),
     Key("tilt", TABLE, "a spatial6 object's desired tilt R_d = R_z(φ_d) R_x(ϑ_t) (MODEL §11)", {}, table=TILT),
+    Key("start", NUMBER, "τ of a start from rest: the family's motion on the clock σ̇ = 1 − exp(−(t/τ)²), "
+                         "from rest with zero acceleration, 99 % of its speed by 2.1 τ; 0: the family's "
+                         "motion from t = 0 (`coopctl.control.desired_motion`)", 0.0, "s", range=NON_NEGATIVE),
 ), Variants("type", {family: tuple(_parameter(name, default) for name, default in parameters.items())
                      for family, parameters in families().items()}))
 

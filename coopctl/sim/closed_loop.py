@@ -50,12 +50,13 @@ from coopctl.control.structure import ControllerStructure
 from coopctl.dynamics.coupled import ObjectSpaceModel, RobotTerms
 from coopctl.dynamics.grasps import ObjectGrasps
 from coopctl.dynamics.task import TaskSpace
+from coopctl.dynamics.traction import grasped_traction
 from coopctl.model.robot import RobotModel
-from coopctl.control.controller import desired_now
+from coopctl.control.controller import desired_now, posture_gains
 from coopctl.dynamics.regressor import RegressorTerms, regressor_products, split_parameters
 from coopctl.symbolic.kernel import Kernel
 from coopctl.symbolic.layout import Layout
-from coopctl.sim.robot_functions import DISTURBANCE_SIZE, NOMINAL_OUTPUTS, RobotFunctions
+from coopctl.sim.robot_functions import DISTURBANCE_SIZE, NOMINAL_OUTPUTS, RobotFunctions, disturbance
 from coopctl.sim.description import PlantDescription
 
 ROBOTS_PER_CALL = 2
@@ -140,7 +141,7 @@ class LoopMotion:
     tracking: Tracking
     LT_U_a: ca.SX
     xddot_o: ca.SX
-    zeta_ddot: list[ca.SX | None]      # the redundant robots' accelerations
+    zeta_ddot: list[ca.SX | None]      # the robots' accelerations (the state derivative's: the redundant ones')
 
 
 class ClosedLoopStructure:
@@ -172,7 +173,7 @@ class ClosedLoopStructure:
                               .add_per_robot("zeta_dot", rates).add("lambda_I", self.n_lambda)
                               .add("lambda_Id", self.n_lambda).add_per_robot("tau", rates).add("e_o", n_o)
                               .add("r", n_o).add("orientation_error", 1).add("closure_residual", 1)
-                              .add("cond_J_e", m).add("kappa", 1).add("rMr", 1))
+                              .add("cond_J_e", m).add("required_friction", m).add("kappa", 1).add("rMr", 1))
 
     @property
     def theta_names(self) -> list[str]:
@@ -260,8 +261,9 @@ class ClosedLoopStructure:
             if functions.estimate:
                 values["p_estimate"] = self.integral.estimated_parameters(s["robot_base_estimate"], robots[0])
             if functions.redundant:
+                gain, gain_rate = posture_gains(self.controller, t, P)
                 values.update(nu=columns(s["zeta_dot"]), posture=columns(P["posture"]), null_gain=P["null_gain"],
-                              posture_gain=P["posture_gain"], limit_weight=P["limit_weight"])
+                              posture_gain=gain, posture_gain_rate=gain_rate, limit_weight=P["limit_weight"])
             return values
 
         shares = self._per_robot(s, lambda functions: getattr(functions, kind), arguments)
@@ -362,8 +364,8 @@ class ClosedLoopStructure:
     @cached_property
     def outputs_function(self) -> ca.Function:
         """(t, s, u, P) → y, the recorded outputs at one state: the internal-force loop
-        closed exactly (MODEL §5), κ, torques and monitors. U_b cannot move the object, so
-        none of this feeds back into the state."""
+        closed exactly (MODEL §5), κ, torques, monitors and the wheels' required friction
+        (MODEL §10). U_b cannot move the object, so none of this feeds back into the state."""
         inputs, (s, u, P) = self.symbols()
         mo = self.motion(inputs[0], s, u, P, "outputs")
         trk, grasps = mo.tracking, mo.plant.grasps
@@ -380,6 +382,13 @@ class ClosedLoopStructure:
         # U = U_a + J_eᵀ W U_b, robot by robot: u_i = J_ieᵀ f_i with the gripper wrench
         # f_i = ((J_oᵀ)⁺ Lᵀ U_a)_i + (W U_b)_i, and τ_i = (B¹_i)⁻¹ u_i (13)
         wrenches = [a + b for a, b in zip(grasps.distribution(mo.LT_U_a), grasps.internal_wrenches(U_b))]
+        tau = [ca.mtimes(y["torque_map"], f) + y.get("torque_null", 0) for y, f in zip(mo.shares, wrenches)]
+        # the object's wrench on gripper i: what its motion needs less what its torques apply
+        loads = [ca.mtimes(y["wrench_map"], mo.xddot_o) + y["wrench_offset"] - f for y, f in zip(mo.shares, wrenches)]
+        friction = [grasped_traction(rob, self.task, s["q"][i], y["zeta_dot"], mo.zeta_ddot[i], tau[i], loads[i],
+                                     disturbance(P["disturbance"][i], inputs[0], rob.dims.coordinates),
+                                     P["robot_true"][i])[0]
+                    for i, (rob, y) in enumerate(zip(self.team.robots, mo.shares))]
         # rᵀℳr = Σ s_iᵀ M¹_i s_i + rᵀ M_o r: a square robot's share is (L_i r)ᵀ M¹_i (L_i r)
         kinetic = sum((y["sMs"] if "sMs" in y else ca.mtimes([trk.r.T, y["inertia"], trk.r]) for y in mo.shares),
                       ca.mtimes([trk.r.T, mo.plant.M_o, trk.r]))
@@ -387,10 +396,10 @@ class ClosedLoopStructure:
             "xdot_od": mo.xdot_od, "xddot_od": mo.xddot_od, "xddot_o": mo.xddot_o,
             "zeta_dot": [y["zeta_dot"] for y in mo.shares], "lambda_I": P["lambda_Id"] + e_I,
             "lambda_Id": P["lambda_Id"],
-            "tau": [ca.mtimes(y["torque_map"], f) + y.get("torque_null", 0) for y, f in zip(mo.shares, wrenches)],
+            "tau": tau,
             "e_o": trk.e_o, "r": trk.r, "orientation_error": self.task.orientation_angle(s["x_o"], mo.x_od),
             "closure_residual": ca.mmax(ca.vertcat(*(y["closure"] for y in mo.shares))),
-            "cond_J_e": ca.vertcat(*(y["cond_J_e"] for y in mo.shares)),
+            "cond_J_e": ca.vertcat(*(y["cond_J_e"] for y in mo.shares)), "required_friction": ca.vertcat(*friction),
             "kappa": kappa, "rMr": kinetic})
         return ca.Function("outputs", inputs, [y], ["t", "s", "u", "P"], ["y"], {"cse": True})
 

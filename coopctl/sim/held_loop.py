@@ -36,10 +36,12 @@ from coopctl.control.controller import controller_state_layout, controller_step_
 from coopctl.control.force_law import SHARED_STATE
 from coopctl.dynamics.coupled import ObjectSpaceModel, RobotTerms
 from coopctl.dynamics.grasps import ObjectGrasps
+from coopctl.dynamics.traction import grasped_traction
 from coopctl.model_format.errors import InputError
 from coopctl.sim.closed_loop import (CHUNK, CHUNK_LEVELS, ClosedLoopStructure, PipelinedSource, plant_state_layout,
                                      repeated, rk4, robot_columns)
 from coopctl.sim.description import Scenario
+from coopctl.sim.robot_functions import disturbance
 from coopctl.symbolic.compiled import CompiledFunctions
 from coopctl.symbolic.kernel import Kernel
 from coopctl.symbolic.layout import Layout
@@ -87,7 +89,8 @@ class HeldPlant:
         rates = [rob.dims.quasi_velocities for rob in robots]
         self.torque_layout = Layout("tau").add_per_robot("tau", rates)
         self.sensor_layout = (Layout("z").add("lambda_I", st.n_lambda).add_per_robot("zeta_dot", rates)
-                              .add("xddot_o", st.task.size))
+                              .add("xddot_o", st.task.size).add_per_robot("zeta_ddot", rates)
+                              .add_per_robot("grasp_wrench", [st.task.size] * st.m))
         n_tau = self.torque_layout.size
         self.loop_layout = (Layout("h").add("x", self.state_layout.size).add("theta_hat", len(st.base.kept))
                             .add("controller", controller_state_layout(st.controller).size)
@@ -101,8 +104,8 @@ class HeldPlant:
 
     def rate(self, t: ca.SX, x: ca.SX, tau: ca.SX, u: ca.SX, P: ca.SX) -> tuple[ca.SX, ca.SX]:
         """(ẋ, sensors) at (t, x) under the applied torques τ (MODEL §11): each robot's terms
-        with B¹_i τ_i applied, ℳ ẍ_o = −(𝒞 ẋ_o + 𝒢 + 𝒟 − Σ L_iᵀ B¹_i τ_i), a redundant
-        robot's ζ̈_i, and λ_I from the grippers' wrenches."""
+        with B¹_i τ_i applied, ℳ ẍ_o = −(𝒞 ẋ_o + 𝒢 + 𝒟 − Σ L_iᵀ B¹_i τ_i), the robots' ζ̈_i
+        (a redundant robot's a state rate), the object's wrench on each gripper and λ_I from them."""
         st = self.structure
         s, torques = self.state_layout.split(x), self.torque_layout.split(tau)["tau"]
         Pb, ub = st.parameter_layout.split(P), st.schedule_layout.split(u)
@@ -123,12 +126,25 @@ class HeldPlant:
         xddot_o = model.object_acceleration(ca.SX.zeros(st.task.size))
         rates = {"x_o": st.task.pose_rate(s["x_o"], s["xdot_o"]), "xdot_o": xddot_o,
                  "q": [y["q_dot"] for y in shares]}
+        zeta_ddot = [ca.mtimes(y["accel_map"], xddot_o) + y["accel_offset"] for y in shares]
         if "zeta_dot" in self.state_layout.blocks:
-            rates["zeta_dot"] = [ca.mtimes(y["accel_map"], xddot_o) + y["accel_offset"] if "accel_map" in y
-                                 else ca.SX(0, 1) for y in shares]
+            rates["zeta_dot"] = [a if redundant else ca.SX(0, 1) for a, redundant in zip(zeta_ddot, st.redundant)]
         sensors = {"lambda_I": model.internal_force_of_motion(xddot_o), "zeta_dot": [y["zeta_dot"] for y in shares],
-                   "xddot_o": xddot_o}
+                   "xddot_o": xddot_o, "zeta_ddot": zeta_ddot,
+                   "grasp_wrench": [ca.mtimes(y["wrench_map"], xddot_o) + y["wrench_offset"] for y in shares]}
         return self.state_layout.join(rates), self.sensor_layout.join(sensors)
+
+    def traction(self, t: ca.SX, x: ca.SX, sensors: ca.SX, tau: ca.SX, P: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Each robot's larger required μ of its wheels and its traction residual (MODEL §10) at
+        (t, x) under τ, from what the sensors there hold (ζ̇_i, ζ̈_i, the object's wrench on the
+        gripper): (m, 2m)."""
+        st = self.structure
+        q, z = self.state_layout.split(x)["q"], self.sensor_layout.split(sensors)
+        torques, Pb = self.torque_layout.split(tau)["tau"], st.parameter_layout.split(P)
+        results = [grasped_traction(rob, st.task, q[i], z["zeta_dot"][i], z["zeta_ddot"][i], torques[i],
+                                    z["grasp_wrench"][i], disturbance(Pb["disturbance"][i], t, rob.dims.coordinates),
+                                    Pb["robot_true"][i]) for i, rob in enumerate(st.team.robots)]
+        return ca.vertcat(*(mu for mu, _ in results)), ca.vertcat(*(residual for _, residual in results))
 
     def _functions(self) -> list[ca.Function]:
         st = self.structure
@@ -139,8 +155,12 @@ class HeldPlant:
                            list(self.rate(sx["t"], sx["x"], sx["tau"], sx["u"], sx["P"])), list(sx),
                            ["x_dot", "sensors"], {"cse": True})
         sensors = ca.Function("held_sensors", list(sx.values()), [rate(*sx.values())[1]], list(sx), ["sensors"])
+        z = ca.SX.sym("z", self.sensor_layout.size)
+        traction = ca.Function("held_traction", [sx["t"], sx["x"], z, sx["tau"], sx["P"]],
+                               list(self.traction(sx["t"], sx["x"], z, sx["tau"], sx["P"])),
+                               ["t", "x", "sensors", "tau", "P"], ["required_friction", "residual"], {"cse": True})
         control = self._control_step(rate)
-        return [repeated(control, CHUNK_LEVELS, "held_rollout"), control, sensors, st.outputs_function]
+        return [repeated(control, CHUNK_LEVELS, "held_rollout"), control, sensors, traction, st.outputs_function]
 
     def _control_step(self, rate: ca.Function) -> ca.Function:
         """One control period (s, t, u, P_held) → s_next, s = :attr:`loop_layout`: the
@@ -180,7 +200,8 @@ class HeldPlant:
         """held_rollout (CHUNK periods), held_control_step, held_sensors and the model plant's
         outputs, compiled (cached like the closed loop)."""
         return self.structure.controller.compiled_once(
-            "held_loop", ["held_rollout", "held_control_step", "held_sensors", "outputs"], self._functions,
+            "held_loop", ["held_rollout", "held_control_step", "held_sensors", "held_traction", "outputs"],
+            self._functions,
             {"chunk": list(CHUNK_LEVELS)})
 
     @cached_property
@@ -188,6 +209,11 @@ class HeldPlant:
         """The model plant's outputs of a chunk's records (t 1×CHUNK, s and u stacked, P shared);
         each chunk source binds its own buffers to it (:class:`Kernel`)."""
         return self.compiled["outputs"].map("outputs_chunk", "serial", CHUNK, [3], [])
+
+    @cached_property
+    def traction_chunk(self) -> ca.Function:
+        """``held_traction`` of a chunk's records (t 1×CHUNK, x, sensors and τ stacked, P shared)."""
+        return self.compiled["held_traction"].map("traction_chunk", "serial", CHUNK, [4], [])
 
     def parameters(self, setup) -> np.ndarray:
         """P_held of a set-up: the closed loop's P and the actuators' efforts (an unlimited one
@@ -216,6 +242,7 @@ class HeldPlant:
                      "r": np.zeros(st.task.size)})
         first = Kernel(self.compiled["held_control_step"])(s0, 0.0, u, P)
         s0[h.slice("sensors")] = sensors(x0, 0.0, first[h.slice("tau")], u, setup.parameters)
+        s0[h.slice("tau")] = first[h.slice("tau")]       # what the sensors are under, as at every s_k
         return s0
 
 
@@ -240,7 +267,7 @@ class HeldLoop(PipelinedSource):
         self.effort = np.concatenate(efforts(sc, setup.team.robots))
         self._P, self._P_held = setup.parameters, held.parameters(setup)
         self._rollout = Kernel(held.compiled["held_rollout"])
-        self._outputs = Kernel(held.outputs_chunk)
+        self._outputs, self._traction = Kernel(held.outputs_chunk), Kernel(held.traction_chunk)
         self._K_p = sc.controller.gains.K_p
         h, s, c = held.loop_layout, st.state_layout, controller_state_layout(st.controller)
         law = [b for b in SHARED_STATE if b in s.blocks]
@@ -293,8 +320,8 @@ class HeldLoop(PipelinedSource):
         """The output records of a chunk (see the module docstring)."""
         held, z, h = self.held, self.held.sensor_layout, self.held.loop_layout
         y = held.output_layout
-        model, = self._outputs.views((begin + np.arange(CHUNK)) * self.dt, states.T, self._objects(begin, CHUNK).T,
-                                     self._P)
+        t = (begin + np.arange(CHUNK)) * self.dt
+        model, = self._outputs.views(t, states.T, self._objects(begin, CHUNK).T, self._P)
         outputs = np.empty((CHUNK, y.size))
         width = self.structure.output_layout.size
         outputs[:, :width] = model.reshape(width, CHUNK, order="F").T
@@ -305,6 +332,10 @@ class HeldLoop(PipelinedSource):
         outputs[:, y.slice("tau")] = loop[1:, h.slice("tau")]
         outputs[:, y.slice("tau_command")] = commanded
         outputs[:, y.slice("saturated")] = np.abs(commanded) > self.effort
+        # the plant's traction at x_k under the torques held up to t_k, which its sensors there saw
+        friction, _ = self._traction.views(t, loop[:-1, h.slice("x")].T, sensors.T, loop[:-1, h.slice("tau")].T,
+                                           self._P)
+        outputs[:, y.slice("required_friction")] = friction.T
         return outputs
 
     def records(self, begin: int) -> tuple[np.ndarray, np.ndarray]:

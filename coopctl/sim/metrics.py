@@ -5,7 +5,9 @@ Peaks are maxima, RMS values root-mean-squares over the records of a time window
 at or after a run's stop do not count. ``e_o`` is the object tracking error (its position
 part in metres, its orientation as the angle from the desired orientation), ``e_I`` the
 internal-force error λ_I − λ_Id, τ the wheel and joint torques, and the saturation fraction
-the share of the steps at which an actuator asked for more than its limit.
+the share of the steps at which an actuator asked for more than its limit. The required
+wheel friction is the least μ that holds each robot's wheels on the ground without slip
+(MODEL §10): the model plant's from its traction statics, MuJoCo's its contacts' |f_t|/f_n.
 """
 from __future__ import annotations
 
@@ -78,6 +80,8 @@ class RunMetrics:
         self.tau, self.tau_settled = Peak(runs, (torques,)), Peak(runs, (torques,))
         self.saturated_steps, self.steps = np.zeros((runs, torques)), np.zeros(runs)
         self.closure, self.cond = Peak(runs), Peak(runs)
+        self._friction = outputs.slice("required_friction")
+        self.friction = Peak(runs, (m,))
         self.sin_heading = Peak(runs)               # of −|sin θ_i|: a running minimum
 
     def add(self, t: np.ndarray, states: np.ndarray, outputs: np.ndarray,
@@ -115,6 +119,7 @@ class RunMetrics:
         self.tau_settled.add(tau, settled)
         self.closure.add(outputs[..., self._closure][..., 0], valid)
         self.cond.add(outputs[..., self._cond].max(axis=-1), valid)
+        self.friction.add(outputs[..., self._friction], valid)
         self.sin_heading.add(-np.abs(np.sin(states[..., self._heading])).min(axis=-1), valid)
 
     def summary(self, run: int = 0) -> dict[str, object]:
@@ -146,7 +151,16 @@ class RunMetrics:
             "max_closure_residual": number(self.closure.result()[run]),
             "max_cond_J_e": number(self.cond.result()[run]),
             "min_abs_sin_heading": number(-self.sin_heading.result()[run]),
+            "required_wheel_friction": self.required_friction(run),
         }
+
+    def required_friction(self, run: int = 0) -> list[float | None] | None:
+        """Each robot's largest required wheel μ (MODEL §10); None for a robot whose wheel
+        would lift (its load not positive: no μ holds it), and for all if no record counted."""
+        peak = self.friction.value[run]
+        if np.isneginf(peak).any():
+            return None
+        return [float(v) if np.isfinite(v) else None for v in peak]
 
     def sweep_metrics(self) -> dict[str, np.ndarray]:
         """The per-run metrics of a sweep (one number per run)."""

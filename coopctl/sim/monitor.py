@@ -44,6 +44,8 @@ class Monitor:
         self.limits = limits
         self.cond = outputs.slice("cond_J_e")
         self.closure = outputs.slice("closure_residual").start
+        # a wheel the model's statics unload needs μ = ∞ (MODEL §10): a fact, not divergence
+        self.unbounded = outputs.slice("required_friction")
         starts = [state.robot_slice("q", i).start for i in range(len(robots))]
         paper = [i for i, rob in enumerate(robots) if rob.quasi_velocities == "paper"]
         self.paper_quasi = bool(paper)
@@ -65,9 +67,11 @@ class Monitor:
     def _checks(self, states: np.ndarray, outputs: np.ndarray) -> list[tuple[np.ndarray, str]]:
         """(mask over records, cause) per check; records along the second-to-last axis."""
         mon = self.limits
+        finite = np.isfinite(outputs)
+        finite[..., self.unbounded] |= outputs[..., self.unbounded] == np.inf
         with np.errstate(invalid="ignore"):
             checks = [
-                (~(np.isfinite(states).all(axis=-1) & np.isfinite(outputs).all(axis=-1)),
+                (~(np.isfinite(states).all(axis=-1) & finite.all(axis=-1)),
                  "non-finite values (the simulation diverged)"),
                 (np.abs(states).max(axis=-1) > mon.max_state, f"state beyond {mon.max_state:g} (diverging)"),
                 (outputs[..., self.cond].max(axis=-1) > mon.max_cond_J_e,

@@ -19,15 +19,17 @@ Inputs of both functions (per robot i of this model, grasp g_i):
     the plant), disturbance [bias; amplitude; ω; ϕ] (2 n_q + 2), t, ẋ_or, ẍ_or, r (n_o
     each), theta (this model's base parameters ϑ_k, from ϑ̂), theta_d (this robot's bias ϑ_di);
     a redundant robot's velocity ``nu`` and preferred ``posture``, and the null-space law's
-    ``null_gain``, ``posture_gain``, ``limit_weight``
+    ``null_gain``, ``posture_gain`` k_0 and its rate ``posture_gain_rate`` (on the desired
+    motion's clock), ``limit_weight``
 
 ``state`` → inertia, force (see :class:`~coopctl.dynamics.coupled.RobotTerms`), Y_theta,
 YT_s, H_s (see :class:`~coopctl.dynamics.regressor.RegressorTerms`), q_dot = H̄_i ζ̇_i, and for a
 redundant robot accel_map, accel_offset (ζ̈_i = accel_offset + accel_map ẍ_o).
 ``outputs`` (another input, ``p_nominal``, unless κ is ``off``) → inertia, force, Y_theta,
 wrench_map, wrench_offset, torque_map (B¹_i)⁻¹J_ieᵀ, torque_null (B¹_i)⁻¹u_ni (redundant),
-zeta_dot, closure (max |gripper pose − grasp pose|), cond_J_e, and the nominal model's
-inertia, force, wrench_map and wrench_offset (no disturbance).
+zeta_dot, closure (max |gripper pose − grasp pose|), cond_J_e, accel_map, accel_offset
+(ζ̈_i = accel_offset + accel_map ẍ_o, every robot), and the nominal model's inertia, force,
+wrench_map and wrench_offset (no disturbance).
 
 For the integral force law (:mod:`coopctl.control.force_law`), whose state derivative needs the
 internal force, ``state`` also takes ``p_nominal`` and returns wrench_map, wrench_offset and
@@ -37,7 +39,7 @@ the guarded estimate (:func:`~coopctl.control.force_law.guarded_parameters`). ``
 (q, grasp, x_o, ẋ_o, ẍ_o) → J_ie⁺ᵀ Y_i(q_i, ζ̇_i, ζ̇_i, ζ̈_i), ζ̈_i = L_i ẍ_o + L̇_i ẋ_o: the
 estimator's regressor block, called once the object's acceleration is known. ``plant`` (q,
 grasp, x_o, ẋ_o, p, disturbance, t, [nu,] tau) → inertia, force, wrench_map, wrench_offset,
-q_dot, zeta_dot (and accel_map, accel_offset): the torque-driven plant's terms under the
+q_dot, zeta_dot, accel_map, accel_offset: the torque-driven plant's terms under the
 applied torques τ_i (MODEL §11), for the held loop (:mod:`coopctl.sim.held_loop`).
 """
 from __future__ import annotations
@@ -109,7 +111,7 @@ class RobotFunctions:
                             "xdot_or": n, "xddot_or": n, "r": n, "theta": n_base, "theta_d": n_q}
         if self.redundant:
             self.input_sizes |= {"nu": rob.dims.quasi_velocities, "posture": n_q - 3, "null_gain": 1,
-                                 "posture_gain": 1, "limit_weight": 1}
+                                 "posture_gain": 1, "posture_gain_rate": 1, "limit_weight": 1}
         self.nominal_sizes = ({"p_nominal": rob.dims.standard} if self.nominal else {}) | \
                              ({"p_estimate": rob.dims.standard} if estimate else {})
 
@@ -132,7 +134,7 @@ class RobotFunctions:
         (with the secondary motion of a redundant robot) and the true dynamics (disturbed)."""
         robot = self._grasped(x)
         secondary = (secondary_motion(self.rob, x["q"], robot.zeta_dot, x["posture"], x["posture_gain"],
-                                      x["limit_weight"]) if self.redundant else None)
+                                      x["limit_weight"], x["posture_gain_rate"]) if self.redundant else None)
         reference = reference_motion(robot, x["xdot_or"], x["xddot_or"], secondary)
         null_inertia = self.rob.symbolic["M1"](x["q"], x["p_nominal"]) if self.redundant else None
         regressor = robot_regressor_terms(robot, reference, x["theta"], x["theta_d"], x["r"], null_inertia)
@@ -165,6 +167,13 @@ class RobotFunctions:
         nominal = RobotDynamics(share.robot, p, ca.SX.zeros(self.rob.dims.coordinates), share.null_torque).terms
         return dict(zip(NOMINAL_OUTPUTS, (nominal.inertia, nominal.force, nominal.wrench_map,
                                           nominal.wrench_offset)))
+
+    def _acceleration(self, robot: GraspedRobot, terms: RobotTerms) -> dict[str, ca.SX]:
+        """ζ̈_i = accel_offset + accel_map ẍ_o: the chain's L_i and L̇_i ẋ_o of a square robot,
+        the terms' of a redundant one (whose ζ̈_i the wrench at its gripper does not change)."""
+        if self.redundant:
+            return {"accel_map": terms.accel_map, "accel_offset": terms.accel_offset}
+        return {"accel_map": robot.L, "accel_offset": robot.L_dot_xdot_o}
 
     @lru_cache(maxsize=None)
     def state(self, count: int = 1) -> ca.Function:
@@ -206,11 +215,9 @@ class RobotFunctions:
             d = disturbance(x["disturbance"], x["t"], self.rob.dims.coordinates)
             applied = ca.mtimes(self.rob.symbolic["B1"](x["q"]), x["tau"])
             terms = RobotDynamics(robot, x["p"], d, applied).terms
-            y = {"inertia": terms.inertia, "force": terms.force, "wrench_map": terms.wrench_map,
-                 "wrench_offset": terms.wrench_offset, "q_dot": robot.q_dot, "zeta_dot": robot.zeta_dot}
-            if self.redundant:
-                y.update(accel_map=terms.accel_map, accel_offset=terms.accel_offset)
-            return y
+            return {"inertia": terms.inertia, "force": terms.force, "wrench_map": terms.wrench_map,
+                    "wrench_offset": terms.wrench_offset, "q_dot": robot.q_dot, "zeta_dot": robot.zeta_dot,
+                    **self._acceleration(robot, terms)}
         names = ("q", "grasp", "x_o", "xdot_o", "p", "disturbance", "t") + (("nu",) if self.redundant else ())
         sizes = {name: self.input_sizes[name] for name in names} | {"tau": self.rob.dims.quasi_velocities}
         return self._function("plant", count, sizes, share)
@@ -228,7 +235,8 @@ class RobotFunctions:
             y = {"inertia": terms.inertia, "force": terms.force, "Y_theta": regressor.Y_theta,
                  "wrench_map": terms.wrench_map, "wrench_offset": terms.wrench_offset,
                  "torque_map": robot.torque_map, "zeta_dot": robot.zeta_dot,
-                 "closure": ca.mmax(ca.fabs(closure)), "cond_J_e": condition_number(robot.J_ie)}
+                 "closure": ca.mmax(ca.fabs(closure)), "cond_J_e": condition_number(robot.J_ie),
+                 **self._acceleration(robot, terms)}
             if self.redundant:
                 y["torque_null"] = ca.solve(self.rob.symbolic["B1"](x["q"]), motion.null_torque)
                 s = regressor.s

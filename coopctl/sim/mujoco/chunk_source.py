@@ -39,7 +39,8 @@ and ∫rᵀK_p r by the trapezoidal rule. The output
 record is the model plant's outputs function at the measured state (ẋ_od, ẍ_od, e_o, r, the
 closure residual, cond J_e, κ, rᵀℳr), with what MuJoCo measured or the controller applied in
 place of the model's: ζ̇ (measured), ẍ_o (MuJoCo's acceleration at t_k under τ_k), λ_I (the
-one the controller was given) and τ (applied); with torque limits the held loop's
+one the controller was given), τ (applied) and the wheels' required friction (MuJoCo's
+|f_t|/f_n from the contact forces, as ``wheel_friction``); with torque limits the held loop's
 ``tau_command`` and ``saturated``; then :data:`MUJOCO_RECORDS`. Except for the model plant's
 exact force loop, the outputs of a chunk are one mapped call after the chunk, so the per-step
 work is the plant, the read-out and the controller.
@@ -177,7 +178,7 @@ class MujocoLoop:
         self._sensed = {block: sensors[name][0] for block, name in (
             ("zeta_dot", "zeta_dot"), ("lambda_I_measured", "lambda_I"), ("F_e", "F_e"),
             ("lateral_slip", "lateral_slip"), ("tilt", "tilt"), ("wheel_friction", "wheel_friction"),
-            ("wheel_load", "wheel_load"), ("wheel_slip", "wheel_slip"))}
+            ("wheel_load", "wheel_load"), ("wheel_slip", "wheel_slip"), ("required_friction", "wheel_friction"))}
         self._sensor_lambda = sensors["lambda_I"][0]
         self._y = {b: y.slice(b) for b in ("xddot_o", "lambda_I", "tau", "r", "U_b")}
         self._saturation = (y.slice("tau_command"), y.slice("saturated")) if held is not None else None
