@@ -9,6 +9,7 @@ plain data (:class:`Scenario`); :func:`coopctl.sim.setup.setup` compiles it.
 """
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -70,12 +71,26 @@ class _Model:
     standard_names: list[str]
     defaults: np.ndarray
     joint_ranges: np.ndarray       # (lower, upper) of q[3:], ±∞ where the robot file states none
+    structure: str                 # what a robot file with other parameters only keeps (_structure)
 
 
-def _model(section: Section, folders: list[Path] | None, cache: dict) -> _Model:
-    """The robot file named by the section's ``robot_file`` (relative to the scenario) and its
+def _structure(manifest: Mapping) -> str:
+    """The manifest's robot without its parameters' values: coordinates, quasi-velocities,
+    actuators, parameter and base-parameter names, geometry, bodies, wheels and locked joints.
+    The platform's mass-centre offset ``d_c`` is left out: a two-link robot file states it
+    beside the platform's inertial, as a parameter (MODEL §1)."""
+    tree = manifest.get("tree", {})
+    return json.dumps({
+        "coordinates": manifest["coordinates"], "quasi_velocities": manifest["quasi_velocities"]["choice"],
+        "torques": manifest.get("torques"), "parameters": manifest["parameters"]["names"],
+        "base_parameters": manifest.get("base_parameters", {}).get("names"),
+        "geometry": {k: v for k, v in manifest.get("geometry", {}).items() if k != "d_c"},
+        "tree": {k: tree.get(k) for k in ("bodies", "wheels", "locked")}}, sort_keys=True)
+
+
+def _model(section: Section, folders: list[Path] | None, cache: dict, key: str = "robot_file") -> _Model:
+    """The robot file named by the section's ``key`` (relative to the scenario) and its
     current generated model, found by name in ``folders`` and the model folders."""
-    key = "robot_file"
     recorded = section.text(key)
     depends_on(folders)
     robot_file = (section.source.parent / recorded).resolve()
@@ -110,7 +125,7 @@ def _model(section: Section, folders: list[Path] | None, cache: dict) -> _Model:
                                coordinates=len(manifest["coordinates"]),
                                rates=len(manifest["quasi_velocities"]["zeta_dot"]),
                                planar_pose=f"{manifest['robot']}_J_e" in manifest["functions"],
-                               joint_ranges=ranges,
+                               joint_ranges=ranges, structure=_structure(manifest),
                                standard_names=list(manifest["parameters"]["names"]),
                                defaults=np.array(manifest["parameters"]["defaults"], dtype=float))
     return cache[robot_file]
@@ -214,24 +229,50 @@ def _pose(entry: Section, model: _Model | None, monitor: MonitorLimits | None
     return q0, heading, pitch
 
 
-def _robot_inertials(entry: Section, top: Section, name: str, model: _Model | None) -> np.ndarray:
-    """The robot's standard parameters: its model's, with the scenario's and then its own
-    ``name`` table of bodies."""
+def _robot_inertials(entry: Section, top: Section, name: str, model: _Model | None,
+                     base: _Model | None = None) -> np.ndarray:
+    """The robot's standard parameters: those of ``base`` (default its model), with the
+    scenario's and then its own ``name`` table of bodies."""
     depends_on(model)
-    return _inertials(entry, name, model, _inertials(top, name, model, model.defaults))
+    defaults = (base or model).defaults
+    return _inertials(entry, name, model, _inertials(top, name, model, defaults))
 
 
-def _entries(top: Section, folders: list[Path] | None) -> list[tuple[Section | None, _Model | None]]:
-    """Each ``[[robot]]`` table and its model (``robot_file``, default the scenario's)."""
+def _nominal_model(entry: Section, top: Section, model: _Model | None, folders: list[Path] | None,
+                   cache: dict) -> _Model | None:
+    """The robot file of the robot's nominal parameters (``nominal_robot_file``: its own, or
+    the scenario's for a robot of the scenario's robot file), refused unless it is the robot's
+    with other parameters only; None: the robot's own robot file."""
+    key = "nominal_robot_file"
+    section = entry if entry.has(key) else top if top.has(key) and not entry.has("robot_file") else None
+    if section is None:
+        return None
+    depends_on(model)
+    nominal = _model(section, folders, cache, key)
+    if nominal.structure != model.structure:
+        raise section.error(key, f"{nominal.robot_file} is not {model.robot_file} with other parameters: "
+                                 "their generated models differ in more than the parameters' values (joints, "
+                                 "bodies, geometry or parameters)")
+    return nominal
+
+
+def _entries(top: Section, folders: list[Path] | None
+             ) -> list[tuple[Section | None, _Model | None, _Model | None]]:
+    """Each ``[[robot]]`` table, its model (``robot_file``, default the scenario's) and the
+    model of its nominal parameters (:func:`_nominal_model`)."""
     entries = top.attempt(top.tables, "robot", 2, "expected at least two [[robot]] tables (robots carrying "
                                                   "the object)")
     if entries is None and not top.has("robot"):
         top.attempt(top.text, "robot_file")      # needed as much: say so now
     depends_on(entries)
     cache: dict = {}
-    return [(entry, None if entry is None else entry.attempt(_model, entry if entry.has("robot_file") else top,
-                                                               folders, cache))
-            for entry in entries]
+    found = []
+    for entry in entries:
+        model = None if entry is None else entry.attempt(_model, entry if entry.has("robot_file") else top,
+                                                         folders, cache)
+        nominal = None if entry is None else entry.attempt(_nominal_model, entry, top, model, folders, cache)
+        found.append((entry, model, nominal))
+    return found
 
 
 def _task(obj: Section | None, entries: list | None) -> TaskSpace:
@@ -255,7 +296,7 @@ def _robots(top: Section, entries: list | None, monitor: MonitorLimits | None, t
     grasps: dict[int, np.ndarray] = {}
     nominals: dict[int, tuple[Path, np.ndarray]] = {}
     robots = []
-    for i, (entry, model) in enumerate(entries):
+    for i, (entry, model, nominal_model) in enumerate(entries):
         if entry is None:
             robots.append(None)
             continue
@@ -266,7 +307,7 @@ def _robots(top: Section, entries: list | None, monitor: MonitorLimits | None, t
         posture = entry.attempt(_posture, entry, model)
         effort = entry.attempt(_effort, entry, model)
         true = entry.attempt(_robot_inertials, entry, top, "true_inertials", model)
-        nominal = entry.attempt(_robot_inertials, entry, top, "nominal_inertials", model)
+        nominal = entry.attempt(_robot_inertials, entry, top, "nominal_inertials", model, nominal_model)
         for j, (folder, other) in nominals.items():
             if model is not None and nominal is not None and folder == model.folder and \
                     not np.array_equal(other, nominal):

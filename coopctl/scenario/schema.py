@@ -122,6 +122,11 @@ ROBOT = Table((
                        "close the chain", None, "m, rad", shape="n"),
     Key("disturbance", TABLE, "the disturbance d_i(t) on the robot", {}, table=DISTURBANCE),
     Key("true_inertials", BODIES, "this robot's true inertials (over the scenario's)", None, "kg, m, kg m²"),
+    Key("nominal_robot_file", PATH, "the robot file of this robot's nominal parameters: its robot file with "
+                                    "other parameters only (`coopctl identify`'s `<name>_identified.toml`), "
+                                    "its generated model current; `nominal_inertials` apply over it",
+        Derived("the scenario's `nominal_robot_file` for a robot of the scenario's `robot_file`, else "
+                "this robot's robot file")),
     Key("nominal_inertials", BODIES, "this robot's nominal inertials; robots of one model share one "
                                      "estimate, so theirs must agree", None, "kg, m, kg m²"),
 ))
@@ -198,8 +203,12 @@ SCENARIO = Table((
     Key("dt", NUMBER, f"the RK4 step and control period, at least {value_text(MIN_DT)} s", 1e-3, "s", POSITIVE),
     Key("true_inertials", BODIES, "the plant's true inertials of the bodies given (the others: the "
                                   "robot file's)", None, "kg, m, kg m²"),
+    Key("nominal_robot_file", PATH, "the robot file of the controller's nominal parameters for the robots of "
+                                    "`robot_file`: that robot file with other parameters only (`coopctl "
+                                    "identify`'s `<name>_identified.toml`), its generated model current; the plant "
+                                    "keeps `robot_file`'s", Derived("`robot_file`")),
     Key("nominal_inertials", BODIES, "the controller's nominal inertials of the bodies given (the "
-                                     "others: the robot file's)", None, "kg, m, kg m²"),
+                                     "others: the nominal robot file's)", None, "kg, m, kg m²"),
     Key("desired", TABLE, "the desired object motion x_od(t)", table=DESIRED),
     Key("initial", TABLE, "the object's initial state", {}, table=INITIAL),
     Key("object", TABLE, "the object's true and nominal inertia", table=OBJECT),
