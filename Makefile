@@ -9,7 +9,7 @@ MODELS := paper tall tiago ur5_base so101_base
 # the committed models, generated from modelgen/robots/<name>.toml into generated/<name>/
 export COOPCTL_CACHE := $(CURDIR)/.cache
 
-.PHONY: run test test-slow generate bench mutation-test docs clean
+.PHONY: run test test-slow generate bench study-identified mutation-test docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,10 @@ run: generate
 
 bench: generate
 	$(PY) tests/bench.py
+
+# tiago_pair with the URDF's, the identified and the true nominal model on one truth (≈ 2 min)
+study-identified: generate
+	$(PY) tests/study_identified_nominal.py
 
 mutation-test: generate
 	$(PY) tests/mutation_check.py
