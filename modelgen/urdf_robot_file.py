@@ -26,10 +26,11 @@ from urdf_parser_py import urdf
 
 from coopctl.model_format.errors import InputError
 from coopctl.model_format.inertial import AXISYMMETRIC_Y_PARAMETERS, body_parameters, parse_inertial
+from coopctl.model_format.urdf_location import locate_urdf
 from modelgen.rigid_tree import RigidTree, Sources, rigid_tree
 from modelgen.toml_file import length, name_and_description
 from modelgen.urdf import PLATFORM, WHEEL_JOINTS, platform_robot
-from modelgen.urdf_file import UrdfFile, locate_urdf, read_urdf
+from modelgen.urdf_file import UrdfFile, read_urdf
 
 TOP_KEYS = ("name", "description", "quasi_velocities", "urdf", "arm", "geometry", "platform", "wheel")
 URDF_KEYS = ("file", "base", "left_wheel", "right_wheel", "wheel_radius", "gripper", "locked", "armature")

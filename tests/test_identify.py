@@ -393,3 +393,53 @@ def test_a_urdf_robot_file_regenerated_from_the_identified_one_has_the_identifie
     identified = np.array(report["base_consistent"] or report["base_estimate"])
     assert regenerated.base_names == rob.base_names
     assert np.allclose(regenerated.to_base(regenerated.standard_defaults()), identified, rtol=1e-9, atol=1e-12)
+
+
+def test_an_arm_robot_file_regenerated_from_the_identified_one_has_the_identified_parameters(tmp_path, capsys):
+    """An [arm] robot file on its own platform (the UR5 on the file's platform), perturbed ±30 %
+    and driven on the model plant: identify writes a robot file of the same form — [platform],
+    one [wheel] table, the arm's URDF copied with the identified inertials and damping, the
+    armature in [arm] — and modelgen reads it back to the identified standard parameters: the
+    two wheels one (the form ties them), the wheel joints' damping the robot file's."""
+    robot = "ur5_base"
+    rob = load_robot(robot)
+    exc, _ = optimise(rob, iterations=20, seed=1, duration=12.0)
+    truth = true_parameters(rob, 0.3, 2)
+    path = _write(tmp_path / "log.npz", drive(rob, exc, "model", truth).arrays(rob.name))
+    out = tmp_path / "id"
+    status, _, err = run_cli(capsys, "identify", str(ROBOTS / f"{robot}.toml"), path, "--out", str(out), "--cutoff",
+                             "25", "--no-figures")
+    assert status == 0, err
+    written = tomllib.loads((out / f"{robot}_identified.toml").read_text())
+    assert written["arm"]["file"] == f"{robot}_identified_arm.urdf" and "urdf" not in written
+    assert {"platform", "wheel", "geometry"} <= set(written) and written["arm"]["mount"]["parent"] == "platform"
+    assert generate(out / f"{robot}_identified.toml", tmp_path / "again").returncode == 0
+    regenerated = load_robot(tmp_path / "again")
+    report = __import__("json").loads((out / "identify.json").read_text())
+    standard = np.array((report["consistent"] or {}).get("standard_estimate") or [])
+    assert regenerated.standard_names == rob.standard_names and standard.size == rob.dims.standard
+    assert np.allclose(regenerated.standard_defaults(), standard, rtol=1e-9, atol=1e-12)
+    names = rob.standard_names
+    for p in rob.body_parameter_names["wheel_left"]:
+        assert standard[names.index(f"wheel_left.{p}")] == standard[names.index(f"wheel_right.{p}")]
+    assert np.allclose(regenerated.to_base(regenerated.standard_defaults()), report["base_consistent"], rtol=1e-9,
+                       atol=1e-12)
+
+
+def test_parameters_an_arm_robot_files_platform_cannot_state_are_refused_naming_them():
+    """Two different wheels, or damped wheel joints, have no [wheel] table of their own: no file
+    is written, and the refusal names the parameters."""
+    from coopctl.model_format.errors import InputError
+    from coopctl.studies.identify.robot_file import identified_files
+
+    rob = load_robot("ur5_base")
+    names = rob.standard_names
+    for name, factor in (("wheel_right.m", 1.1), ("wheel_left_joint.fv", None)):
+        standard = rob.standard_defaults()
+        k = names.index(name)
+        standard[k] = standard[k] * factor if factor else 0.5
+        with pytest.raises(InputError) as refused:
+            identified_files(ROBOTS / "ur5_base.toml", rob, standard, "test")
+        assert "[wheel]" in str(refused.value) and name in str(refused.value)
+    assert set(identified_files(ROBOTS / "ur5_base.toml", rob, rob.standard_defaults(), "test")) == {
+        "ur5_base_identified.toml", "ur5_base_identified_arm.urdf"}

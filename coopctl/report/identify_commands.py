@@ -76,7 +76,7 @@ def identify_command(args: argparse.Namespace) -> int:
     from coopctl.studies.identify.filtering import DEFAULT_CUTOFF
     from coopctl.studies.identify.identification import identify
     from coopctl.studies.identify.logs import read_log
-    from coopctl.studies.identify.robot_file import identified_files, model_of
+    from coopctl.studies.identify.robot_file import form_of, identified_files, model_of
 
     rob = model_of(args.robot_file)
     folder = OutputFolder(Path(args.out) if args.out else RESULTS / f"{rob.name}-identify", "identify",
@@ -84,7 +84,7 @@ def identify_command(args: argparse.Namespace) -> int:
     logs = [read_log(path, rob) for path in args.logs]
     heldout = [read_log(path, rob) for path in args.heldout or ()]
     result = identify(rob, logs, heldout, cutoff=DEFAULT_CUTOFF if args.cutoff is None else args.cutoff,
-                      consistent=not args.no_lmi)
+                      consistent=not args.no_lmi, form=form_of(args.robot_file, rob))
     if result.consistent_note and not args.no_lmi:
         notice(f"{result.consistent_note}; the least-squares estimate is written without it")
     header = (f"written by coopctl identify from {args.robot_file} and {len(logs)} log(s): "

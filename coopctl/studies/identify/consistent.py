@@ -8,7 +8,8 @@ parameters π with
     minimise  ‖R (P π − b̂)‖² + λ ‖(π − π₀) / s‖²
     subject to  J_i(π) ⪰ δ I  for every rigid body i,   armatures ≥ 0,   damping ≥ 0
 
-(Wensing, Kim, Slotine 2017), accepted when every body passes the robot file's own check
+(Wensing, Kim, Slotine 2017) — within the parameters the robot file's form can state
+(:class:`Form`: tied parameters equal, the others it cannot state at its values) — accepted when every body passes the robot file's own check
 (a solver's inaccurate optimum too; armatures and damping a solver leaves at −1e-10 are set
 to 0): R the information root of the weighted least-squares fit (a
 deviation of one standard deviation in any direction costs 1), b̂ its estimate, π₀ the robot
@@ -50,6 +51,28 @@ SOLVER_OPTIONS = {"CLARABEL": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_
 """Tolerances below the defaults' 1e-8: the weakly excited directions weigh 1e-8 of the
 strongest in the objective, and they must be solved too."""
 _KINDS = {"m": ("m",), "first": ("mx", "my", "mz"), "inertia": ("Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")}
+
+
+@dataclass(frozen=True)
+class Form:
+    """What a robot file's form can state of the standard parameters: ``tied`` pairs (i, j)
+    it gives one value (an ``[arm]`` robot file's one ``[wheel]`` table for both wheels), and
+    ``fixed`` parameters it cannot give at all (kept at the robot file's values)."""
+
+    tied: tuple[tuple[int, int], ...] = ()
+    fixed: tuple[int, ...] = ()
+
+    def basis(self, n: int) -> np.ndarray:
+        """The n × k map of the form's free coordinates to the scaled change x of the n
+        standard parameters (π = π₀ + s ∘ x: tied parameters, of equal π₀ and s, move as one)."""
+        second = {j: i for i, j in self.tied}
+        free = [k for k in range(n) if k not in second and k not in self.fixed]
+        T = np.zeros((n, len(free)))
+        for column, k in enumerate(free):
+            T[k, column] = 1.0
+        for j, i in second.items():
+            T[j] = T[i]
+        return T
 
 
 @dataclass(frozen=True)
@@ -106,15 +129,19 @@ def scales(rob: RobotModel, nominal: np.ndarray) -> np.ndarray:
     return out
 
 
-def least_change(rob: RobotModel, base: np.ndarray, nominal: np.ndarray | None = None) -> np.ndarray:
-    """The standard parameters nearest ``nominal`` (the robot file's by default), in units of
-    their :func:`scales`, whose base parameters are ``base`` (physical or not)."""
+def least_change(rob: RobotModel, base: np.ndarray, nominal: np.ndarray | None = None,
+                 form: Form = Form()) -> np.ndarray:
+    """The standard parameters of ``form`` nearest ``nominal`` (the robot file's by default),
+    in units of their :func:`scales`, whose base parameters are nearest ``base`` (``base``
+    itself when the form can have it; physical or not)."""
     nominal = rob.standard_defaults() if nominal is None else nominal
     s = scales(rob, nominal)
-    return nominal + s * np.linalg.lstsq(rob.base_map * s, base - rob.base_map @ nominal, rcond=None)[0]
+    T = form.basis(rob.dims.standard)
+    return nominal + s * (T @ np.linalg.lstsq(rob.base_map * s @ T, base - rob.base_map @ nominal, rcond=None)[0])
 
 
-def consistent_fit(rob: RobotModel, fit: Fit, nominal: np.ndarray | None = None) -> ConsistentFit:
+def consistent_fit(rob: RobotModel, fit: Fit, nominal: np.ndarray | None = None,
+                   form: Form = Form()) -> ConsistentFit:
     """The fit of the module docstring; without cvxpy, an error that says what to install."""
     try:
         import cvxpy as cp
@@ -132,9 +159,11 @@ def consistent_fit(rob: RobotModel, fit: Fit, nominal: np.ndarray | None = None)
     # in units of the scales: π = π₀ + s ∘ x; the objective divided by its value at the least
     # change of π₀ that has the estimate's base parameters (its optimum if that is physical),
     # so that the solver's tolerances are relative to the optimum's size
-    x = cp.Variable(rob.dims.standard)
+    T = form.basis(rob.dims.standard)
+    z = cp.Variable(T.shape[1])
+    x = T @ z if form.tied or form.fixed else z       # as before forms: a product by I reaches the solver worse posed
     pi = nominal + cp.multiply(s, x)
-    change = (least_change(rob, fit.estimate, nominal) - nominal) / s
+    change = (least_change(rob, fit.estimate, nominal, form) - nominal) / s
     size = prior * float(change @ change) or 1.0
     objective = (cp.sum_squares(R @ (P @ pi) - R @ fit.estimate) + prior * cp.sum_squares(x)) / size
     index = {name: k for k, name in enumerate(rob.standard_names)}
@@ -164,7 +193,7 @@ def consistent_fit(rob: RobotModel, fit: Fit, nominal: np.ndarray | None = None)
             continue
         status = problem.status
         if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-            standard = nominal + s * np.asarray(x.value, dtype=float)
+            standard = nominal + s * (T @ np.asarray(z.value, dtype=float))
             standard[joints] = np.maximum(standard[joints], 0.0)      # a solver's −1e-10
             if _physical(rob, standard):
                 return ConsistentFit(standard, P @ standard, solver, status)

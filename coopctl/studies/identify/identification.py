@@ -69,9 +69,10 @@ def split(logs: Sequence[RobotLog], heldout: Sequence[RobotLog]) -> tuple[list[R
 
 
 def identify(rob: RobotModel, logs: Sequence[RobotLog], heldout: Sequence[RobotLog] = (),
-             cutoff: float = DEFAULT_CUTOFF, consistent: bool = True) -> Identification:
+             cutoff: float = DEFAULT_CUTOFF, consistent: bool = True, form: lmi.Form = lmi.Form()) -> Identification:
     """Identify ``rob``'s base parameters from ``logs``, validated on ``heldout`` (module
-    docstring); ``consistent`` False skips the LMI, and without cvxpy it is skipped with a note."""
+    docstring); ``consistent`` False skips the LMI, and without cvxpy it is skipped with a note.
+    The standard parameters of the result are of ``form`` (what the robot file can state)."""
     start = time.perf_counter()
     seconds: dict[str, float] = {}
 
@@ -91,16 +92,17 @@ def identify(rob: RobotModel, logs: Sequence[RobotLog], heldout: Sequence[RobotL
     elif not lmi.available():
         note = lmi.INSTALL_HINT
     else:
-        found = lmi.consistent_fit(rob, wls)
+        found = lmi.consistent_fit(rob, wls, form=form)
         lap("consistent")
     held = [filtered(log, cutoff) for log in validated]
     if not held:
         raise InputError(sources, None, "no held-out samples to validate on")
     check = equations(rob, held)
     nominal = rob.to_base(rob.standard_defaults())
+    standard = found.standard if found is not None else lmi.least_change(rob, wls.estimate, form=form)
     result = Identification(
         robot=rob.name, base_names=list(rob.base_names), nominal=nominal, ols=ols, wls=wls, consistent=found,
-        consistent_note=note, standard=found.standard if found is not None else lmi.least_change(rob, wls.estimate),
+        consistent_note=note, standard=standard,
         heldout_rms_wls=torque_rms(check, wls.estimate),
         heldout_rms=torque_rms(check, found.base if found is not None else wls.estimate),
         nominal_rms=torque_rms(check, nominal), heldout_t=np.concatenate([log.t for log in held]), heldout=check,
