@@ -135,7 +135,7 @@ def test_the_model_plant_conserves_the_energy_of_a_free_robot_without_damping():
 def test_noise_free_model_plant_logs_give_the_truths_base_parameters_to_1e_6(tiago, truth, identified):
     """Every base parameter the log determines to a relative standard deviation of 1e-7 (52 of
     67 here, within 5.5e-7; the rest are the wrist's products of inertia down to 1e-9 kg m²,
-    whose errors the filter's remaining bias sets at up to 13 of their deviations, and the
+    whose errors the plant's RK4 step sets — 56 times smaller at a quarter of the step — and the
     parameters the truth has at 0) is the truth's to 1e-6, and the held-out torques are the
     truth's: their residual's RMS is below 1e-6 of the nominal model's on every actuator."""
     true_base = tiago.to_base(truth)
