@@ -443,3 +443,31 @@ def test_parameters_an_arm_robot_files_platform_cannot_state_are_refused_naming_
         assert "[wheel]" in str(refused.value) and name in str(refused.value)
     assert set(identified_files(ROBOTS / "ur5_base.toml", rob, rob.standard_defaults(), "test")) == {
         "ur5_base_identified.toml", "ur5_base_identified_arm.urdf"}
+
+
+def test_an_arm_on_a_urdf_base_is_written_with_both_urdfs_and_read_back_to_its_parameters(tmp_path, monkeypatch):
+    """The UR5 mounted with [arm] on a base URDF: the identified files are the robot file and
+    copies of both URDFs (each body's inertial on its own link, in its file), and modelgen reads
+    them back to the standard parameters they were written with (a physical draw ±30 % of the
+    robot file's: bodies, both wheels apart, armature)."""
+    from test_urdf_model import arm_on_base_urdf
+    from coopctl.studies.identify.robot_file import identified_files
+    from coopctl.studies.sweep import perturbed_parameters
+
+    folder = tmp_path / "robot"
+    folder.mkdir()
+    robot_file = arm_on_base_urdf(folder)
+    assert generate(robot_file, tmp_path / "models" / "on_base").returncode == 0
+    monkeypatch.setenv("COOPCTL_MODELS", str(tmp_path / "models"))
+    rob = load_robot("on_base")
+    standard = perturbed_parameters(rob, rob.standard_defaults(), np.random.default_rng(4), 0.3)
+    files = identified_files(robot_file, rob, standard, "test")
+    assert set(files) == {"on_base_identified.toml", "on_base_identified.urdf", "on_base_identified_arm.urdf"}
+    out = tmp_path / "id"
+    out.mkdir()
+    for name, content in files.items():
+        (out / name).write_bytes(content)
+    assert generate(out / "on_base_identified.toml", tmp_path / "again").returncode == 0
+    regenerated = load_robot(tmp_path / "again")
+    assert regenerated.standard_names == rob.standard_names
+    assert np.allclose(regenerated.standard_defaults(), standard, rtol=1e-9, atol=1e-12)

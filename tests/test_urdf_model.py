@@ -8,6 +8,7 @@ import hashlib
 import json
 import shutil
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -197,16 +198,22 @@ BASE_URDF = """<robot name="base">
 """
 
 
+def arm_on_base_urdf(folder: Path) -> Path:
+    """The robot file ``on_base``, ur5_base's [arm] on BASE_URDF, written into ``folder``."""
+    (folder / "base.urdf").write_text(BASE_URDF)
+    arm = (ROBOTS / "ur5_base.toml").read_text().split("[arm]")[1]
+    robot_file = folder / "on_base.toml"
+    robot_file.write_text('name = "on_base"\n[urdf]\nfile = "base.urdf"\nbase = "platform"\n'
+                          'left_wheel = "wheel_left_joint"\nright_wheel = "wheel_right_joint"\n'
+                          'wheel_radius = 0.1\n[arm]' + arm)
+    return robot_file
+
+
 def test_an_arm_on_a_base_urdf_is_the_arm_on_the_same_platform_in_toml(tmp_path):
     """ur5_base's platform written as a base URDF, the UR5 mounted on it with [arm]: the same
     rigid tree (bodies, placements, axes, parameters, wheels, gripper) as ur5_base.toml."""
     from modelgen.robot_file import load_robot_file
-    (tmp_path / "base.urdf").write_text(BASE_URDF)
-    arm = (ROBOTS / "ur5_base.toml").read_text().split("[arm]")[1]
-    robot_file = tmp_path / "on_base.toml"
-    robot_file.write_text('name = "on_base"\n[urdf]\nfile = "base.urdf"\nbase = "platform"\n'
-                          'left_wheel = "wheel_left_joint"\nright_wheel = "wheel_right_joint"\n'
-                          'wheel_radius = 0.1\n[arm]' + arm)
+    robot_file = arm_on_base_urdf(tmp_path)
     ours, theirs = load_robot_file(robot_file).tree, load_robot_file(ROBOTS / "ur5_base.toml").tree
     assert [(b.name, b.kind, b.parent, b.parameter_names) for b in ours.bodies] == \
         [(b.name, b.kind, b.parent, b.parameter_names) for b in theirs.bodies]
