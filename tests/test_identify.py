@@ -135,7 +135,7 @@ def test_the_model_plant_conserves_the_energy_of_a_free_robot_without_damping():
 def test_noise_free_model_plant_logs_give_the_truths_base_parameters_to_1e_6(tiago, truth, identified):
     """Every base parameter the log determines to a relative standard deviation of 1e-7 (52 of
     67 here, within 5.5e-7; the rest are the wrist's products of inertia down to 1e-9 kg m²,
-    whose errors the filter's remaining bias sets at up to 13 of their deviations, and the
+    whose errors the plant's RK4 step sets — 56 times smaller at a quarter of the step — and the
     parameters the truth has at 0) is the truth's to 1e-6, and the held-out torques are the
     truth's: their residual's RMS is below 1e-6 of the nominal model's on every actuator."""
     true_base = tiago.to_base(truth)
@@ -393,3 +393,81 @@ def test_a_urdf_robot_file_regenerated_from_the_identified_one_has_the_identifie
     identified = np.array(report["base_consistent"] or report["base_estimate"])
     assert regenerated.base_names == rob.base_names
     assert np.allclose(regenerated.to_base(regenerated.standard_defaults()), identified, rtol=1e-9, atol=1e-12)
+
+
+def test_an_arm_robot_file_regenerated_from_the_identified_one_has_the_identified_parameters(tmp_path, capsys):
+    """An [arm] robot file on its own platform (the UR5 on the file's platform), perturbed ±30 %
+    and driven on the model plant: identify writes a robot file of the same form — [platform],
+    one [wheel] table, the arm's URDF copied with the identified inertials and damping, the
+    armature in [arm] — and modelgen reads it back to the identified standard parameters: the
+    two wheels one (the form ties them), the wheel joints' damping the robot file's."""
+    robot = "ur5_base"
+    rob = load_robot(robot)
+    exc, _ = optimise(rob, iterations=20, seed=1, duration=12.0)
+    truth = true_parameters(rob, 0.3, 2)
+    path = _write(tmp_path / "log.npz", drive(rob, exc, "model", truth).arrays(rob.name))
+    out = tmp_path / "id"
+    status, _, err = run_cli(capsys, "identify", str(ROBOTS / f"{robot}.toml"), path, "--out", str(out), "--cutoff",
+                             "25", "--no-figures")
+    assert status == 0, err
+    written = tomllib.loads((out / f"{robot}_identified.toml").read_text())
+    assert written["arm"]["file"] == f"{robot}_identified_arm.urdf" and "urdf" not in written
+    assert {"platform", "wheel", "geometry"} <= set(written) and written["arm"]["mount"]["parent"] == "platform"
+    assert generate(out / f"{robot}_identified.toml", tmp_path / "again").returncode == 0
+    regenerated = load_robot(tmp_path / "again")
+    report = __import__("json").loads((out / "identify.json").read_text())
+    standard = np.array((report["consistent"] or {}).get("standard_estimate") or [])
+    assert regenerated.standard_names == rob.standard_names and standard.size == rob.dims.standard
+    assert np.allclose(regenerated.standard_defaults(), standard, rtol=1e-9, atol=1e-12)
+    names = rob.standard_names
+    for p in rob.body_parameter_names["wheel_left"]:
+        assert standard[names.index(f"wheel_left.{p}")] == standard[names.index(f"wheel_right.{p}")]
+    assert np.allclose(regenerated.to_base(regenerated.standard_defaults()), report["base_consistent"], rtol=1e-9,
+                       atol=1e-12)
+
+
+def test_parameters_an_arm_robot_files_platform_cannot_state_are_refused_naming_them():
+    """Two different wheels, or damped wheel joints, have no [wheel] table of their own: no file
+    is written, and the refusal names the parameters."""
+    from coopctl.model_format.errors import InputError
+    from coopctl.studies.identify.robot_file import identified_files
+
+    rob = load_robot("ur5_base")
+    names = rob.standard_names
+    for name, factor in (("wheel_right.m", 1.1), ("wheel_left_joint.fv", None)):
+        standard = rob.standard_defaults()
+        k = names.index(name)
+        standard[k] = standard[k] * factor if factor else 0.5
+        with pytest.raises(InputError) as refused:
+            identified_files(ROBOTS / "ur5_base.toml", rob, standard, "test")
+        assert "[wheel]" in str(refused.value) and name in str(refused.value)
+    assert set(identified_files(ROBOTS / "ur5_base.toml", rob, rob.standard_defaults(), "test")) == {
+        "ur5_base_identified.toml", "ur5_base_identified_arm.urdf"}
+
+
+def test_an_arm_on_a_urdf_base_is_written_with_both_urdfs_and_read_back_to_its_parameters(tmp_path, monkeypatch):
+    """The UR5 mounted with [arm] on a base URDF: the identified files are the robot file and
+    copies of both URDFs (each body's inertial on its own link, in its file), and modelgen reads
+    them back to the standard parameters they were written with (a physical draw ±30 % of the
+    robot file's: bodies, both wheels apart, armature)."""
+    from test_urdf_model import arm_on_base_urdf
+    from coopctl.studies.identify.robot_file import identified_files
+    from coopctl.studies.sweep import perturbed_parameters
+
+    folder = tmp_path / "robot"
+    folder.mkdir()
+    robot_file = arm_on_base_urdf(folder)
+    assert generate(robot_file, tmp_path / "models" / "on_base").returncode == 0
+    monkeypatch.setenv("COOPCTL_MODELS", str(tmp_path / "models"))
+    rob = load_robot("on_base")
+    standard = perturbed_parameters(rob, rob.standard_defaults(), np.random.default_rng(4), 0.3)
+    files = identified_files(robot_file, rob, standard, "test")
+    assert set(files) == {"on_base_identified.toml", "on_base_identified.urdf", "on_base_identified_arm.urdf"}
+    out = tmp_path / "id"
+    out.mkdir()
+    for name, content in files.items():
+        (out / name).write_bytes(content)
+    assert generate(out / "on_base_identified.toml", tmp_path / "again").returncode == 0
+    regenerated = load_robot(tmp_path / "again")
+    assert regenerated.standard_names == rob.standard_names
+    assert np.allclose(regenerated.standard_defaults(), standard, rtol=1e-9, atol=1e-12)
