@@ -164,8 +164,8 @@ class Figures:
     def of_plants(self, runs: dict, name: str, folder: Path) -> None:
         self._draw(lambda figures: figures.plants_figures(runs, name), folder)
 
-    def of_sweep(self, metrics: dict, summary: dict, folder: Path) -> None:
-        self._draw(lambda figures: figures.sweep_figures(metrics, summary), folder)
+    def of_sweep(self, histograms: dict, summary: dict, folder: Path) -> None:
+        self._draw(lambda figures: figures.sweep_figures(histograms, summary), folder)
 
 
 def _figures_module():
@@ -390,16 +390,17 @@ def _sweep_plan(args: argparse.Namespace):
     return grid, scenario, grid.plan()
 
 
-def _sweep_runs(args: argparse.Namespace, prepared, plan, stop, progress):
-    """The runs of a plan on threads, or on a Dask cluster (``--dask``)."""
+def _sweep_runs(args: argparse.Namespace, prepared, plan, stop, progress, sink):
+    """The runs of a plan on threads, or on a Dask cluster (``--dask``), handed to ``sink``."""
     if args.dask is None:
         from coopctl.studies.sweep import run_plan
 
-        return run_plan(prepared, plan, args.threads or SWEEP_DEFAULTS["threads"], stop, progress=progress)
+        return run_plan(prepared, plan, args.threads or SWEEP_DEFAULTS["threads"], stop, progress=progress,
+                        sink=sink)
     from coopctl.studies.dask_sweep import dask_client, run_plan_on_cluster
 
     with dask_client(args.dask, args.workers) as (client, runner):
-        return run_plan_on_cluster(client, prepared, plan, stop, progress=progress, runner=runner)
+        return run_plan_on_cluster(client, prepared, plan, stop, progress=progress, runner=runner, sink=sink)
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -410,7 +411,8 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
     from coopctl.sim.rollout import sigint_stops
     from coopctl.sim.setup import setup
     from coopctl.sim.simulate import check_model_plant_law
-    from coopctl.studies.sweep import METRICS, sweep_rows, sweep_summary
+    from coopctl.studies.run_records import RunRecords, check_room
+    from coopctl.studies.sweep import METRICS, sweep_histograms, sweep_summary
     from coopctl.studies.sweep_file import grid_summary
 
     grid, scenario, plan = _sweep_plan(args)
@@ -418,31 +420,33 @@ def _sweep_with(args: argparse.Namespace, figures: Figures) -> int:
     name = grid.name if grid is not None else scenario.name
     out = Path(args.out) if args.out else RESULTS_DIR / f"{name}-sweep"
     folder = _folder(out, "sweep", bool(args.out))
+    check_room(folder.path, plan)
     prepared = setup(scenario)
-    bar = RunsProgress(name, plan.runs)
-    try:
-        with sigint_stops() as stop:
-            result = _sweep_runs(args, prepared, plan, stop, bar)
-    finally:
-        bar.close()
-    summary = sweep_summary(result, scenario, plan)
-    if grid is not None:
-        summary.update(grid_summary(result, grid))
-    summary["interrupted"] = stop.is_set()
-    summary["provenance"] = _provenance(scenario, args, "model", grid.source if grid is not None else None)
+    summary, stop = {}, None
 
-    def write(tmp: Path) -> None:
-        with open(tmp / "sweep.csv", "w", encoding="utf-8", newline="") as table:
-            table.writelines(sweep_rows(result, plan))
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
-        figures.of_sweep(result.metrics, summary, tmp)
+    def write(tmp: Path) -> None:                   # the runs stream into the staging folder
+        nonlocal stop
+        bar = RunsProgress(name, plan.runs)
+        with RunRecords(tmp / "sweep.csv", plan) as records:
+            try:
+                with sigint_stops() as stop:
+                    ran = _sweep_runs(args, prepared, plan, stop, bar, records.append)
+            finally:
+                bar.close()
+            summary.update(sweep_summary(records, ran, scenario, plan))
+            if grid is not None:
+                summary.update(grid_summary(records, grid))
+            summary["interrupted"] = stop.is_set()
+            summary["provenance"] = _provenance(scenario, args, "model", grid.source if grid is not None else None)
+            (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+            figures.of_sweep(sweep_histograms(records, plan.runs), summary, tmp)
 
     folder.write(write)
     spread = (f"spread {', '.join(f'{s:g}' for s in summary['axes']['spread'])}"
               if grid is not None and "spread" in summary["axes"] else f"±{100 * plan.spread:.0f} %")
     points = f" at {len(plan.points)} points" if grid is not None else ""
     print(f"{name}: {summary['completed']}/{summary['runs']} runs{points} completed, true parameters "
-          f"{spread}, {result.runs_per_second:.1f} runs/s on {result.runner}")
+          f"{spread}, {summary['runs_per_second']:.1f} runs/s on {summary['runner']}")
     print(f"  {'metric':<24} {'min':>9} {'median':>9} {'p95':>9} {'max':>9}")
     for key in METRICS:
         st = summary["metrics"][key]
@@ -498,9 +502,9 @@ def _plot(args: argparse.Namespace) -> int:
     if kind == "sweep":
         from coopctl.report.results import read_sweep
 
-        metrics, summary = read_sweep(folder)
+        histograms, summary = read_sweep(folder)
         written = OutputFolder(folder, "sweep", None).update(
-            lambda tmp: figures.save(figures.sweep_figures(metrics, summary), tmp))
+            lambda tmp: figures.save(figures.sweep_figures(histograms, summary), tmp))
     elif kind == "compare":
         runs, name = _read_comparison(folder, lambda c: ([folder / c[key] for key in ("adaptive", "non_adaptive")],
                                                           str(c["scenario"])))

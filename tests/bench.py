@@ -172,7 +172,7 @@ def bench_batch(scenario, n: int = 256, repeats: int = 3) -> dict:
     out = {}
     for threads in (1, 2):
         run_batch(prepared, plants[:4], threads)        # build and warm up the map
-        rates = [run_batch(prepared, plants, threads).runs_per_second for _ in range(repeats)]
+        rates = [run_batch(prepared, plants, threads).ran.runs_per_second for _ in range(repeats)]
         out[f"threads_{threads}"] = {"runs_per_second": stats(rates)}
     out["speedup_2_vs_1"] = out["threads_2"]["runs_per_second"]["median"] / out["threads_1"]["runs_per_second"]["median"]
     return out

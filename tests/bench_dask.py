@@ -51,11 +51,11 @@ def bench_dask(scenario: Scenario, n: int = 256, repeats: int = 5) -> dict:
     with ExitStack() as stack:
         clients = {w: stack.enter_context(dask_client("local", w))[0] for w in rates}
         for client in clients.values():
-            run_plan_on_cluster(client, prepared, warm_up)
+            run_plan_on_cluster(client, prepared, warm_up, sink=lambda part: None)
         for _ in range(repeats):                # alternating, so that a changing load hits both
             for workers, client in clients.items():
                 cpu = worker_cpu(client)
-                rates[workers].append(run_plan_on_cluster(client, prepared, plan).runs_per_second)
+                rates[workers].append(run_plan_on_cluster(client, prepared, plan, sink=lambda part: None).runs_per_second)
                 cpu_per_run[workers].append((worker_cpu(client) - cpu) / n)
     for workers, values in rates.items():
         out[f"workers_{workers}"] = {"runs_per_second": {"median": float(np.median(values)),

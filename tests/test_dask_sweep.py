@@ -21,7 +21,7 @@ from coopctl.studies.dask_sweep import dask_client, run_plan_on_cluster
 from coopctl.model_format.errors import InputError
 from coopctl.scenario.scenario_file import load_scenario
 from coopctl.sim.setup import setup
-from coopctl.studies.sweep import GROUP, SweepPlan, run_plan, sweep_table
+from coopctl.studies.sweep import GROUP, BatchResult, SweepPlan, run_plan, sweep_table
 
 DASK = Path(sys.executable).parent / "dask"
 QUICK = ["--duration", "1.5", "--window", "0.5", "1.5"]
@@ -37,7 +37,7 @@ def base():
 @pytest.fixture(scope="module")
 def one_thread(base) -> str:
     plan = SweepPlan(((),), RUNS, 0.3, SEED)
-    return sweep_table(run_plan(base, plan, threads=1), plan)
+    return sweep_table(BatchResult.collected(lambda sink: run_plan(base, plan, threads=1, sink=sink)), plan)
 
 
 def _free_port() -> int:
@@ -96,7 +96,7 @@ def test_a_sweep_on_a_running_cluster_equals_one_thread(scheduler, base, one_thr
 
     plan = SweepPlan(((),), RUNS, 0.3, SEED)
     with dask_client(scheduler) as (client, _):                 # another client, the same workers
-        again = run_plan_on_cluster(client, base, plan)
+        again = BatchResult.collected(lambda sink: run_plan_on_cluster(client, base, plan, sink=sink))
         kept = client.run(kept_setups)
     assert sweep_table(again, plan) == one_thread
     assert sorted(kept.values()) == [1, 1]                      # both worked, each set up once
@@ -114,8 +114,8 @@ def test_a_local_cluster_of_two_worker_processes(base, one_thread):
         assert len(pids) == 2 and os.getpid() not in pids
         thresholds = client.run(lambda: os.environ.get("MALLOC_MMAP_THRESHOLD_"))
         assert set(thresholds.values()) == {str(dask_sweep.WORKER_MMAP_THRESHOLD)}
-        result = run_plan_on_cluster(client, base, plan, runner=runner)
-    assert sweep_table(result, plan) == one_thread and result.workers == 2
+        result = BatchResult.collected(lambda sink: run_plan_on_cluster(client, base, plan, runner=runner, sink=sink))
+    assert sweep_table(result, plan) == one_thread and result.ran.workers == 2
     deadline = time.monotonic() + 10
     while any(Path(f"/proc/{pid}").exists() for pid in pids) and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -184,7 +184,7 @@ def test_workers_with_other_models_are_refused(scheduler, base, monkeypatch):
     monkeypatch.setattr(dask_sweep, "_model_digests", lambda models: {m: "another" for m in models})
     with dask_client(scheduler) as (client, _):
         with pytest.raises(InputError, match="has another version of the robot model"):
-            run_plan_on_cluster(client, base, SweepPlan(((),), 2, 0.3, 0))
+            run_plan_on_cluster(client, base, SweepPlan(((),), 2, 0.3, 0), sink=print)
 
 
 def test_without_dask_the_option_says_what_to_install(capsys, tmp_path, monkeypatch):

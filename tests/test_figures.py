@@ -13,6 +13,7 @@ from coopctl.report.results import summary, trajectory_arrays
 from coopctl.scenario.scenario_file import load_scenario
 from coopctl.sim.setup import setup
 from coopctl.sim.simulate import simulate
+from coopctl.studies.run_statistics import array_histograms
 from conftest import run_cli, run_module
 from figure_reading import catch_saved, overlapping_tick_labels, read, same_picture
 
@@ -202,7 +203,7 @@ def test_a_sweeps_histograms_count_its_completed_runs(tmp_path):
     for key in metrics:
         metrics[key][[3, 17]] = np.nan                        # two runs that stopped
     summary = {"scenario": "paper", "runs": 40, "completed": 38, "seed": 5, "spread": 0.3}
-    figures = written(sweep_figures(metrics, summary), tmp_path)
+    figures = written(sweep_figures(array_histograms(metrics), summary), tmp_path)
     assert list(figures) == ["sweep_histograms.png"]                       # no grid: no heat map
     title, axes = read(figures["sweep_histograms.png"])
     assert title == "paper: 38/40 runs, true parameters ±30 % (seed 5)"
@@ -214,7 +215,7 @@ def test_a_sweeps_histograms_count_its_completed_runs(tmp_path):
         assert ax.ylabel == "runs" and sum(ax.bars) == 38 == len(finite)
         assert np.allclose(ax.data_limits[:2], (finite.min(), finite.max()))
     grid = grid_summary([[1.0, 2.0], [3.0, 4.0]], [1.0, 2.0], [0.0, 5.0])
-    assert list(dict(sweep_figures(metrics, grid))) == ["sweep_histograms.png", "sweep_heatmap.png"]
+    assert list(dict(sweep_figures(array_histograms(metrics), grid))) == ["sweep_histograms.png", "sweep_heatmap.png"]
 
 
 @pytest.mark.parametrize("kind", ["run", "compare", "sweep grid"])

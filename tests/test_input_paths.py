@@ -236,7 +236,7 @@ def test_a_sweep_table_of_huge_finite_values_is_drawn(capsys, finished_sweep, tm
 @pytest.mark.parametrize("change, key, why", [
     (lambda s: s.pop("seed"), "seed", "missing"),
     (lambda s: s.update(runs="3"), "runs", "expected an integer ≥ 0"),
-    (lambda s: s.update(runs=10**12), "runs", "at most 1000000"),
+    (lambda s: s.update(runs=10**12), "runs", "at most 1000000000"),
     (lambda s: s.update(spread=None), "spread", "expected a finite number"),
     (lambda s: s.update(heatmap=[]), "heatmap", "expected a table"),
     (lambda s: s.update(heatmap={"values": [[1.0]], "x_values": [1.0], "y_values": [1.0], "x": "K_p", "y": "nope",
@@ -288,7 +288,7 @@ def test_cache_index_entries_of_other_types_are_refused_as_entries(tmp_path):
 
 # ---- numbers and names -----------------------------------------------------------------------
 
-@pytest.mark.parametrize("option, value, most", [("--n", "1000000000", "1000000"), ("--seed", str(10**30), str(2**63 - 1)),
+@pytest.mark.parametrize("option, value, most", [("--n", "10000000000", "1000000000"), ("--seed", str(10**30), str(2**63 - 1)),
                                                  ("--threads", "100000", "1024")])
 def test_huge_integer_options_are_refused_with_their_bound(capsys, option, value, most):
     with pytest.raises(SystemExit) as exit_:
@@ -298,6 +298,25 @@ def test_huge_integer_options_are_refused_with_their_bound(capsys, option, value
     assert exit_.value.code == 2 and option in err and f"must be at most {most}" in err
 
 
+def test_a_sweep_without_room_for_its_table_is_refused_before_it_runs(capsys, tmp_path, monkeypatch):
+    """The table and the records of a sweep stream to disk: a file system with less room than
+    they need (here, one that says 1 MB is free) is refused, naming the folder, nothing run."""
+    from collections import namedtuple
+
+    from coopctl.cli import main
+    from coopctl.studies import run_records
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(run_records.shutil, "disk_usage", lambda path: usage(10**7, 9 * 10**6, 10**6))
+    status = main(["sweep", "paper", "--n", "20000", "--duration", "0.01", "--window", "0", "0.01",
+                   "--out", str(tmp_path / "big")])
+    err = capsys.readouterr().err
+    # per run: a record of 5 float64 (40 B) and a row of up to 59 B ('19999,1,' + 4 metrics of 11
+    # characters, 3 commas, ',""\n'): ≈ 20000 × 99 B
+    assert status == 2 and f"{tmp_path / 'big'}: a sweep of 20000 runs writes ≈ 0.00198 GB" in err
+    assert "0.001 GB are free there" in err and not (tmp_path / "big").exists()
+
+
 def test_huge_record_every_is_refused(capsys):
     with pytest.raises(SystemExit):
         from coopctl.cli import main
@@ -305,8 +324,8 @@ def test_huge_record_every_is_refused(capsys):
     assert "must be at most 1000000000" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("keys, why", [("runs_per_point = 1000000000000", "must be at most 1e6"),
-                                       ("runs_per_point = 600000", "runs: a sweep has at most 1000000"),
+@pytest.mark.parametrize("keys, why", [("runs_per_point = 1000000000000", "must be at most 1e9"),
+                                       ("runs_per_point = 600000000", "runs: a sweep has at most 1000000000"),
                                        ("runs_per_point = 2\nseed = 100000000000000000000", "must be at most")])
 def test_huge_integers_in_a_sweep_file(capsys, tmp_path, keys, why):
     sweep = tmp_path / "grid.toml"

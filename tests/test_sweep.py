@@ -91,13 +91,14 @@ def test_plot_reads_a_sweeps_table_and_refuses_a_broken_one(base, tmp_path):
     result = run_module("coopctl", "sweep", "paper", "--n", "3", "--duration", "1.5", "--window", "0.5", "1.5",
                         "--seed", "4", "--no-figures", "--out", str(tmp_path / "s"))
     assert result.returncode == 0, result.stderr
-    metrics, summary = read_sweep(tmp_path / "s")
+    histograms, summary = read_sweep(tmp_path / "s")
     rows = (tmp_path / "s" / "sweep.csv").read_text().splitlines()
-    assert summary["runs"] == 3 and all(len(metrics[key]) == 3 for key in METRICS)
-    for i, row in enumerate(rows[1:]):
-        for key, text in zip(rows[0].split(","), row.split(",")):
-            if key in METRICS:
-                assert metrics[key][i] == float(text)
+    assert summary["runs"] == 3
+    for key in METRICS:                         # the table's values, to its digits, binned
+        values = [float(row.split(",")[rows[0].split(",").index(key)]) for row in rows[1:]]
+        counts, edges = histograms[key]
+        assert counts.sum() == 3 and (edges[0], edges[-1]) == (min(values), max(values))
+        assert np.array_equal(counts, np.histogram(values, bins=len(counts))[0])
     table = tmp_path / "s" / "sweep.csv"
     cells = rows[1].split(",")
     cells[rows[0].split(",").index("max_e_o_window")] = "x"

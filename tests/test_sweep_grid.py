@@ -13,7 +13,7 @@ from coopctl.cli import main
 from coopctl.scenario.scenario_file import load_scenario
 from coopctl.sim.setup import setup
 from coopctl.sim.simulate import simulate
-from coopctl.studies.sweep import (METRICS, BatchResult, PlantSpec, at_point, perturbed_plant,
+from coopctl.studies.sweep import (METRICS, BatchResult, PlantSpec, Ran, at_point, perturbed_plant,
                            perturbed_scenarios, run_plan, sweep_table)
 from coopctl.studies.sweep_file import heatmap_cells, load_sweep_file, point_summaries
 
@@ -89,7 +89,8 @@ def test_results_do_not_depend_on_grouping_or_threads(base, tmp_path):
     thread or two: a run's result depends on its own plant only."""
     plan = load_sweep_file(write_grid(tmp_path, GRID.format(n=3).replace("[1.0, 3.0]", "[1.0]"))).plan()
     assert plan.runs == 18
-    tables = {(group, threads): sweep_table(run_plan(base, plan, threads, group=group), plan)
+    tables = {(group, threads): sweep_table(BatchResult.collected(lambda sink: run_plan(base, plan, threads, group=group,
+                                                                                  sink=sink)), plan)
               for group, threads in ((16, 1), (5, 2), (1, 2))}
     assert len(set(tables.values())) == 1
     rows = list(csv.DictReader(next(iter(tables.values())).splitlines()))
@@ -139,7 +140,7 @@ def test_a_heat_map_cell_pools_the_points_of_the_other_axes(tmp_path):
     metrics = {k: rng.uniform(0, 1, plan.runs) for k in METRICS}
     metrics["rms_e_o_window"][[0, 7, 20]] = np.nan                       # runs that stopped
     result = BatchResult(metrics, np.isfinite(metrics["rms_e_o_window"]), ["completed"] * plan.runs,
-                         1.0, 1, "test")
+                         Ran(plan.runs, 1.0, 1, "test"))
     heat = heatmap_cells(result, grid)
     assert heat["pooled_axes"] == ["object_mass"]
     for i, gamma in enumerate(heat["y_values"]):

@@ -19,6 +19,8 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from coopctl.studies.run_statistics import BINS, Histogram
+
 DPI = 110
 Q_LABELS = ("x [m]", "y [m]", "θ [rad]", "θ₁ [rad]", "θ₂ [rad]")
 TAU_LABELS = ("τ_l [N m]", "τ_r [N m]", "τ₁ [N m]", "τ₂ [N m]")
@@ -264,11 +266,13 @@ def plants_compared(runs: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, str
     return fig
 
 
-def sweep_histograms(metrics: dict[str, np.ndarray], summary: dict) -> Figure:
-    """One histogram per metric of a sweep (its runs that completed)."""
+def sweep_histograms(histograms: dict[str, Histogram | None], summary: dict) -> Figure:
+    """One histogram per metric of a sweep (its runs that completed), counted beforehand
+    (:func:`coopctl.studies.run_statistics.histogram`: a sweep's runs are never all in memory)."""
     fig = _figure(9, 6, left=0.08, bottom=0.09, top=0.9, hspace=0.35, wspace=0.25)
     for ax, (key, label) in zip(fig.subplots(2, 2).ravel(), METRIC_LABELS.items()):
-        ax.hist(metrics[key][np.isfinite(metrics[key])], bins=24, color="tab:blue", alpha=0.8)
+        counts, edges = histograms[key] if histograms[key] is not None else (None, BINS)
+        ax.hist([] if counts is None else edges[:-1], edges, weights=counts, color="tab:blue", alpha=0.8)
         ax.xaxis.set_major_locator(MaxNLocator(5))          # room for labels of 6 digits
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel(label)
@@ -367,9 +371,9 @@ def plants_figures(runs: dict[str, dict[str, np.ndarray]], name: str) -> Figures
         (first["t"], first["lambda_Id"]), f"{name} on each plant: tracking error and internal force")
 
 
-def sweep_figures(metrics: dict[str, np.ndarray], summary: dict) -> Figures:
+def sweep_figures(histograms: dict[str, Histogram | None], summary: dict) -> Figures:
     """A sweep's histograms and, for a grid with one, its heat map."""
-    yield "sweep_histograms.png", sweep_histograms(metrics, summary)
+    yield "sweep_histograms.png", sweep_histograms(histograms, summary)
     if "heatmap" in summary:
         yield "sweep_heatmap.png", sweep_heatmap(summary)
 

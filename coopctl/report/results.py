@@ -13,7 +13,7 @@ import json
 import math
 import time
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +25,8 @@ from coopctl.model_format.limits import MAX_RUNS
 from coopctl.report.checked import check_trajectory, heatmap_fields, npz_headers, summary_fields
 from coopctl.report.output_folder import OutputFolder
 from coopctl.sim.simulate import RunResult
+from coopctl.studies.run_records import CHUNK
+from coopctl.studies.run_statistics import Histogram, histograms
 from coopctl.studies.sweep import AXES, METRICS
 
 TRAJECTORY = "trajectory.npz"
@@ -181,36 +183,45 @@ def read_summary(folder: Path) -> object:
     return read_json(path, "results summary")
 
 
-def read_sweep(folder: Path) -> tuple[dict[str, np.ndarray], dict]:
-    """The metrics of every run (from ``sweep.csv``, to its 6 digits; NaN where a run left
-    one undefined) and ``summary.json`` of a sweep's folder; a missing, truncated or foreign
-    file, or a value the figures cannot use, is refused naming it and what is wrong."""
+def read_sweep(folder: Path) -> tuple[dict[str, Histogram | None], dict]:
+    """The histograms of the metrics of every run (from ``sweep.csv``, to its 6 digits; a run
+    that left a metric undefined is not counted) and ``summary.json`` of a sweep's folder; the
+    table is read twice, ``CHUNK`` rows at a time, never held whole. A missing, truncated or
+    foreign file, or a value the figures cannot use, is refused naming it and what is wrong."""
     folder = Path(folder)
     summary_path = folder / SUMMARY
     summary = summary_fields(read_summary(folder), summary_path, SWEEP_SUMMARY)
     if summary["runs"] > MAX_RUNS:
-        raise InputError(summary_path, "runs", f"{summary['runs']} runs: at most {MAX_RUNS} are read back")
+        raise InputError(summary_path, "runs", f"{summary['runs']} runs: a sweep has at most {MAX_RUNS}")
     if "heatmap" in summary:
         summary_fields(summary, summary_path, {"sweep": str, "runs_per_point": "count"})
         heatmap_fields(summary, summary_path, AXES)
     path = folder / "sweep.csv"
     if file_kind(path) is None:
         raise InputError(folder, None, "not a sweep's folder: no sweep.csv")
-    metrics = {key: np.empty(summary["runs"]) for key in METRICS}
+    return histograms(lambda: _table_chunks(path, summary["runs"]), METRICS), summary
+
+
+def _table_chunks(path: Path, runs: int) -> Iterator[dict[str, np.ndarray]]:
+    """The metrics of a sweep table's ``runs`` rows, ``CHUNK`` rows at a time."""
     rows = 0
+    chunk = {key: [] for key in METRICS}
     try:
         with open_regular(path, "sweep table") as raw, io.TextIOWrapper(raw, encoding="utf-8", newline="") as table:
             for row in csv.DictReader(table):
-                if rows == summary["runs"]:
-                    raise InputError(path, None, f"more rows than the {summary['runs']} runs summary.json counts")
+                if rows == runs:
+                    raise InputError(path, None, f"more rows than the {runs} runs summary.json counts")
                 for key in METRICS:
-                    metrics[key][rows] = _metric(row, key, path, rows)
+                    chunk[key].append(_metric(row, key, path, rows))
                 rows += 1
+                if rows % CHUNK == 0:
+                    yield {key: np.array(values) for key, values in chunk.items()}
+                    chunk = {key: [] for key in METRICS}
     except (OSError, UnicodeDecodeError, csv.Error) as error:
         raise InputError(path, None, f"unreadable ({error})") from None
-    if rows != summary["runs"]:
-        raise InputError(path, None, f"{rows} rows, but summary.json counts {summary['runs']} runs")
-    return metrics, summary
+    if rows != runs:
+        raise InputError(path, None, f"{rows} rows, but summary.json counts {runs} runs")
+    yield {key: np.array(values, dtype=np.float64) for key, values in chunk.items()}
 
 
 def _metric(row: dict, key: str, path: Path, index: int) -> float:

@@ -10,7 +10,7 @@ A task carries plain data: the scenario (scattered to the workers once) and the
 scenario up once — models loaded, inverse kinematics, the compiled closed loop loaded from
 its cache folder or compiled into it (``COOPCTL_CACHE`` or the user cache; processes on one
 host share it) — and keeps it for the tasks that follow. Results come back as they finish
-and are put in place by run index, so ``sweep.csv`` is the same bytes as on threads.
+and are handed on in run order, so ``sweep.csv`` is the same bytes as on threads.
 Workers must run the same coopctl and casadi and see the scenario's robot models at the
 same paths with the same content; this is checked before any task is sent.
 """
@@ -26,6 +26,7 @@ import signal
 import tempfile
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -35,7 +36,7 @@ from coopctl.model_format.manifest import MANIFEST, sha256
 from coopctl.sim.description import Scenario
 from coopctl.sim.setup import Setup, setup
 from coopctl.sim.simulate import check_model_plant_law
-from coopctl.studies.sweep import GROUP, BatchResult, GroupResult, PlantSpec, SweepPlan, run_specs
+from coopctl.studies.sweep import AHEAD, GROUP, GroupResult, PlantSpec, Ran, Sink, SweepPlan, run_specs
 
 LOCAL = "local"
 ADDRESS = re.compile(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.-]*):(\d{1,5})")
@@ -205,42 +206,57 @@ def _result(future, runs: int) -> GroupResult:
 
 def run_plan_on_cluster(client, setup: Setup, plan: SweepPlan, stop: threading.Event | None = None,
                         group: int = GROUP, progress: Callable[[int], None] | None = None,
-                        runner: str = "a Dask cluster") -> BatchResult:
+                        runner: str = "a Dask cluster", *, sink: Sink) -> Ran:
     """:func:`coopctl.studies.sweep.run_plan` on the workers of a Dask cluster, one task per group
-    of ``group`` runs. Setting ``stop`` cancels the groups not finished (their runs count
-    as interrupted) and returns what finished."""
+    of ``group`` runs, at most :data:`~coopctl.studies.sweep.AHEAD` per worker sent ahead of the
+    oldest unfinished one (so memory does not grow with the plan); the groups go to ``sink`` in
+    run order. Setting ``stop`` cancels the groups not finished (their runs count as
+    interrupted, as do those never sent)."""
     distributed = _distributed()
     check_model_plant_law(setup.scenario)
     environment = _check_workers(client, setup.scenario)
     stop = stop or threading.Event()
-    groups = plan.groups(group)
-    start = time.perf_counter()
+    start, runs = time.perf_counter(), 0
     scenario = client.scatter(setup.scenario, broadcast=True, hash=False)
     key = _setup_key(setup.scenario, environment["models"])
-    futures = [client.submit(_run_on_worker, scenario, key, [plan.spec(r) for r in runs], pure=False)
-               for runs in groups]
-    group_of = {future.key: g for g, future in enumerate(futures)}
-    parts: list[GroupResult | None] = [None] * len(groups)
-    finished = distributed.as_completed(futures)
+    workers = len(client.scheduler_info()["workers"])
+    pending: deque = deque()                                   # (its runs, its task), oldest first
+
+    def hand_on(part: GroupResult) -> None:
+        nonlocal runs
+        sink(part)
+        runs += len(part.completed)
+
+    def oldest() -> GroupResult:
+        """The oldest group's result once it finished, or its runs interrupted on ``stop``."""
+        size, future = pending.popleft()
+        while not future.done() and not stop.is_set():
+            try:
+                distributed.wait([future], timeout=POLL_S)
+            except Exception:          # timed out, or the task was lost: its status says which
+                pass
+        if future.done():
+            if progress is not None:
+                progress(size)
+            return _result(future, size)
+        client.cancel([future])
+        return GroupResult.not_run(size, "interrupted: cancelled before it finished")
+
     try:
-        while not finished.is_empty() and not stop.is_set():
-            batch = finished.next_batch(block=False)
-            for future in batch:
-                g = group_of[future.key]
-                parts[g] = _result(future, len(groups[g]))
-                if progress is not None:
-                    progress(len(groups[g]))
-            if not batch:
-                stop.wait(POLL_S)
+        for runs_of_group in plan.groups(group):
+            if stop.is_set():
+                while pending:
+                    hand_on(oldest())
+                hand_on(GroupResult.not_run(len(runs_of_group), "interrupted: cancelled before it finished"))
+                continue
+            pending.append((len(runs_of_group), client.submit(_run_on_worker, scenario, key,
+                                                              [plan.spec(r) for r in runs_of_group], pure=False)))
+            if len(pending) >= AHEAD * max(workers, 1):
+                hand_on(oldest())
+        while pending:
+            hand_on(oldest())
     finally:
-        left = [future for future in futures if not future.done()]
+        left = [future for _, future in pending if not future.done()]
         if left:
             client.cancel(left)
-    wall = time.perf_counter() - start
-    for g, part in enumerate(parts):
-        if part is None and futures[g].status == "finished":      # done as Ctrl-C came
-            parts[g] = _result(futures[g], len(groups[g]))
-        elif part is None:
-            parts[g] = GroupResult.not_run(len(groups[g]), "interrupted: cancelled before it finished")
-    workers = len(client.scheduler_info()["workers"])
-    return BatchResult.of_groups(parts, wall, workers, runner)
+    return Ran(runs, time.perf_counter() - start, workers, runner)

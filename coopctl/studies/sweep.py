@@ -20,16 +20,21 @@ points of a grid differ by their values, not by their sample of plants).
 is mapped over a group's runs, so one call advances every run of the group by a chunk, and
 the rollout driver accumulates per-run metrics from each chunk's records without keeping
 them; the groups are shared out to threads (:mod:`coopctl.studies.dask_sweep`: to the processes
-of a Dask cluster). A group's result depends on its own runs only.
+of a Dask cluster). A group's result depends on its own runs only. A plan's groups go, in run
+order, to a sink as they finish (:mod:`coopctl.studies.run_records` writes them to disk), a
+bounded number of groups ahead, so that a sweep of any size runs in the memory of a few groups;
+its summary is read back from the sink (:mod:`coopctl.studies.run_statistics`).
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -41,6 +46,7 @@ from coopctl.sim.rollout import Rollout, drive
 from coopctl.sim.description import ObjectSchedule, Scenario
 from coopctl.sim.setup import Setup
 from coopctl.sim.simulate import check_model_plant_law, run_metrics, run_monitor
+from coopctl.studies.run_statistics import Chunks, Histogram, histograms, statistics
 
 METRICS = ("max_e_o_window", "rms_e_o_window", "max_e_I_after_1s", "max_abs_tau_after_1s")
 AXES = ("K_p", "K_f", "Gamma", "object_mass", "spread")
@@ -149,9 +155,9 @@ class SweepPlan:
         return PlantSpec(point, dict(point).get("spread", self.spread), self.seed,
                          run % self.runs_per_point)
 
-    def groups(self, size: int) -> list[range]:
-        """Consecutive runs, ``size`` at a time."""
-        return [range(i, min(i + size, self.runs)) for i in range(0, self.runs, size)]
+    def groups(self, size: int) -> Iterator[range]:
+        """Consecutive runs, ``size`` at a time (made as they are asked for)."""
+        return (range(i, min(i + size, self.runs)) for i in range(0, self.runs, size))
 
 
 class GroupResult(NamedTuple):
@@ -173,26 +179,53 @@ class GroupResult(NamedTuple):
                            [message] * runs)
 
 
-@dataclass
-class BatchResult:
-    metrics: dict[str, np.ndarray]        # per run
-    completed: np.ndarray                 # per run
-    messages: list[str]
+Sink = Callable[[GroupResult], None]
+"""Where a batch's groups go, in run order, as they finish (:class:`coopctl.studies.run_records.RunRecords`)."""
+
+
+class RunTable(Protocol):
+    """Per-run values of a batch read back over consecutive runs in chunks, each a column by
+    name: the metrics of :data:`METRICS`, and ``completed`` (1.0 or 0.0)."""
+
+    def chunks(self, runs: range) -> Iterable[dict[str, np.ndarray]]: ...
+
+
+@dataclass(frozen=True)
+class Ran:
+    """How a batch ran: its runs, their wall time, the workers (threads, or the cluster's
+    worker processes) and where, for people."""
+
+    runs: int
     wall_time_s: float
-    workers: int                          # threads, or the cluster's worker processes
-    runner: str                           # where the runs ran, for people
+    workers: int
+    runner: str
 
     @property
     def runs_per_second(self) -> float:
-        return len(self.completed) / self.wall_time_s
+        return self.runs / self.wall_time_s
+
+
+@dataclass
+class BatchResult:
+    """A batch's runs held in memory (:func:`run_batch`; :meth:`collected` of a plan's)."""
+
+    metrics: dict[str, np.ndarray]        # per run
+    completed: np.ndarray                 # per run
+    messages: list[str]
+    ran: Ran
 
     @staticmethod
-    def of_groups(parts: Sequence[GroupResult], wall_time_s: float, workers: int,
-                  runner: str) -> BatchResult:
-        """The batch of groups of consecutive runs, in run order."""
+    def collected(run: Callable[[Sink], Ran]) -> BatchResult:
+        """The groups that ``run`` hands its sink, joined."""
+        parts: list[GroupResult] = []
+        ran = run(parts.append)
         runs = GroupResult.joined(parts)
-        return BatchResult(metrics=runs.metrics, completed=runs.completed, messages=runs.messages,
-                           wall_time_s=wall_time_s, workers=workers, runner=runner)
+        return BatchResult(runs.metrics, runs.completed, runs.messages, ran)
+
+    def chunks(self, runs: range) -> Iterable[dict[str, np.ndarray]]:
+        """:class:`RunTable`'s: one slice."""
+        yield {**{k: v[runs.start:runs.stop] for k, v in self.metrics.items()},
+               "completed": self.completed[runs.start:runs.stop].astype(np.float64)}
 
 
 def _run_group(setups: list[Setup], stop: threading.Event | None = None) -> GroupResult:
@@ -245,12 +278,18 @@ outputs (runs × 500 records × ~100 numbers) stay in cache, large enough that t
 work per call is negligible."""
 
 
-def _on_threads(groups: Sequence[tuple[int, Callable[[], GroupResult]]], threads: int,
-                stop: threading.Event | None, progress: Callable[[int], None] | None) -> BatchResult:
+AHEAD = 4
+"""Groups submitted per thread beyond the one awaited: enough to keep every thread busy while
+the oldest group finishes, few enough that memory does not grow with the number of groups."""
+
+
+def run_groups(groups: Iterable[tuple[int, Callable[[], GroupResult]]], threads: int,
+               stop: threading.Event | None, progress: Callable[[int], None] | None, sink: Sink) -> Ran:
     """Run (size, group) pairs on ``threads`` threads (the compiled calls release Python's
-    lock); a group not started when ``stop`` is set is not run."""
-    def run(group: tuple[int, Callable[[], GroupResult]]) -> GroupResult:
-        size, compute = group
+    lock), handing each group's result to ``sink`` in the groups' order; at most
+    :data:`AHEAD` × ``threads`` groups are under way or waiting, so a batch of any size runs
+    in the memory of a few groups. A group not started when ``stop`` is set is not run."""
+    def run(size: int, compute: Callable[[], GroupResult]) -> GroupResult:
         if stop is not None and stop.is_set():
             return GroupResult.not_run(size, "interrupted before it started")
         result = compute()
@@ -258,11 +297,32 @@ def _on_threads(groups: Sequence[tuple[int, Callable[[], GroupResult]]], threads
             progress(size)
         return result
 
-    start = time.perf_counter()
+    start, runs = time.perf_counter(), 0
+
+    def hand_on(part: GroupResult) -> None:
+        nonlocal runs
+        sink(part)
+        runs += len(part.completed)
+
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        parts = list(pool.map(run, groups))
-    return BatchResult.of_groups(parts, time.perf_counter() - start, threads,
-                                 f"{threads} thread{'s' if threads > 1 else ''}")
+        pending: deque = deque()
+        try:
+            for size, compute in groups:
+                if stop is not None and stop.is_set():          # the rest is not run: no thread needed
+                    while pending:
+                        hand_on(pending.popleft().result())
+                    hand_on(GroupResult.not_run(size, "interrupted before it started"))
+                    continue
+                pending.append(pool.submit(run, size, compute))
+                if len(pending) >= AHEAD * threads:
+                    hand_on(pending.popleft().result())
+            while pending:
+                hand_on(pending.popleft().result())
+        except BaseException:
+            for future in pending:
+                future.cancel()
+            raise
+    return Ran(runs, time.perf_counter() - start, threads, f"{threads} thread{'s' if threads > 1 else ''}")
 
 
 def run_batch(setup: Setup, plants: list[Scenario], threads: int = 2,
@@ -276,56 +336,71 @@ def run_batch(setup: Setup, plants: list[Scenario], threads: int = 2,
     check_model_plant_law(setup.scenario)
     setups = [setup.for_plant(plant) for plant in plants]
     chunks = [setups[i:i + group] for i in range(0, len(setups), group)]
-    return _on_threads([(len(c), lambda c=c: _run_group(c, stop)) for c in chunks], threads, stop, progress)
+    return BatchResult.collected(lambda sink: run_groups([(len(c), lambda c=c: _run_group(c, stop)) for c in chunks],
+                                                         threads, stop, progress, sink))
 
 
 def run_plan(setup: Setup, plan: SweepPlan, threads: int = 2, stop: threading.Event | None = None,
-             group: int = GROUP, progress: Callable[[int], None] | None = None) -> BatchResult:
-    """:func:`run_batch` of a plan's runs, each group's plants made on its thread."""
+             group: int = GROUP, progress: Callable[[int], None] | None = None, *, sink: Sink) -> Ran:
+    """:func:`run_batch` of a plan's runs, each group's plants made on its thread, the groups'
+    results handed to ``sink`` in run order and not kept (:func:`run_groups`)."""
     check_model_plant_law(setup.scenario)
-    return _on_threads([(len(runs), lambda runs=runs: run_specs(setup, [plan.spec(r) for r in runs], stop))
-                        for runs in plan.groups(group)], threads, stop, progress)
+    return run_groups(((len(runs), lambda runs=runs: run_specs(setup, [plan.spec(r) for r in runs], stop))
+                       for runs in plan.groups(group)), threads, stop, progress, sink)
 
 
 def _number(value: float) -> str:
     return f"{value:.12g}"
 
 
-def sweep_rows(result: BatchResult, plan: SweepPlan | None = None) -> Iterator[str]:
-    """The lines of the sweep's CSV table, one at a time (written as they come, so that a
-    table of many runs is never held whole): a header, then one row per run; for a grid, with
-    its point, its draw and the point's values."""
+def table_header(plan: SweepPlan | None = None) -> str:
+    """The header line of the sweep's CSV table; for a grid, with a run's point, its draw and
+    the point's values."""
     axes = plan.axes if plan is not None else ()
     grid = "point,plant," + "".join(f"{a}," for a in axes) if axes else ""
-    yield f"run,{grid}completed," + ",".join(METRICS) + ",message\n"
-    for i, ok in enumerate(result.completed):
-        values = ",".join("" if np.isnan(result.metrics[k][i]) else f"{result.metrics[k][i]:.6g}"
-                          for k in METRICS)
+    return f"run,{grid}completed," + ",".join(METRICS) + ",message\n"
+
+
+def table_rows(part: GroupResult, first: int, plan: SweepPlan | None = None) -> Iterator[str]:
+    """The rows of the sweep's CSV table of consecutive runs from run ``first``, one at a time."""
+    axes = plan.axes if plan is not None else ()
+    columns = [part.metrics[k].tolist() for k in METRICS]         # Python floats: formatted alike, faster
+    for j, ok in enumerate(part.completed.tolist()):
+        i = first + j
+        values = ",".join("" if math.isnan(column[j]) else f"{column[j]:.6g}" for column in columns)
         where = ""
         if axes:
             spec = plan.spec(i)
             where = f"{plan.point_of(i)},{spec.draw}," + "".join(f"{_number(v)}," for _, v in spec.point)
-        yield f"{i},{where}{int(ok)},{values},\"{result.messages[i]}\"\n"
+        yield f"{i},{where}{int(ok)},{values},\"{part.messages[j]}\"\n"
 
 
 def sweep_table(result: BatchResult, plan: SweepPlan | None = None) -> str:
-    """The sweep's CSV table (:func:`sweep_rows`) as one text."""
-    return "".join(sweep_rows(result, plan))
+    """The sweep's CSV table of a batch held in memory, as one text."""
+    return table_header(plan) + "".join(table_rows(GroupResult(result.metrics, result.completed, result.messages),
+                                                   0, plan))
 
 
-def metric_statistics(values: np.ndarray) -> dict[str, float] | None:
-    """min / median / p95 / max of the finite values; None when there are none."""
-    v = values[np.isfinite(values)]
-    if not v.size:
-        return None
-    return {"min": float(v.min()), "median": float(np.median(v)), "max": float(v.max()),
-            "p95": float(np.percentile(v, 95))}
+def runs_values(table: RunTable, column: str, runs: Sequence[range]) -> Chunks:
+    """A pass over one column of some ranges of runs of ``table``."""
+    return lambda: (chunk[column] for r in runs for chunk in table.chunks(r))
 
 
-def sweep_summary(result: BatchResult, scenario: Scenario, plan: SweepPlan) -> dict:
-    return {"scenario": scenario.name, "runs": int(len(result.completed)),
-            "completed": int(result.completed.sum()), "spread": plan.spread, "seed": plan.seed,
+def completed_runs(table: RunTable, runs: Sequence[range]) -> int:
+    """How many of the runs completed."""
+    return int(sum(chunk.sum() for chunk in runs_values(table, "completed", runs)()))
+
+
+def sweep_summary(table: RunTable, ran: Ran, scenario: Scenario, plan: SweepPlan) -> dict:
+    every = [range(plan.runs)]
+    return {"scenario": scenario.name, "runs": plan.runs,
+            "completed": completed_runs(table, every), "spread": plan.spread, "seed": plan.seed,
             "adaptive": scenario.controller.adaptive, "window_s": list(scenario.window),
-            "runner": result.runner, "workers": result.workers, "wall_time_s": result.wall_time_s,
-            "runs_per_second": result.runs_per_second,
-            "metrics": {k: metric_statistics(result.metrics[k]) for k in METRICS}}
+            "runner": ran.runner, "workers": ran.workers, "wall_time_s": ran.wall_time_s,
+            "runs_per_second": ran.runs_per_second,
+            "metrics": {k: statistics(runs_values(table, k, every)) for k in METRICS}}
+
+
+def sweep_histograms(table: RunTable, runs: int) -> dict[str, Histogram | None]:
+    """Per metric, the histogram of its finite values over the first ``runs`` runs."""
+    return histograms(lambda: table.chunks(range(runs)), METRICS)

@@ -37,7 +37,8 @@ from coopctl.model_format.files import file_kind
 from coopctl.scenario.scenario_file import Scenario, read_toml, results_name
 from coopctl.scenario.section import Section, collected, depends_on
 from coopctl.model_format.limits import MAX_RUNS
-from coopctl.studies.sweep import AXES, METRICS, BatchResult, SweepPlan, metric_statistics
+from coopctl.studies.run_statistics import statistics
+from coopctl.studies.sweep import AXES, METRICS, RunTable, SweepPlan, completed_runs, runs_values
 from coopctl.studies.sweep_schema import SWEEP
 
 SWEEP_FILE_KEYS = ("scenario", "runs_per_point", "axes")
@@ -173,32 +174,31 @@ def load_sweep_file(path: str | Path) -> SweepGrid:
                      spread=spread, seed=seed, axes=axes, heatmap=heatmap)
 
 
-def point_summaries(result: BatchResult, plan: SweepPlan) -> list[dict]:
+def _point_runs(plan: SweepPlan, p: int) -> range:
+    return range(p * plan.runs_per_point, (p + 1) * plan.runs_per_point)
+
+
+def point_summaries(table: RunTable, plan: SweepPlan) -> list[dict]:
     """Per point: its values, runs completed, and min / median / p95 / max of each metric."""
-    n = plan.runs_per_point
-    out = []
-    for p, point in enumerate(plan.points):
-        runs = slice(p * n, (p + 1) * n)
-        out.append({"point": p, **dict(point), "runs": n,
-                    "completed": int(result.completed[runs].sum()),
-                    "metrics": {k: metric_statistics(result.metrics[k][runs]) for k in METRICS}})
-    return out
+    return [{"point": p, **dict(point), "runs": plan.runs_per_point,
+             "completed": completed_runs(table, [_point_runs(plan, p)]),
+             "metrics": {k: statistics(runs_values(table, k, [_point_runs(plan, p)])) for k in METRICS}}
+            for p, point in enumerate(plan.points)]
 
 
-def heatmap_cells(result: BatchResult, grid: SweepGrid) -> dict:
+def heatmap_cells(table: RunTable, grid: SweepGrid) -> dict:
     """The heat map's statistic of its metric over the runs of each (x, y) cell: the runs of
     every point with those two values (a cell pools the points of any other axes)."""
     h = grid.heatmap
     plan = grid.plan()
     axes = dict(grid.axes)
     xs, ys = axes[h.x], axes[h.y]
-    points = np.array([[dict(point)[h.x], dict(point)[h.y]] for point in plan.points])
-    run_points = points[np.arange(plan.runs) // plan.runs_per_point]
     values = np.full((len(ys), len(xs)), np.nan)
     for i, y in enumerate(ys):
         for j, x in enumerate(xs):
-            cell = result.metrics[h.metric][(run_points[:, 0] == x) & (run_points[:, 1] == y)]
-            stats = metric_statistics(cell)
+            cell = [_point_runs(plan, p) for p, point in enumerate(plan.points)
+                    if dict(point)[h.x] == x and dict(point)[h.y] == y]
+            stats = statistics(runs_values(table, h.metric, cell))
             if stats is not None:
                 values[i, j] = stats[h.statistic]
     pooled = [name for name in axes if name not in (h.x, h.y)]
@@ -207,11 +207,11 @@ def heatmap_cells(result: BatchResult, grid: SweepGrid) -> dict:
             "values": [[None if np.isnan(v) else float(v) for v in row] for row in values]}
 
 
-def grid_summary(result: BatchResult, grid: SweepGrid) -> dict:
+def grid_summary(table: RunTable, grid: SweepGrid) -> dict:
     """What a sweep file adds to a sweep's summary: its axes, each point, the heat map."""
     out = {"sweep": grid.name, "sweep_file": str(grid.source), "runs_per_point": grid.runs_per_point,
            "axes": {name: list(values) for name, values in grid.axes},
-           "points": point_summaries(result, grid.plan())}
+           "points": point_summaries(table, grid.plan())}
     if grid.heatmap is not None:
-        out["heatmap"] = heatmap_cells(result, grid)
+        out["heatmap"] = heatmap_cells(table, grid)
     return out

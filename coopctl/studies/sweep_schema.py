@@ -33,7 +33,7 @@ HEATMAP = Table((
 SWEEP = Table((
     NAME,
     Key("scenario", STRING, "a shipped scenario's name, or a .toml path relative to this file"),
-    Key("runs_per_point", INTEGER, "perturbed plants run at each point (all points: at most 10⁶ runs)",
+    Key("runs_per_point", INTEGER, "perturbed plants run at each point (all points: at most 10⁹ runs)",
         range=Range(low=1, high=MAX_RUNS)),
     Key("spread", NUMBER, "the perturbation of the true parameters, unless it is an axis", 0.3, range=SPREAD),
     Key("seed", INTEGER, "the seed of the perturbations (plant j is the same draw at every point)", 0,
