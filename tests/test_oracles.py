@@ -144,6 +144,90 @@ def test_base_parameters_are_the_combinations_derived_by_hand(name):
             assert base[key] == pytest.approx(value, abs=1e-12), key
 
 
+# ---- golden base parameters of the committed URDF robots --------------------------------------
+# From the numbers of their vendor URDFs (example-robot-data, copied here by hand) and robot
+# files, never through the project's parsers. A body's standard parameters are about its own
+# frame's origin: m c and I_o = I_c + m (|c|² E − c cᵀ). Of the last link, turning about its joint
+# axis a (the link frame's z or y), only the moment about a, the difference of the two other
+# moments, the products and the first moments across a act; fixed links are merged into the link
+# that carries them. The forward acceleration's coefficient of the platform is the mass of
+# everything it carries plus, per wheel, its spin moment / r² (a wheel spins at v / r).
+
+UR5_ARM = 3.7 + 8.393 + 2.275 + 1.219 + 1.219 + 0.1879    # shoulder … wrist_3 (URDF <mass>)
+TIAGO_LIFTED = (6.93198 + 0.6222 + 0.66123                 # torso_lift_link, head_1, head_2 (locked)
+                + 0.2197 + 5 * 0.001                       # xtion_link and its five frames
+                + 2.083078 + 1.792499 + 2.27586 + 1.892788 + 1.07424 + 0.28722 + 0.05935   # arm_1 … arm_7
+                + 3 * 0.1)                                 # arm_tool, wrist_ft, wrist_ft_tool links
+TIAGO_BASE = (28.26649 + 0.25821 + 2 * 1e-6 + 0.01         # base_link, cover, antennas, imu
+              + 2 * 1.82362 + 4 * (0.101 + 0.03677)        # wheels; casters (fixed: the model locks them)
+              + 14.0136 + 0.01 + 0.0001)                   # torso_fixed, its column, rgbd_laser
+ARM_7_C = (0.00011, -0.00034, 0.02405)                     # arm_7_link: m 0.05935, I_c diag(1.4e-5, 1.4e-5, 4e-6)
+JAW_C = (-0.00157495, -0.0300244, 0.0192755)               # so101's moving jaw: m 0.012
+
+URDF_GOLDEN = {
+    # ur5_base.toml: platform m = 40 with c_x = −0.05; wheels m = 1.5, spin moment I_yy = 0.0075,
+    # r = 0.1; the arm mounted at x = 0.2 (its base_link, 4.0 kg, centred there; the shoulder
+    # pan axis is vertical through it, so every arm mass adds 0.2 m to the first moment).
+    # wrist_3 turns about its y: m = 0.1879 centred on its origin, I = diag(0.0171364731454,
+    # 0.0171364731454, 0.033822); armature 0.1 (the robot file's).
+    "ur5_base": {"beta.platform.m": 40 + 4.0 + UR5_ARM + 2 * 1.5 + 2 * 0.0075 / 0.1**2,      # 65.4939
+                 "beta.platform.mx": 40 * -0.05 + 0.2 * (4.0 + UR5_ARM),                      # 2.19878
+                 "beta.wrist_3_link.mx": 0.0, "beta.wrist_3_link.mz": 0.0,
+                 "beta.wrist_3_link.Ixx": 0.0171364731454 - 0.033822,                         # I_xx − I_zz
+                 "beta.wrist_3_link.Iyy": 0.0171364731454,
+                 "beta.wrist_3_joint.Ia": 0.1},
+    # tiago.toml: the prismatic torso lift carries head (locked), arm and tool links, grouped on
+    # the lift; the rest is the base's, with each wheel's spin moment I_zz = 0.00839239692 (its
+    # link's z is the axle, its centre on it) / r², r = 0.0985. The base's forward acceleration's
+    # coefficient is the sum of the two. arm_7 turns about its z; the three tool links (0.1 kg
+    # each, no inertia) lie on that axis at z = 0.046, 0.05385, 0.066575, so they change none of
+    # these: mx = m c_x, my = m c_y, I_zz + m (c_x² + c_y²), (I_xx − I_yy) + m (c_y² − c_x²),
+    # −m c_x c_y, −m c_x c_z; armature 0.02 (the robot file's).
+    "tiago": {"beta.base_footprint.m": TIAGO_BASE + 2 * 0.00839239692 / 0.0985**2,            # 48.4867
+              "beta.torso_lift_link.m": TIAGO_LIFTED,                                           # 18.2051
+              "beta.arm_7_link.mx": 0.05935 * ARM_7_C[0], "beta.arm_7_link.my": 0.05935 * ARM_7_C[1],
+              "beta.arm_7_link.Izz": 4e-6 + 0.05935 * (ARM_7_C[0]**2 + ARM_7_C[1]**2),
+              "beta.arm_7_link.Ixx": 0.05935 * (ARM_7_C[1]**2 - ARM_7_C[0]**2),
+              "beta.arm_7_link.Ixy": -0.05935 * ARM_7_C[0] * ARM_7_C[1],
+              "beta.arm_7_link.Ixz": -0.05935 * ARM_7_C[0] * ARM_7_C[2],
+              "beta.arm_7_joint.Ia": 0.02},
+    # so101_base.toml: the gripper joint turns the moving jaw about its z; its URDF inertial
+    # m = 0.012 at JAW_C, I_c = [[6.61427e-6, −3.19807e-7, −5.90717e-9], [·, 1.89032e-6,
+    # −1.09945e-7], [·, ·, 5.28738e-6]]; armature 0.005 (the robot file's). (Its platform's
+    # forward-acceleration parameter is not a total mass: its base set groups the shoulder's
+    # products of inertia into it, with coefficients up to ~600, so it is not checked here.)
+    "so101_base": {"beta.moving_jaw_so101_v1_link.mx": 0.012 * JAW_C[0],
+                   "beta.moving_jaw_so101_v1_link.my": 0.012 * JAW_C[1],
+                   "beta.moving_jaw_so101_v1_link.Izz": 5.28738e-06 + 0.012 * (JAW_C[0]**2 + JAW_C[1]**2),
+                   "beta.moving_jaw_so101_v1_link.Ixx": 6.61427e-06 - 1.89032e-06 + 0.012 * (JAW_C[1]**2 - JAW_C[0]**2),
+                   "beta.moving_jaw_so101_v1_link.Ixy": -3.19807e-07 - 0.012 * JAW_C[0] * JAW_C[1],
+                   "beta.moving_jaw_so101_v1_link.Ixz": -5.90717e-09 - 0.012 * JAW_C[0] * JAW_C[2],
+                   "beta.moving_jaw_so101_v1_link.Iyz": -1.09945e-07 - 0.012 * JAW_C[1] * JAW_C[2],
+                   "beta.gripper.Ia": 0.005},
+}
+"""Base parameters of the committed URDF robots that can be worked out by hand (a few each)."""
+
+
+@pytest.mark.parametrize("name", sorted(URDF_GOLDEN))
+def test_golden_base_parameters_of_the_committed_urdf_robots(name):
+    """To 10⁻⁸ relative: the generator snaps the URDF's angles (π/2 as 1.57079632679) to
+    rationals, which moves a first moment of 10⁻⁵ by ~10⁻¹⁴."""
+    rob = load_robot(name)
+    base = dict(zip(rob.base_definitions, rob.to_base(rob.standard_defaults())))
+    for key, expected in URDF_GOLDEN[name].items():
+        assert base[key] == pytest.approx(expected, rel=1e-8, abs=1e-15), key
+
+
+def test_tiagos_forward_acceleration_weighs_the_whole_robot():
+    """Base and lift together: every URDF link's mass (the 64.961867 kg its <mass> values sum to),
+    and the wheels' spin moments over r²."""
+    rob = load_robot("tiago")
+    base = dict(zip(rob.base_definitions, rob.to_base(rob.standard_defaults())))
+    assert TIAGO_BASE + TIAGO_LIFTED == pytest.approx(64.961867, abs=1e-9)
+    assert base["beta.base_footprint.m"] + base["beta.torso_lift_link.m"] == pytest.approx(
+        64.961867 + 2 * 0.00839239692 / 0.0985**2, rel=1e-12)
+
+
 # ---- the sweep's draws -------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
