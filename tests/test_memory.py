@@ -43,16 +43,9 @@ def tree_memory(pid: int) -> int:
     return total
 
 
-def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, float]:
-    """The process tree's peak and the check's estimate of a run of ``duration`` seconds, its
-    closed loop compiled beforehand (a compilation ends before the records are allocated: with a
-    cold cache the tree peaked at 324 MiB while gcc compiled this closed loop, above the 251 MiB
-    a run of 10⁵ records is estimated at — the estimate is of the run, made after compiling)."""
-    warm = subprocess.run([sys.executable, "-m", "coopctl", "run", "paper", "--duration", "0.01", "--window", "0",
-                           "0.01", "--no-figures", "--out", str(tmp_path / "warm")], cwd=PROJECT, capture_output=True)
-    assert warm.returncode == 0, warm.stderr
-    args = [sys.executable, "-m", "coopctl", "-v", "run", "paper", "--duration", str(duration), "--window", "0",
-            str(duration), "--out", str(tmp_path / "run"), *([] if figures else ["--no-figures"])]
+def tree_peak(args: list[str]) -> tuple[int, str]:
+    """The peak of the process tree of command ``args`` (sampled every 5 ms) and its stderr;
+    the command must succeed."""
     process = subprocess.Popen(args, cwd=PROJECT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     peak = 0
     while process.poll() is None:
@@ -60,7 +53,20 @@ def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, 
         time.sleep(0.005)
     err = process.stderr.read().decode()
     assert process.returncode == 0, err
-    estimate = float(re.search(r"memory: .* \(peak ([0-9.e+]+) MiB\)", err).group(1)) * 2**20
+    return peak, err
+
+
+def peak_and_estimate(tmp_path, duration: float, figures: bool) -> tuple[float, float]:
+    """The process tree's peak and the check's estimate of a run of ``duration`` seconds, its
+    closed loop compiled beforehand (a compilation ends before the records are allocated, and
+    has a check of its own: tests/test_compile_memory.py)."""
+    warm = subprocess.run([sys.executable, "-m", "coopctl", "run", "paper", "--duration", "0.01", "--window", "0",
+                           "0.01", "--no-figures", "--out", str(tmp_path / "warm")], cwd=PROJECT, capture_output=True)
+    assert warm.returncode == 0, warm.stderr
+    peak, err = tree_peak([sys.executable, "-m", "coopctl", "-v", "run", "paper", "--duration", str(duration),
+                           "--window", "0", str(duration), "--out", str(tmp_path / "run"),
+                           *([] if figures else ["--no-figures"])])
+    estimate = float(re.search(r"memory: the run .* \(peak ([0-9.e+]+) MiB\)", err).group(1)) * 2**20
     return peak, estimate
 
 

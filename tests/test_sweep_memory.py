@@ -19,6 +19,7 @@ from coopctl.studies.run_statistics import LOADED
 SWEEP = """
 import json, resource, sys
 from pathlib import Path
+from types import SimpleNamespace
 import numpy as np
 from coopctl.studies.run_records import RunRecords
 from coopctl.studies.sweep import METRICS, GroupResult, Ran, SweepPlan, run_groups, sweep_histograms, sweep_summary
@@ -38,8 +39,8 @@ def group(first, size):
 groups = ((len(r), lambda r=r: group(r.start, len(r))) for r in plan.groups(256))
 with RunRecords(folder / "sweep.csv", plan) as records:
     ran = run_groups(groups, 2, None, None, records.append)
-    summary = sweep_summary(records, ran, type("S", (), {"name": "stub", "window": (0.0, 1.0),
-                                                         "controller": type("C", (), {"adaptive": True})})(), plan)
+    scenario = SimpleNamespace(name="drawn", window=(0.0, 1.0), controller=SimpleNamespace(adaptive=True))
+    summary = sweep_summary(records, ran, scenario, plan)
     summary["points"] = point_summaries(records, plan)
     counts = {k: int(h[0].sum()) for k, h in sweep_histograms(records, plan.runs).items()}
 print(json.dumps({"peak_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "summary": summary,

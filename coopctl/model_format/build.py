@@ -24,11 +24,12 @@ from pathlib import Path
 
 import casadi as ca
 
-from coopctl.model_format.errors import CoopctlError, notice
+from coopctl.model_format.errors import LOGGER, CoopctlError, notice
 from coopctl.model_format.files import file_kind, write_atomically
 from coopctl.model_format.interrupt import STOP_SIGNALS, Interrupted, signals_interrupt
 from coopctl.model_format.staging import process_token, token_gone
 from coopctl.model_format.manifest import sha256
+from coopctl.model_format.memory import USABLE, available_memory, resident_memory
 
 COMPILER = os.environ.get("CC", "gcc")
 # -fno-semantic-interposition lets gcc inline CasADi's small helpers (casadi_sq, …) inside
@@ -37,8 +38,42 @@ COMPILER = os.environ.get("CC", "gcc")
 KERNEL_FLAGS = ("-O2", "-fPIC", "-shared", "-fno-semantic-interposition")
 
 
+COMPILE_MEMORY = {"-O2": (46 << 20, 212), "-O1": (47 << 20, 200)}
+"""gcc's peak memory (its whole process tree: the driver, ``cc1``, ``as``, the linker) compiling
+generated C with these flags, as (bytes, bytes per byte of C): CasADi's C is long lists of
+expressions, which cc1 holds per function. Measured (gcc 12, sampled every 5 ms): the committed
+models' kernels at -O2 — paper and tall 0.19 MB of C: 83 MiB, ur5_base 0.82 MB: 198 MiB,
+so101_base 1.31 MB: 303 MiB, tiago 1.49 MB: 345 MiB (estimates 1.00–1.07× these); closed loops
+at -O1 — paper 0.22 MB: 88 MiB, ur5_base 2.06 MB: 436 MiB, tiago 2.81 MB: 445 MiB (1.01–1.31×:
+cc1's garbage collector makes its peak a sawtooth over what it holds, not a line in the C's
+length; the line is drawn above every point, so that the check never lets a compile through
+that does not fit)."""
+
+
 class BuildError(CoopctlError):
-    """The C compiler is missing or refused the generated code."""
+    """The C compiler is missing or refused the generated code, or would not fit in memory."""
+
+
+def compile_memory(source: Path, flags: tuple[str, ...]) -> int:
+    """Bytes gcc takes at its peak compiling ``source`` with ``flags`` (:data:`COMPILE_MEMORY`,
+    by the optimisation level; the highest for another)."""
+    size = source.stat().st_size
+    levels = [flag for flag in flags if flag in COMPILE_MEMORY] or list(COMPILE_MEMORY)
+    return max(COMPILE_MEMORY[level][0] + COMPILE_MEMORY[level][1] * size for level in levels)
+
+
+def check_compile_memory(source: Path, flags: tuple[str, ...]) -> None:
+    """Refuse to start gcc when its peak (:func:`compile_memory`) would not fit in
+    :data:`~coopctl.model_format.memory.USABLE` of the memory available: the check before a
+    run covers a cold compile's peak too (this process keeps what it holds meanwhile)."""
+    need, budget = compile_memory(source, flags), int(USABLE * available_memory())
+    LOGGER.debug("memory: compiling %s adds up to %.4g MiB to the %.4g MiB the process holds (peak %.4g MiB)",
+                 source.name, need / 2**20, resident_memory() / 2**20, (need + resident_memory()) / 2**20)
+    if need > budget:
+        raise BuildError(f"compiling {source} ({source.stat().st_size / 1e6:.3g} MB of C) takes ≈ "
+                         f"{need / 2**30:.3g} GiB at gcc's peak, more than {USABLE:.0%} of the memory "
+                         f"available ({budget / USABLE / 2**30:.3g} GiB): free memory, or compile it on "
+                         "a larger machine (the library is then kept in the cache)")
 
 
 def cache_dir() -> Path:
@@ -99,6 +134,7 @@ def compile_library(source: Path, flags: tuple[str, ...] = KERNEL_FLAGS,
                          f"to build {source}")
     target.parent.mkdir(parents=True, exist_ok=True)
     _remove_stranded_builds(target)
+    check_compile_memory(source, flags)
     fd, partial = tempfile.mkstemp(prefix=f".{target.name}.{process_token()}.", dir=target.parent)
     os.close(fd)
     try:

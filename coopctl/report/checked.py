@@ -18,7 +18,7 @@ import numpy as np
 
 from coopctl.model_format.errors import InputError
 from coopctl.model_format.input_file import open_regular
-from coopctl.sim.simulate import available_memory
+from coopctl.model_format.memory import available_memory
 
 MAX_NAME_CHARACTERS = 256
 """Characters of a name array's entry (a parameter's or a velocity's name)."""

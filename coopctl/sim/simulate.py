@@ -3,7 +3,6 @@
 """
 from __future__ import annotations
 
-import os
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -15,6 +14,7 @@ from coopctl.sim.held_loop import HeldLoop
 from coopctl.symbolic.layout import Layout
 from coopctl.sim.metrics import RunMetrics, Windows
 from coopctl.model_format.errors import LOGGER, InputError, notice
+from coopctl.model_format.memory import USABLE, available_memory, resident_memory
 from coopctl.sim.monitor import Monitor
 from coopctl.sim.rollout import Rollout, drive, kept_records
 from coopctl.sim.description import Scenario
@@ -111,35 +111,10 @@ class RunResult:
         return self.setup.structure
 
 
-def available_memory() -> int:
-    """Bytes of memory available to a new allocation (Linux: MemAvailable)."""
-    try:
-        for line in open("/proc/meminfo", encoding="ascii"):
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
-    except (OSError, ValueError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError, AttributeError):
-        return 8 << 30
-
-
 WRITE_ALLOWANCE = 100 * 2**20
 """Bytes that writing a run's results and drawing its figures take beyond its records (the
 figures draw a bounded number of points per line, coopctl.report.figures; measured: 65 MB
 for the paper scenario's, tests/test_memory.py)."""
-USABLE = 0.9
-"""The share of the memory available that a run may add to what the process holds."""
-
-
-def resident_memory() -> int:
-    """Bytes this process holds in memory now (Linux: /proc/self/statm), 0 where unknown."""
-    try:
-        with open("/proc/self/statm", encoding="ascii") as statm:
-            return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError, IndexError):
-        return 0
 
 
 def run_memory(structure: ClosedLoopStructure, records: int) -> int:
