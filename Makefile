@@ -5,8 +5,9 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-MODELS := paper tall tiago ur5_base so101_base
 # the committed models, generated from modelgen/robots/<name>.toml into generated/<name>/
+# (largest first, so that two at a time end together)
+MODELS := tiago so101_base ur5_base paper tall
 export COOPCTL_CACHE := $(CURDIR)/.cache
 
 .PHONY: run test test-slow generate bench study-identified mutation-test docs clean
@@ -16,10 +17,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,mujoco,dask,docs,identify]'
 	touch $(STAMP)
 
+# two at a time: each is one gcc, and the largest (tiago) takes as long as the rest together
 generate: $(STAMP)
-	for name in $(MODELS); do $(PY) -m modelgen generate modelgen/robots/$$name.toml || exit 1; done
+	printf 'modelgen/robots/%s.toml\n' $(MODELS) | xargs -n 1 -P 2 $(PY) -m modelgen generate
 
-# the suite on every core (pytest-xdist): 647 tests take ≈ 10 CPU minutes
+# the suite on every core (pytest-xdist): 812 tests take ≈ 10 CPU minutes warm, 14 cold
 test: generate
 	$(PY) -m pytest -q -n auto
 

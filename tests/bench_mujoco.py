@@ -44,11 +44,12 @@ class Replay:
                                   theta_hat=np.zeros_like(theta_hat0), lambda_I=np.zeros(n_lambda))
         self.output = ControlOutput(tau=np.zeros((m, 4)), theta_hat_dot=np.zeros_like(theta_hat0), U_a=None,
                                     U_b=np.zeros(n_lambda), e_o=None, r=None, kappa=0.0)
-        self.k = 0
+        self.state = np.zeros(1)                 # the step's index: the loop saves and restores it
 
     def evaluate(self, t: float) -> None:
-        self.output.tau[:], self.output.U_b[:] = self.taus[self.k], self.U_b[self.k]
-        self.k += 1
+        k = int(self.state[0])
+        self.output.tau[:], self.output.U_b[:] = self.taus[k], self.U_b[k]
+        self.state[0] = k + 1
 
 
 def _prepared(name: str, **controller):

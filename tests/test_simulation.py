@@ -8,7 +8,7 @@ from coopctl.model.robot import load_robot
 from coopctl.dynamics.closure import closure_residual
 from coopctl.symbolic.kernel import Kernel
 from coopctl.scenario.scenario_file import load_scenario
-from coopctl.sim.closed_loop import CHUNK
+from coopctl.sim.closed_loop import CHUNK, MEASURED_OUTPUTS
 from coopctl.sim.setup import setup
 from coopctl.sim.simulate import simulate
 
@@ -66,6 +66,25 @@ def test_compiled_rollout_equals_per_step_evaluation(paper_scenario, threads):
                                for k in range(len(result.t))])
     assert np.abs(packed - states).max() < 1e-12 * max(1.0, np.abs(states).max())
     assert np.abs(outputs_packed - records).max() < 1e-12 * max(1.0, np.abs(records).max())
+
+
+def test_measured_outputs_are_the_outputs_without_what_a_plant_measures(paper_run):
+    """The outputs a measuring plant's records take (MuJoCo's) are the full outputs on every
+    block they keep and zero on the blocks the plant measures itself."""
+    prepared = setup(load_scenario("paper").with_changes(duration=1.5))
+    structure, layout, records = prepared.structure, prepared.structure.output_layout, 60
+    states = np.array([structure.state_layout.pack({b: v[k] for b, v in paper_run.states.items()})
+                       for k in range(0, records * 20, 20)])
+    t = paper_run.t[:records * 20:20][None, :]
+    u = prepared.scenario.plant.object_true.at(t[0])
+    full = structure.outputs_over_steps(records)(t, states.T, u.T, prepared.parameters)
+    kept = structure.measured_outputs_over_steps(records)(t, states.T, u.T, prepared.parameters)
+    measured = np.zeros(layout.size, dtype=bool)
+    for block in MEASURED_OUTPUTS:
+        measured[layout.slice(block)] = True
+    assert measured.any() and not measured.all()
+    assert np.all(kept[measured] == 0.0) and np.abs(full[measured]).max() > 0.0
+    assert np.abs(kept[~measured] - full[~measured]).max() <= 1e-12 * np.abs(full[~measured]).max()
 
 
 @pytest.fixture(scope="module")

@@ -70,6 +70,11 @@ main thread, which also runs the rollout, takes the rest. Measured on the paper 
 an RK4 step (four state derivatives) costs 2.3 µs, the outputs of a record 2.9 µs, so
 about 88 % of the outputs on the second thread balances the two."""
 
+MEASURED_OUTPUTS = ("zeta_dot", "xddot_o", "lambda_I", "tau", "required_friction")
+"""Output blocks a physical plant measures or applies itself (the robots' rates, the object's
+acceleration, the internal force, the torques, the wheels' friction): its records take them
+from the plant (:meth:`ClosedLoopStructure.measured_outputs_over_steps`)."""
+
 
 def plant_state_layout(name: str, task: TaskSpace, robots: Sequence[RobotModel],
                        redundant: Sequence[bool]) -> Layout:
@@ -434,6 +439,26 @@ class ClosedLoopStructure:
     def _outputs_map(self, records: int, runs: int) -> ca.Function:
         per_run = self.compiled["outputs"].map("outputs_chunk", "serial", records, [3], [])
         return per_run if runs == 1 else per_run.map(runs, "serial")
+
+    def measured_outputs_over_steps(self, records: int = CHUNK) -> Kernel:
+        """The outputs of consecutive records of one run (as :meth:`outputs_over_steps`) with
+        the :data:`MEASURED_OUTPUTS` blocks zero and not computed: for a plant that measures
+        them (MuJoCo) the model's dynamics would be solved for nothing (a third of the work
+        for two TIAGos). Compiled on its own, only for such a plant."""
+        compiled = self.controller.compiled_once("measured_outputs", ["outputs"], self._measured_outputs,
+                                                 {"measured": list(MEASURED_OUTPUTS)})
+        return Kernel(compiled["outputs"].map("outputs_chunk", "serial", records, [3], []))
+
+    def _measured_outputs(self) -> list[ca.Function]:
+        f = self.outputs_function
+        inputs = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+        kept = np.ones(self.output_layout.size, dtype=bool)
+        for block in MEASURED_OUTPUTS:
+            kept[self.output_layout.slice(block)] = False
+        rows = np.flatnonzero(kept).tolist()
+        y = ca.SX.zeros(self.output_layout.size)
+        y[rows] = f(*inputs)[rows]               # what the zero rows needed drops out of the graph
+        return [ca.Function("outputs", inputs, [y], f.name_in(), f.name_out(), {"cse": True})]
 
     @lru_cache(maxsize=None)
     def rollout_over_runs(self, runs: int) -> ca.Function:

@@ -42,8 +42,9 @@ place of the model's: ζ̇ (measured), ẍ_o (MuJoCo's acceleration at t_k under
 one the controller was given), τ (applied) and the wheels' required friction (MuJoCo's
 |f_t|/f_n from the contact forces, as ``wheel_friction``); with torque limits the held loop's
 ``tau_command`` and ``saturated``; then :data:`MUJOCO_RECORDS`. Except for the model plant's
-exact force loop, the outputs of a chunk are one mapped call after the chunk, so the per-step
-work is the plant, the read-out and the controller.
+exact force loop, the outputs of a chunk are one mapped call after the chunk, of the outputs
+without the blocks MuJoCo gives (:data:`~coopctl.sim.closed_loop.MEASURED_OUTPUTS`), so the
+per-step work is the plant, the read-out and the controller.
 """
 from __future__ import annotations
 
@@ -56,7 +57,7 @@ from coopctl.control.controller import Controller
 from coopctl.control.force_law import SHARED_STATE
 from coopctl.model.robot import RobotModel, load_robot
 from coopctl.model_format.errors import InputError
-from coopctl.sim.closed_loop import CHUNK
+from coopctl.sim.closed_loop import CHUNK, MEASURED_OUTPUTS
 from coopctl.sim.description import Scenario
 from coopctl.sim.held_loop import efforts
 from coopctl.sim.mujoco.from_scenario import scenario_plant
@@ -181,6 +182,8 @@ class MujocoLoop:
             ("wheel_load", "wheel_load"), ("wheel_slip", "wheel_slip"), ("required_friction", "wheel_friction"))}
         self._sensor_lambda = sensors["lambda_I"][0]
         self._y = {b: y.slice(b) for b in ("xddot_o", "lambda_I", "tau", "r", "U_b")}
+        if not set(MEASURED_OUTPUTS) <= {*self._sensed, *self._y}:
+            raise AssertionError("a block the measured outputs leave out is not recorded from MuJoCo")
         self._saturation = (y.slice("tau_command"), y.slice("saturated")) if held is not None else None
         self._model_width = structure.output_layout.size
         self._K_p = sc.controller.gains.K_p
@@ -203,7 +206,7 @@ class MujocoLoop:
             self._outputs_now = Kernel(structure.compiled["outputs"])
             self._outputs_now.inputs[3][:] = self._P
         else:
-            self._outputs_chunk = structure.outputs_over_steps(CHUNK)
+            self._outputs_chunk = structure.measured_outputs_over_steps(CHUNK)
         if self._held_sensors:
             self._sensors_now = Kernel(held.compiled["held_sensors"])
             self._sensors_now.inputs[4][:] = self._P
@@ -287,6 +290,7 @@ class MujocoLoop:
         accelerations, acceleration = self._accelerations, plant.object_acceleration
         measured = sensed[self._sensor_lambda]
         effort, applied = plant.effort, self._applied
+        low = -effort
         commanded = np.empty_like(applied)
         law_states = self._law_states
         if law_states is not None:
@@ -305,7 +309,8 @@ class MujocoLoop:
             lam = self._held_lambda
         else:
             lam = measured
-        theta = self.theta_hat
+        theta = self.theta_hat.copy()          # advanced in place, step by step
+        increment = np.empty_like(theta)
         for j in range(count):
             k = begin + j
             t = k * dt
@@ -339,7 +344,8 @@ class MujocoLoop:
             controller.evaluate(t)
             thetas[j] = theta
             commanded[:] = _stacked(told.tau)
-            np.clip(commanded, -effort, effort, out=applied)
+            # the saturation at the effort limits (np.clip costs four times as much)
+            np.minimum(np.maximum(commanded, low, out=applied), effort, out=applied)
             taus[j] = commanded
             U_b[j] = told.U_b
             if law_states is not None:
@@ -355,7 +361,7 @@ class MujocoLoop:
                 if j + 1 < count:
                     self.failure = (j + 1, self._broken)
                 return j + 1
-            theta = theta + dt * told.theta_hat_dot
+            theta += np.multiply(told.theta_hat_dot, dt, out=increment)
         self.theta_hat = theta
         return count
 

@@ -187,6 +187,8 @@ class MujocoPlant:
         # views of MuJoCo's arrays, made once (each attribute access makes a new one)
         self._ctrl = self.data.ctrl
         self._object_qacc = self.data.qacc[self._object_dofs] if self.has_object else np.zeros(self.object_size)
+        if self.task == "spatial6":
+            self._object_rotation = self.data.xmat[self._object_body].reshape(3, 3)
         n_o = self.object_size
         shapes = {"x_o": self.pose_size, "xdot_o": n_o, "q": self.coordinates, "qdot": self.coordinates,
                   "zeta_dot": self.rates, "F_e": [n_o] * m, "lateral_slip": m, "tilt": m,
@@ -349,8 +351,7 @@ class MujocoPlant:
         the one the last acceleration was computed at)."""
         self.object_acceleration[:] = self._object_qacc
         if self.task == "spatial6":
-            R = self.data.xmat[self._object_body].reshape(3, 3)
-            self.object_acceleration[3:] = R @ self._object_qacc[3:]
+            np.dot(self._object_rotation, self._object_qacc[3:], out=self.object_acceleration[3:])
 
     def accelerate(self, tau: np.ndarray | Sequence) -> np.ndarray:
         """ẍ_o now under the torques τ and the disturbances (MuJoCo's forward dynamics,
