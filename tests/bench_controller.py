@@ -99,7 +99,7 @@ def bench_controller(dt: float = 1e-3, records: int = 100) -> dict:
 
 def print_controller(c: dict) -> None:
     ok = c["ratio"] <= TARGET_RATIO
-    print("\n== controller step API (median / min of 7 × 2000 calls, t advancing 1 ms a call) ==")
+    print("\n== 8. controller step API (median / min of 7 × 2000 calls, t advancing 1 ms a call) ==")
     print(f"  Controller.step     {c['step']['median_us']:6.2f} / {c['step']['min_us']:6.2f} µs = "
           f"{c['ratio']:.2f} × one rob.Y call from Python ({c['rob_Y']['median_us']:.2f} / "
           f"{c['rob_Y']['min_us']:.2f} µs)   "

@@ -70,7 +70,7 @@ def bench_dask(scenario: Scenario, n: int = 256, repeats: int = 5) -> dict:
 
 
 def print_dask(d: dict) -> None:
-    print(f"\n== 6. sweep on a local Dask cluster: {d['runs']} runs of the paper scenario, ±30 % ==")
+    print(f"\n== 9. sweep on a local Dask cluster: {d['runs']} runs of the paper scenario, ±30 % ==")
     for workers in (1, 2):
         s = d[f"workers_{workers}"]["runs_per_second"]
         cpu = d[f"workers_{workers}"]["worker_cpu_s_per_run"]

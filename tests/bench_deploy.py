@@ -67,7 +67,7 @@ def bench_deploy() -> dict:
 
 
 def print_deploy(d: dict) -> None:
-    print("\n== 10. the controller exported as C (coopctl export-controller; the example's ns per step "
+    print("\n== 11. the controller exported as C (coopctl export-controller; the example's ns per step "
           "on its 1 kHz records, median / min of 5 runs) ==")
     for name, r in d.items():
         ns = r["ns_per_step"]

@@ -60,7 +60,7 @@ def bench_identify(duration: float = 60.0) -> dict:
 
 
 def print_identify(r: dict) -> None:
-    print(f"\n== identification: {r['duration_s']:g} s of 1 kHz TIAGo logs ({r['samples']} samples, model plant, "
+    print(f"\n== 13. identification: {r['duration_s']:g} s of 1 kHz TIAGo logs ({r['samples']} samples, model plant, "
           f"inertials ±30 %), median / min of {REPEATS} ==")
     print(f"  (excitation optimised in {r['excite_s']:.1f} s, condition number {r['condition_number']:.3g}; "
           f"driven in {r['drive_s']:.1f} s)")

@@ -81,7 +81,7 @@ the figure does not inherit the benchmark's own size."""
 def measure_team(m: int, repeats: int = ROLLOUT_REPEATS) -> dict:
     """The set-up stages, sizes and rollout of team ``m``, in this process (run it in a
     fresh one, with COOPCTL_CACHE set to a fresh cache)."""
-    import coopctl.sim.closed_loop as closed_loop
+    import coopctl.control.structure as structure_module
     import coopctl.symbolic.compiled as compiled
     import coopctl.model_format.build as build
     import coopctl.sim.setup as setup_module
@@ -108,7 +108,7 @@ def measure_team(m: int, repeats: int = ROLLOUT_REPEATS) -> dict:
     original_generate_c = compiled.generate_c
     compiled.generate_c = generate_c
     build.compile_library = timed("gcc", build.compile_library)
-    closed_loop.coupled_base_parameters = timed("coupled_base_set", closed_loop.coupled_base_parameters)
+    structure_module.coupled_base_parameters = timed("coupled_base_set", structure_module.coupled_base_parameters)
     setup_module.grasp_configuration = timed("inverse_kinematics", setup_module.grasp_configuration)
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -223,7 +223,7 @@ def ratio(key: str, m: int, rows: dict[int, dict]) -> float:
 def print_scaling(report: dict) -> None:
     teams = {int(m): t for m, t in report["teams"].items()}
     rows = {m: row_figures(t) for m, t in sorted(teams.items())}
-    print("\n== scaling: teams of m robots around the paper object, κ off, 10 s at 1 ms ==")
+    print("\n== 7. scaling: teams of m robots around the paper object, κ off, 10 s at 1 ms ==")
     print(f"  load average {report['load_before'][0]:.2f} before, {report['load_after'][0]:.2f} after "
           f"(2 CPUs; wall times are medians, CPU times of one thread)")
     print("  " + f"{'m':>3}" + "".join(f"{heading:>19}" for heading, _ in COLUMNS.values()))

@@ -147,7 +147,7 @@ def bench_ring(sizes=(2, 4, 8), repeats: int = 3) -> dict:
 def print_teams(r: dict) -> None:
     def mark(ok: bool) -> str:
         return "met" if ok else "NOT met"
-    print("\n== teams of real robots (issue: redundant arms, a tilting object, limits) ==")
+    print("\n== 12. teams of real robots: redundant arms, a tilting object, limits ==")
     t = r["rollout"]
     print(f"  tiago_pair 10 s rollout {t['tiago_pair']['median']:.3f} / {t['tiago_pair']['min']:.3f} s "
           f"[{mark(t['tiago_pair']['median'] <= 1.0)}] target ≤ 1 s; paper {t['paper']['median']:.3f} s")

@@ -39,6 +39,7 @@ MEASURE = """import resource, subprocess, sys, time
 start = time.perf_counter()
 result = subprocess.run(sys.argv[1:], capture_output=True, text=True)
 print(result.stdout)
+sys.stderr.write(result.stderr)
 print(f"wall {time.perf_counter() - start} rss_kb {resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}")
 sys.exit(result.returncode)
 """
@@ -104,6 +105,8 @@ def tiago_with(joints: int, folder: Path) -> Path:
     locked = {"head_1_joint": 0.0, "head_2_joint": 0.0, **{j: 0.0 for j in ARM[joints - 1:]}}
     text = (ROBOTS / "tiago.toml").read_text().replace('name = "tiago"', f'name = "tiago_{joints}"')
     text = re.sub(r"locked = \{.*\}", "locked = { " + ", ".join(f"{k} = {v}" for k, v in locked.items()) + " }", text)
+    for joint in ARM[joints - 1:]:            # a locked joint has no armature
+        text = re.sub(rf"^{joint} = .*\n", "", text, flags=re.M)
     path = folder / f"tiago_{joints}.toml"
     path.write_text(text)
     return path
@@ -137,15 +140,15 @@ def _generations(title: str, rows: dict[str, dict]) -> None:
 
 
 def print_urdf(r: dict) -> None:
-    _generations("URDF robots: cold `python -m modelgen generate` (fresh folder and library cache)",
+    _generations("10. URDF robots: cold `python -m modelgen generate` (fresh folder and library cache)",
                  {f"{name} ({g['joints']} j, ≤ {TARGETS_S[name]:.0f} s)": g for name, g in r["generation"].items()})
-    print("\n== compiled kernels from Python against Pinocchio from Python (median µs per call) ==")
+    print("\n== 10. compiled kernels from Python against Pinocchio from Python (median µs per call) ==")
     for name, kernels in r["kernels"].items():
         print(f"  {name}")
         for label, k in kernels.items():
             print(f"    {label:<42} {k['python_us']:>7.2f} vs {k['pinocchio_us']:>7.2f}  ratio {k['ratio']:>5.2f}   "
                   f"in C {k['in_c_us']:>6.2f} µs ({k['n_instructions']} instructions)")
-    _generations("growth with the number of joints (TIAGo, the rest of the arm locked)",
+    _generations("10. growth with the number of joints (TIAGo, the rest of the arm locked)",
                  {f"{joints} joints": g for joints, g in r["scaling"].items()})
 
 
