@@ -1,6 +1,8 @@
 """The MuJoCo plant through the one rollout driver: the controller's step API on MuJoCo with
 the model's λ_I tracks as on the model plant, the records are the model plant's layouts
 (the state's x_od exactly the model plant's), and the driver's record keeping holds."""
+import json
+
 import numpy as np
 import pytest
 
@@ -77,6 +79,30 @@ def test_kept_records_and_metrics_do_not_depend_on_record_every():
     for name in ("tau", "lambda_I", "F_e", "lateral_slip"):
         assert np.array_equal(sparse.outputs[name], full.outputs[name][kept]), name
     assert sparse.metrics == full.metrics
+
+
+@pytest.mark.parametrize("broken_at", [None, 700], ids=["whole run", "MuJoCo breaks in the chunk ahead"])
+def test_two_threads_give_the_records_of_one(monkeypatch, broken_at):
+    """With two threads a chunk's records are assembled while the next chunk is stepped: the
+    same records, metrics and end as on one thread, bit for bit — also when MuJoCo resets in
+    the chunk stepped ahead (here at step 700, in the second chunk)."""
+    from coopctl.sim.mujoco.plant import MujocoPlant
+    if broken_at is not None:
+        step = MujocoPlant.step
+
+        def resets_at(self, tau):
+            return step(self, tau) and round(self.t / self.control_period) < broken_at
+        monkeypatch.setattr(MujocoPlant, "step", resets_at)
+    prepared = setup(load_scenario("paper_measured_forces", {"duration": 1.6, "metrics": {"window": [0.0, 1.6]}}))
+    one, two = (simulate_mujoco(prepared, force="measured", threads=n) for n in (1, 2))
+    assert one.completed == (broken_at is None) and one.message == two.message
+    if broken_at is not None:
+        assert len(one.t) == broken_at and "unstable" in one.message
+    assert np.array_equal(one.t, two.t)
+    for kind in ("states", "outputs"):
+        a, b = getattr(one, kind), getattr(two, kind)
+        assert set(a) == set(b) and all(np.array_equal(a[k], b[k], equal_nan=True) for k in a), kind
+    assert json.dumps(one.metrics, sort_keys=True) == json.dumps(two.metrics, sort_keys=True)
 
 
 def test_mujocos_instability_stops_the_run_with_its_diagnosis(tmp_path, monkeypatch):

@@ -43,12 +43,14 @@ one the controller was given), τ (applied) and the wheels' required friction (M
 |f_t|/f_n from the contact forces, as ``wheel_friction``); with torque limits the held loop's
 ``tau_command`` and ``saturated``; then :data:`MUJOCO_RECORDS`. Except for the model plant's
 exact force loop, the outputs of a chunk are one mapped call after the chunk, of the outputs
-without the blocks MuJoCo gives (:data:`~coopctl.sim.closed_loop.MEASURED_OUTPUTS`), so the
-per-step work is the plant, the read-out and the controller.
+without the blocks MuJoCo gives (:data:`~coopctl.sim.closed_loop.MEASURED_OUTPUTS`) — with two
+threads on the second while the next chunk is stepped — so the per-step work is the plant,
+the read-out and the controller.
 """
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import casadi as ca
 import numpy as np
@@ -57,7 +59,7 @@ from coopctl.control.controller import Controller
 from coopctl.control.force_law import SHARED_STATE
 from coopctl.model.robot import RobotModel, load_robot
 from coopctl.model_format.errors import InputError
-from coopctl.sim.closed_loop import CHUNK, MEASURED_OUTPUTS
+from coopctl.sim.closed_loop import CHUNK, MEASURED_OUTPUTS, PipelinedSource
 from coopctl.sim.description import Scenario
 from coopctl.sim.held_loop import efforts
 from coopctl.sim.mujoco.from_scenario import scenario_plant
@@ -132,16 +134,38 @@ def _stacked(tau: np.ndarray | tuple) -> np.ndarray:
     return np.concatenate(tau) if isinstance(tau, tuple) else tau.ravel()
 
 
-class MujocoLoop:
+class _ChunkRecords:
+    """A chunk's per-step records before they are assembled; two alternate when one chunk's
+    outputs are assembled on a second thread while the next chunk is stepped."""
+
+    def __init__(self, n: int, sensors: int, n_theta: int, n_tau: int, n_lambda: int, n_task: int,
+                 n_law: int | None, n_model: int, n_s: int):
+        self.rows = np.zeros((n, sensors))
+        self.thetas = np.zeros((n, n_theta))
+        self.taus = np.zeros((n, n_tau))
+        self.fed = np.zeros((n, n_lambda))
+        self.U_b = np.zeros((n, n_lambda))
+        self.accelerations = np.zeros((n, n_task))
+        self.law_states = None if n_law is None else np.zeros((n, n_law))
+        self.model_outputs = np.zeros((n, n_model))
+        self.states = np.zeros((n, n_s))
+        self.begin, self.count, self.done = 0, 0, 0
+        self.x_od = self.objects = None
+        self.failure: tuple[int, str] | None = None
+
+
+class MujocoLoop(PipelinedSource):
     """The chunk source (see the module docstring): one run, CHUNK control steps a chunk.
     ``controller``: any object with the controller's allocation-free step (``theta_hat0``,
     ``input``, ``evaluate(t)``, ``output``, ``state``; with the integral law also
     ``state_layout``), default the set-up's. After each chunk,
     :attr:`failure` is (record within the chunk, cause) when MuJoCo found the simulation
-    unstable there (its records from there on are NaN)."""
+    unstable there (its records from there on are NaN). With ``pipeline``, a chunk's records
+    are assembled (the outputs' compiled call) on a second thread while the next chunk is
+    stepped: the same records, a chunk of MuJoCo ahead."""
 
     def __init__(self, setup: Setup, force: str = "model", options: SceneOptions | None = None,
-                 controller=None):
+                 controller=None, pipeline: bool = False):
         sc, structure = setup.scenario, setup.structure
         check_force(sc, force, setup.team.robots)
         self.setup, self.force, self.structure = setup, force, structure
@@ -190,16 +214,11 @@ class MujocoLoop:
         self._P = setup.parameters
 
         n_s, n_theta, n_tau = s.size, self._theta.stop - self._theta.start, plant.effort.size
-        n = CHUNK
-        self._rows = np.zeros((n, plant.sensor_vector.size))
-        self._thetas = np.zeros((n, n_theta))
-        self._taus = np.zeros((n, n_tau))
-        self._fed = np.zeros((n, structure.n_lambda))
-        self._U_b = np.zeros((n, structure.n_lambda))
-        self._accelerations = np.zeros((n, structure.task.size))
-        self._law_states = None if self._law is None else np.zeros((n, self._law.stop - self._law.start))
-        self._model_outputs = np.zeros((n, self._model_width))
-        self._states = np.zeros((n, n_s))
+        sizes = (CHUNK, plant.sensor_vector.size, n_theta, n_tau, structure.n_lambda, structure.task.size,
+                 None if self._law is None else self._law.stop - self._law.start, self._model_width, n_s)
+        self._buffers = [_ChunkRecords(*sizes) for _ in range(2 if pipeline else 1)]
+        self._ahead: _ChunkRecords | None = None      # a chunk stepped, not yet returned
+        self._pool = ThreadPoolExecutor(max_workers=1) if pipeline else None
         self._applied = np.zeros(n_tau)              # the torques held over the last period
 
         if self._exact_loop:
@@ -259,40 +278,52 @@ class MujocoLoop:
         return x
 
     def records(self, begin: int) -> tuple[np.ndarray, np.ndarray]:
-        sc = self.setup.scenario
-        x_od = self._desired_positions(begin)
-        objects = np.atleast_2d(sc.plant.object_true.at((begin + np.arange(CHUNK)) * self.dt))
-        switches = set(np.flatnonzero(np.any(objects != np.vstack([self._object, objects[:-1]]), axis=1)).tolist())
-        count = min(CHUNK, self.steps + 1 - begin)
-        self.failure = None
-        if self._broken is not None:           # an earlier chunk ended in MuJoCo's reset
-            self.failure = (0, self._broken)
-            nan = np.full((1, CHUNK, 1), np.nan)
-            return nan * np.ones(self.widths[0]), nan * np.ones(self.widths[1])
-        done = self._steps(begin, count, x_od, objects, switches)
-        states, outputs = self._assemble(begin, done, x_od, objects)
-        if done < count:                       # MuJoCo reset its data: nothing after is the run
-            states[done:], outputs[done:] = np.nan, np.nan
-        elif done < CHUNK:                     # past the run's end: the last record again
-            states[done:], outputs[done:] = states[done - 1], outputs[done - 1]
-        self._x_od_start = x_od[CHUNK]
+        chunk, self._ahead = self._ahead, None
+        if chunk is not None and chunk.begin != begin:
+            raise AssertionError(f"records of {begin} asked for, {chunk.begin} stepped ahead")
+        if chunk is None:
+            if self._broken is not None:       # an earlier chunk ended in MuJoCo's reset
+                self.failure = (0, self._broken)
+                nan = np.full((1, CHUNK, 1), np.nan)
+                return nan * np.ones(self.widths[0]), nan * np.ones(self.widths[1])
+            chunk = self._step_chunk(begin, self._buffers[0])
+        if self._pool is not None and self._broken is None and begin + CHUNK <= self.steps:
+            assembled = self._pool.submit(self._assemble, chunk)
+            free = self._buffers[1] if chunk is self._buffers[0] else self._buffers[0]
+            self._ahead = self._step_chunk(begin + CHUNK, free)
+            states, outputs = assembled.result()
+        else:
+            states, outputs = self._assemble(chunk)
+        self.failure = chunk.failure
         return states[None], outputs[None]
 
-    def _steps(self, begin: int, count: int, x_od: np.ndarray, objects: np.ndarray,
-               switches: set[int]) -> int:
-        """Run the control steps of records begin … begin+count−1; returns how many records
-        are good (count, or fewer when MuJoCo found the simulation unstable)."""
+    def _step_chunk(self, begin: int, chunk: _ChunkRecords) -> _ChunkRecords:
+        """Step the control steps of the chunk starting at record ``begin`` into ``chunk``."""
+        sc = self.setup.scenario
+        chunk.begin, chunk.failure = begin, None
+        chunk.x_od = self._desired_positions(begin)
+        chunk.objects = objects = np.atleast_2d(sc.plant.object_true.at((begin + np.arange(CHUNK)) * self.dt))
+        switches = set(np.flatnonzero(np.any(objects != np.vstack([self._object, objects[:-1]]), axis=1)).tolist())
+        chunk.count = min(CHUNK, self.steps + 1 - begin)
+        chunk.done = self._steps(chunk, switches)
+        self._x_od_start = chunk.x_od[CHUNK]
+        return chunk
+
+    def _steps(self, chunk: _ChunkRecords, switches: set[int]) -> int:
+        """Run the control steps of the chunk's records begin … begin+count−1; returns how
+        many records are good (count, or fewer when MuJoCo found the simulation unstable)."""
+        begin, count, x_od, objects = chunk.begin, chunk.count, chunk.x_od, chunk.objects
         plant, controller, dt, last = self.plant, self.controller, self.dt, self.steps
         sensed = plant.sensor_vector
         given, told = controller.input, controller.output
         give = self._give
-        rows, fed, thetas, taus, U_b = self._rows, self._fed, self._thetas, self._taus, self._U_b
-        accelerations, acceleration = self._accelerations, plant.object_acceleration
+        rows, fed, thetas, taus, U_b = chunk.rows, chunk.fed, chunk.thetas, chunk.taus, chunk.U_b
+        accelerations, acceleration = chunk.accelerations, plant.object_acceleration
         measured = sensed[self._sensor_lambda]
         effort, applied = plant.effort, self._applied
         low = -effort
         commanded = np.empty_like(applied)
-        law_states = self._law_states
+        law_states = chunk.law_states
         if law_states is not None:
             law_state = controller.state[self._controller_law]
         lead, nu = self._lead, self._nu
@@ -301,7 +332,7 @@ class MujocoLoop:
             t_in, s_in, u_in = now.inputs[0], now.inputs[1], now.inputs[2]
             y_now = now.outputs[0]
             theta_in, x_od_in = self._theta, self._x_od
-            modelled = self._model_outputs
+            modelled = chunk.model_outputs
             lam = y_now[self.structure.output_layout.slice("lambda_I")]
         elif self._held_sensors:
             held = self._sensors_now
@@ -359,44 +390,43 @@ class MujocoLoop:
                 self._broken = plant.unstable or "MuJoCo found the simulation unstable and reset it"
                 self.theta_hat = theta
                 if j + 1 < count:
-                    self.failure = (j + 1, self._broken)
+                    chunk.failure = (j + 1, self._broken)
                 return j + 1
             theta += np.multiply(told.theta_hat_dot, dt, out=increment)
         self.theta_hat = theta
         return count
 
-    def _assemble(self, begin: int, done: int, x_od: np.ndarray, objects: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
-        """State and output records of the chunk's first ``done`` records (see the module
-        docstring)."""
-        states = self._states
-        rows = self._rows
+    def _assemble(self, chunk: _ChunkRecords) -> tuple[np.ndarray, np.ndarray]:
+        """State and output records of the chunk (see the module docstring): its first
+        ``done`` records, then NaN after MuJoCo's reset, or the last record again past the
+        run's end."""
+        done, states, rows = chunk.done, chunk.states, chunk.rows
         states[:, :self._lead] = rows[:, :self._lead]
         if self._nu is not None:
             states[:, self._nu[0]] = rows[:, self._nu[1]]
-        states[:, self._theta] = self._thetas
-        states[:, self._x_od] = x_od[:CHUNK]
+        states[:, self._theta] = chunk.thetas
+        states[:, self._x_od] = chunk.x_od[:CHUNK]
         states[:, self._dissipation] = 0.0
         if self._law is not None:
-            states[:, self._law] = self._law_states
+            states[:, self._law] = chunk.law_states
         outputs = np.empty((CHUNK, self.layout.size))
         if self._exact_loop:
-            outputs[:, :self._model_width] = self._model_outputs
+            outputs[:, :self._model_width] = chunk.model_outputs
         else:
-            t = (begin + np.arange(CHUNK)) * self.dt
-            (Y,) = self._outputs_chunk.views(t, states.T, objects.T, self._P)
+            t = (chunk.begin + np.arange(CHUNK)) * self.dt
+            (Y,) = self._outputs_chunk.views(t, states.T, chunk.objects.T, self._P)
             outputs[:, :self._model_width] = Y.T
         y = self._y
         for block, columns in self._sensed.items():
             outputs[:, self.layout.slice(block)] = rows[:, columns]
-        outputs[:, y["xddot_o"]] = self._accelerations
-        outputs[:, y["lambda_I"]] = self._fed
+        outputs[:, y["xddot_o"]] = chunk.accelerations
+        outputs[:, y["lambda_I"]] = chunk.fed
         effort = self.plant.effort
-        outputs[:, y["tau"]] = np.clip(self._taus, -effort, effort)
+        outputs[:, y["tau"]] = np.clip(chunk.taus, -effort, effort)
         if self._saturation is not None:
-            outputs[:, self._saturation[0]] = self._taus
-            outputs[:, self._saturation[1]] = np.abs(self._taus) > effort
-        outputs[:, y["U_b"]] = self._U_b
+            outputs[:, self._saturation[0]] = chunk.taus
+            outputs[:, self._saturation[1]] = np.abs(chunk.taus) > effort
+        outputs[:, y["U_b"]] = chunk.U_b
         # ∫ rᵀK_p r by the trapezoidal rule over the records
         r = outputs[:done, y["r"]]
         power = np.einsum("ki,ij,kj->k", r, self._K_p, r)
@@ -412,4 +442,9 @@ class MujocoLoop:
             states[:done, self._dissipation] = dissipated[:, None]
         if done:
             self._dissipated, self._last_power = float(dissipated[-1]), float(power[-1])
-        return states.copy(), outputs
+        states = states.copy()
+        if done < chunk.count:                 # MuJoCo reset its data: nothing after is the run
+            states[done:], outputs[done:] = np.nan, np.nan
+        elif done < CHUNK:                     # past the run's end: the last record again
+            states[done:], outputs[done:] = states[done - 1], outputs[done - 1]
+        return states, outputs

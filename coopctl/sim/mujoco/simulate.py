@@ -136,20 +136,21 @@ class MujocoMetrics:
 
 def simulate_mujoco(setup: Setup, force: str = "model", options: SceneOptions | None = None,
                     progress: Callable[[float, float], None] | None = None, record_every: int = 1,
-                    stop: threading.Event | None = None, controller=None) -> RunResult:
+                    stop: threading.Event | None = None, controller=None, threads: int = 2) -> RunResult:
     """Run a set-up scenario on MuJoCo (see the module docstring); ``force`` says where the
     controller's λ_I comes from (``model`` or ``measured``, :mod:`coopctl.sim.mujoco.chunk_source`);
     ``controller``: any object with the controller's allocation-free step, default the
-    set-up's. Records, metrics, interruption and partial results as
+    set-up's; with two ``threads`` a chunk's records are assembled while the next is stepped
+    (the same records). Records, metrics, interruption and partial results as
     :func:`coopctl.sim.simulate.simulate`'s."""
     sc, structure = setup.scenario, setup.structure
     check_record_memory(sc, structure, record_every)
-    source = MujocoLoop(setup, force, options, controller)
-    explain = (PAPER_LAW_ON_MEASURED_FORCES.format(K_f=float(np.abs(sc.controller.gains.K_f).max()))
-               if force == "measured" and sc.controller.force_law.law == "paper" else None)
-    monitor = MujocoMonitor(run_monitor(setup), source, source.layout, explain)
-    metrics = MujocoMetrics(run_metrics(setup, 1, source.layout), source.layout)
-    rollout = drive(source, sc.steps, sc.dt, monitor, metrics, record_every, progress, stop)
+    with MujocoLoop(setup, force, options, controller, pipeline=threads > 1) as source:
+        explain = (PAPER_LAW_ON_MEASURED_FORCES.format(K_f=float(np.abs(sc.controller.gains.K_f).max()))
+                   if force == "measured" and sc.controller.force_law.law == "paper" else None)
+        monitor = MujocoMonitor(run_monitor(setup), source, source.layout, explain)
+        metrics = MujocoMetrics(run_metrics(setup, 1, source.layout), source.layout)
+        rollout = drive(source, sc.steps, sc.dt, monitor, metrics, record_every, progress, stop)
     plant = source.plant
     return RunResult.of_rollout(
         setup, rollout, source.layout, lambda index: sc.plant.object_true.at(index * sc.dt), record_every,
