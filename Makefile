@@ -12,11 +12,9 @@ export COOPCTL_CACHE := $(CURDIR)/.cache
 
 .PHONY: run test test-slow generate bench study-identified mutation-test docs clean
 
-# --no-compile: Python compiles what is imported on first use; byte-compiling every installed
-# module up front (sympy's, matplotlib's, …) is a third of the install
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test,plots,mujoco,dask,docs,identify]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,mujoco,dask,docs,identify]'
 	touch $(STAMP)
 
 # two at a time: each is one gcc, and the largest (tiago) takes as long as the rest together
