@@ -71,9 +71,10 @@ an RK4 step (four state derivatives) costs 2.3 µs, the outputs of a record 2.9 
 about 88 % of the outputs on the second thread balances the two."""
 
 MEASURED_OUTPUTS = ("zeta_dot", "xddot_o", "lambda_I", "tau", "required_friction")
-"""Output blocks a physical plant measures or applies itself (the robots' rates, the object's
-acceleration, the internal force, the torques, the wheels' friction): its records take them
-from the plant (:meth:`ClosedLoopStructure.measured_outputs_over_steps`)."""
+"""Output blocks a plant other than the continuous model measures or applies itself (the
+robots' rates, the object's acceleration, the internal force, the torques, the wheels'
+friction) — MuJoCo, and the held loop's sensors: its records take them from the plant
+(:attr:`ClosedLoopStructure.measured_outputs_function`)."""
 
 
 def plant_state_layout(name: str, task: TaskSpace, robots: Sequence[RobotModel],
@@ -441,15 +442,18 @@ class ClosedLoopStructure:
         return per_run if runs == 1 else per_run.map(runs, "serial")
 
     def measured_outputs_over_steps(self, records: int = CHUNK) -> Kernel:
-        """The outputs of consecutive records of one run (as :meth:`outputs_over_steps`) with
-        the :data:`MEASURED_OUTPUTS` blocks zero and not computed: for a plant that measures
-        them (MuJoCo) the model's dynamics would be solved for nothing (a third of the work
-        for two TIAGos). Compiled on its own, only for such a plant."""
-        compiled = self.controller.compiled_once("measured_outputs", ["outputs"], self._measured_outputs,
+        """:attr:`measured_outputs_function` of consecutive records of one run (as
+        :meth:`outputs_over_steps`), compiled on its own, only for a plant that needs it."""
+        compiled = self.controller.compiled_once("measured_outputs", ["outputs"],
+                                                 lambda: [self.measured_outputs_function],
                                                  {"measured": list(MEASURED_OUTPUTS)})
         return Kernel(compiled["outputs"].map("outputs_chunk", "serial", records, [3], []))
 
-    def _measured_outputs(self) -> list[ca.Function]:
+    @cached_property
+    def measured_outputs_function(self) -> ca.Function:
+        """:attr:`outputs_function` with the :data:`MEASURED_OUTPUTS` blocks zero and not
+        computed: for a plant that gives them the model's dynamics would be solved for nothing
+        (two thirds of the outputs' work for two TIAGos)."""
         f = self.outputs_function
         inputs = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
         kept = np.ones(self.output_layout.size, dtype=bool)
@@ -458,7 +462,7 @@ class ClosedLoopStructure:
         rows = np.flatnonzero(kept).tolist()
         y = ca.SX.zeros(self.output_layout.size)
         y[rows] = f(*inputs)[rows]               # what the zero rows needed drops out of the graph
-        return [ca.Function("outputs", inputs, [y], f.name_in(), f.name_out(), {"cse": True})]
+        return ca.Function("outputs", inputs, [y], f.name_in(), f.name_out(), {"cse": True})
 
     @lru_cache(maxsize=None)
     def rollout_over_runs(self, runs: int) -> ca.Function:

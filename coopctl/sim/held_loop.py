@@ -160,7 +160,9 @@ class HeldPlant:
                                list(self.traction(sx["t"], sx["x"], z, sx["tau"], sx["P"])),
                                ["t", "x", "sensors", "tau", "P"], ["required_friction", "residual"], {"cse": True})
         control = self._control_step(rate)
-        return [repeated(control, CHUNK_LEVELS, "held_rollout"), control, sensors, traction, st.outputs_function]
+        # the records take λ_I, ζ̇, ẍ_o from the sensors, τ and the wheels' friction from the loop
+        return [repeated(control, CHUNK_LEVELS, "held_rollout"), control, sensors, traction,
+                st.measured_outputs_function]
 
     def _control_step(self, rate: ca.Function) -> ca.Function:
         """One control period (s, t, u, P_held) → s_next, s = :attr:`loop_layout`: the
@@ -197,8 +199,10 @@ class HeldPlant:
 
     @cached_property
     def compiled(self) -> CompiledFunctions:
-        """held_rollout (CHUNK periods), held_control_step, held_sensors and the model plant's
-        outputs, compiled (cached like the closed loop)."""
+        """held_rollout (CHUNK periods), held_control_step, held_sensors, held_traction and the
+        model plant's outputs without what the held loop gives itself
+        (:attr:`~coopctl.sim.closed_loop.ClosedLoopStructure.measured_outputs_function`), compiled
+        (cached like the closed loop)."""
         return self.structure.controller.compiled_once(
             "held_loop", ["held_rollout", "held_control_step", "held_sensors", "held_traction", "outputs"],
             self._functions,
@@ -206,7 +210,7 @@ class HeldPlant:
 
     @cached_property
     def outputs_chunk(self) -> ca.Function:
-        """The model plant's outputs of a chunk's records (t 1×CHUNK, s and u stacked, P shared);
+        """The compiled ``outputs`` of a chunk's records (t 1×CHUNK, s and u stacked, P shared);
         each chunk source binds its own buffers to it (:class:`Kernel`)."""
         return self.compiled["outputs"].map("outputs_chunk", "serial", CHUNK, [3], [])
 

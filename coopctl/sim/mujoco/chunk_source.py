@@ -216,6 +216,7 @@ class MujocoLoop(PipelinedSource):
         n_s, n_theta, n_tau = s.size, self._theta.stop - self._theta.start, plant.effort.size
         sizes = (CHUNK, plant.sensor_vector.size, n_theta, n_tau, structure.n_lambda, structure.task.size,
                  None if self._law is None else self._law.stop - self._law.start, self._model_width, n_s)
+        pipeline = pipeline and not self._exact_loop      # its outputs come per step: nothing to overlap
         self._buffers = [_ChunkRecords(*sizes) for _ in range(2 if pipeline else 1)]
         self._ahead: _ChunkRecords | None = None      # a chunk stepped, not yet returned
         self._pool = ThreadPoolExecutor(max_workers=1) if pipeline else None
@@ -225,7 +226,9 @@ class MujocoLoop(PipelinedSource):
             self._outputs_now = Kernel(structure.compiled["outputs"])
             self._outputs_now.inputs[3][:] = self._P
         else:
-            self._outputs_chunk = structure.measured_outputs_over_steps(CHUNK)
+            # the held loop's library, which its sensors need, has the same function
+            self._outputs_chunk = (Kernel(held.outputs_chunk) if self._held_sensors
+                                   else structure.measured_outputs_over_steps(CHUNK))
         if self._held_sensors:
             self._sensors_now = Kernel(held.compiled["held_sensors"])
             self._sensors_now.inputs[4][:] = self._P
